@@ -1,0 +1,2 @@
+"""vbikit: vehicle-bridge interaction with active ISD suspensions."""
+__version__ = "0.1.0"
