@@ -1,0 +1,536 @@
+"""TOML scenarios -> validated, frozen scenario objects; the paper's values are the defaults.
+
+A scenario file has the sections ``[bridge]`` (with ``[bridge.left]`` and
+``[bridge.right]``), ``[road]``, ``[vehicle]``, ``[simulation]``,
+``[controller]`` and ``[pso]``; every key is optional and an empty file (or no
+file) is the paper's case study (Table 1, class C road, 20 m/s, 5 modes).
+An unknown section or key is an error naming it and the nearest valid key.
+
+Example::
+
+    [bridge]
+    supports = "simply-supported"
+    n_modes = 10
+    [bridge.left]
+    k_r = 1e9
+    [road]
+    class = "B"
+    seed = 3
+    [vehicle]
+    model = "quarter-car"
+    b_s = 300
+    [simulation]
+    speed = 25
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from . import bridge as _bridge
+from . import road as _road
+from .errors import ConfigError, ParameterError, VbikitError
+from .simulate import DEFAULT_DT
+from .vehicle import VEHICLE_MODELS
+
+__all__ = [
+    "BridgeConfig",
+    "RoadConfig",
+    "VehicleConfig",
+    "SimulationConfig",
+    "ControllerConfig",
+    "PSOConfig",
+    "Scenario",
+    "load",
+    "loads",
+    "from_dict",
+    "to_dict",
+    "to_toml",
+    "with_values",
+    "PAPER_WEIGHTS",
+    "BASELINE_WEIGHTS",
+]
+
+#: The PSO optimum printed in the paper (Sec. 4.1), theta_1..3.
+PAPER_WEIGHTS = (1.096e14, 8.542e9, 1.448e6)
+#: The documented untuned LQR baseline ("LQR" in the comparisons): equal weights
+#: on body acceleration, suspension travel and tire deflection after scaling each
+#: by the square of its passive RMS on the paper's case (order of magnitude
+#: 1/rms^2: 1/(1 m/s^2)^2, 1/(1 cm)^2, 1/(1 mm)^2), i.e. theta = (1, 1e4, 1e6) x 1e8.
+BASELINE_WEIGHTS = (1e8, 1e12, 1e14)
+
+_SUPPORT_KEYS = ("k_t", "c_t", "k_r", "c_r", "M_0", "I_0")
+
+
+def _nearest(key: str, valid) -> str:
+    m = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.0)
+    return f" (did you mean {m[0]!r}?)" if m else ""
+
+
+def _reject_unknown(section: str, given: dict, valid) -> None:
+    for k in given:
+        if k not in valid:
+            raise ConfigError(
+                f"unknown key {k!r} in [{section}]{_nearest(k, valid)}; valid keys: {', '.join(valid)}"
+            )
+
+
+def _num(section, key, value, kind=float):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"[{section}] {key} = {value!r} must be a number")
+    if kind is int:
+        if isinstance(value, float) and not value.is_integer():
+            raise ConfigError(f"[{section}] {key} = {value!r} must be an integer")
+        return int(value)
+    return float(value)
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """``[bridge]``: beam geometry and material (SI), modes, supports preset and overrides."""
+
+    length: float = 45.0
+    width: float | None = 9.8
+    height: float | None = 1.8
+    area: float | None = None
+    inertia: float | None = None
+    density: float = 2500.0
+    youngs_modulus: float = 7e9
+    n_modes: int = 5
+    damping_ratio: float = 0.0
+    supports: str = "paper"
+    method: str = "exact"
+    left: tuple = ()   # ((key, value), ...) overrides of the preset at x = 0
+    right: tuple = ()  # overrides at x = L
+
+    def __post_init__(self):
+        if self.n_modes < 1:
+            raise ParameterError(f"bridge.n_modes = {self.n_modes!r} must be an integer >= 1")
+        if self.method not in ("exact", "fem"):
+            raise ParameterError(f"bridge.method = {self.method!r} must be 'exact' or 'fem'")
+        if (self.area is None) != (self.inertia is None):
+            raise ParameterError("bridge.area and bridge.inertia must be given together (or neither, to use width/height)")
+        self.beam()  # validates every value
+
+    def supports_pair(self):
+        left, right = _bridge.support_preset(self.supports)
+        return replace(left, **dict(self.left)), replace(right, **dict(self.right))
+
+    def beam(self) -> "_bridge.Beam":
+        """The :class:`bridge.Beam` this section describes."""
+        left, right = self.supports_pair()
+        if self.area is not None:
+            return _bridge.Beam(self.length, self.density, self.youngs_modulus, self.area, self.inertia,
+                                left=left, right=right, damping_ratio=self.damping_ratio)
+        if self.width is None or self.height is None:
+            raise ParameterError("bridge: give width and height, or area and inertia")
+        return _bridge.Beam.rectangular(self.length, self.width, self.height, self.density, self.youngs_modulus,
+                                        left=left, right=right, damping_ratio=self.damping_ratio)
+
+    def modes(self):
+        return _bridge.modes(self.beam(), self.n_modes, method=self.method)
+
+
+@dataclass(frozen=True)
+class RoadConfig:
+    """``[road]``: ISO 8608 class and harmonic synthesis, or a measured profile ``file`` (CSV)."""
+
+    road_class: str = "C"
+    seed: int = 0
+    n_min: float = 0.011
+    n_max: float = 2.83
+    n_harmonics: int = 1000
+    file: str | None = None
+    smooth: bool = False  # no roughness at all (tests, bridge-only studies)
+
+    def __post_init__(self):
+        self.spec()
+
+    def spec(self) -> "_road.RoadSpec":
+        return _road.RoadSpec(road_class=self.road_class, seed=self.seed, n_min=self.n_min, n_max=self.n_max,
+                              n_harmonics=self.n_harmonics)
+
+    def profile(self, seeds=None, base: Path | None = None):
+        """The road profile(s): measured profile, or harmonic profiles for ``seeds`` (default ``[seed]``)."""
+        if self.smooth:
+            return None
+        if self.file is not None:
+            p = Path(self.file)
+            if base is not None and not p.is_absolute():
+                p = base / p
+            return _road.load_profile_csv(p)
+        return _road.harmonic_profiles(self.spec(), seeds=seeds)
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """``[vehicle]``: ``model`` and that model's parameters (MODEL.md names), SI units."""
+
+    model: str = "quarter-car"
+    params: tuple = ()  # ((key, value), ...)
+
+    def __post_init__(self):
+        self.build()
+
+    def build(self):
+        if self.model not in VEHICLE_MODELS:
+            raise ParameterError(f"vehicle.model = {self.model!r} is unknown; choose one of {', '.join(VEHICLE_MODELS)}")
+        return VEHICLE_MODELS[self.model](**dict(self.params))
+
+    def value(self, key):
+        return getattr(self.build(), key)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """``[simulation]``: speed (m/s), time step (s), start position (m), free-vibration time (s), gravity."""
+
+    speed: float = 20.0
+    dt: float = DEFAULT_DT
+    x_start: float = 0.0
+    t_after: float = 1.0
+    gravity: bool = True
+    positions: tuple = ()  # extra positions (m) where bridge displacement is recorded
+
+    def __post_init__(self):
+        from .errors import check_finite, check_nonnegative, check_positive
+
+        check_positive("simulation.speed", self.speed, "m/s")
+        check_positive("simulation.dt", self.dt, "s")
+        check_finite("simulation.x_start", self.x_start)
+        check_nonnegative("simulation.t_after", self.t_after, "s")
+        for p in self.positions:
+            check_finite("simulation.positions", p)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """``[controller]``: ``kind = "passive" | "lqr"`` and the LQR options (see ``control.LQR``)."""
+
+    kind: str = "passive"
+    weights: tuple = BASELINE_WEIGHTS
+    reading: str = "road-aware"
+    design: str = "coupled"
+    schedule: str = "frozen"
+    r: float = 0.0
+    force_limit: float | None = None
+
+    def __post_init__(self):
+        if self.kind not in ("passive", "lqr"):
+            raise ParameterError(f"controller.kind = {self.kind!r} must be 'passive' or 'lqr'")
+        if len(self.weights) != 3:
+            raise ParameterError(f"controller.weights = {list(self.weights)!r} must be three numbers [theta_1, theta_2, theta_3]")
+        for i, w in enumerate(self.weights):
+            if not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
+                raise ParameterError(f"controller.weights[{i}] = {w!r} must be a finite number > 0")
+        if self.reading not in ("road-aware", "road-blind"):
+            raise ParameterError(f"controller.reading = {self.reading!r} must be 'road-aware' or 'road-blind'")
+        if self.design not in ("coupled", "vehicle"):
+            raise ParameterError(f"controller.design = {self.design!r} must be 'coupled' or 'vehicle'")
+        if self.schedule not in ("frozen", "constant"):
+            raise ParameterError(f"controller.schedule = {self.schedule!r} must be 'frozen' or 'constant'")
+        if not (math.isfinite(self.r) and self.r >= 0):
+            raise ParameterError(f"controller.r = {self.r!r} must be a finite number >= 0")
+        if self.force_limit is not None and not (math.isfinite(self.force_limit) and self.force_limit > 0):
+            raise ParameterError(f"controller.force_limit = {self.force_limit!r} must be a finite number > 0 (N)")
+
+
+@dataclass(frozen=True)
+class PSOConfig:
+    """``[pso]``: the weight-tuning run (paper Sec. 4.1 defaults)."""
+
+    particles: int = 100
+    iterations: int = 100
+    inertia: float = 0.8
+    w_start: float | None = None
+    w_end: float | None = None
+    c1: float = 1.5
+    c2: float = 1.5
+    lower: float = 1e5
+    upper: float = 1e15
+    seed: int = 0
+    elite: int = 1
+    road_seeds: tuple = ()  # robust tuning: average fitness over these road seeds
+
+    def __post_init__(self):
+        if self.particles < 1:
+            raise ParameterError(f"pso.particles = {self.particles!r} must be >= 1")
+        if self.iterations < 1:
+            raise ParameterError(f"pso.iterations = {self.iterations!r} must be >= 1")
+        if not (0 < self.lower < self.upper and math.isfinite(self.upper)):
+            raise ParameterError(f"pso.lower = {self.lower!r}, pso.upper = {self.upper!r} must satisfy 0 < lower < upper < inf")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole case: bridge, road, vehicle, simulation settings, controller, PSO settings."""
+
+    bridge: BridgeConfig = field(default_factory=BridgeConfig)
+    road: RoadConfig = field(default_factory=RoadConfig)
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    pso: PSOConfig = field(default_factory=PSOConfig)
+    base_dir: str | None = None  # directory of the TOML file (for relative road files)
+
+
+# ---------------------------------------------------------------- parsing
+
+_SIMPLE = {
+    "bridge": BridgeConfig,
+    "simulation": SimulationConfig,
+    "controller": ControllerConfig,
+    "pso": PSOConfig,
+}
+_SECTIONS = ("bridge", "road", "vehicle", "simulation", "controller", "pso")
+
+
+def _coerce(section: str, cls, d: dict) -> dict:
+    out = {}
+    hints = {f.name: f for f in fields(cls)}
+    for k, v in d.items():
+        default = hints[k].default
+        if k in ("left", "right", "params"):
+            continue
+        if isinstance(default, bool):
+            if not isinstance(v, bool):
+                raise ConfigError(f"[{section}] {k} = {v!r} must be true or false")
+            out[k] = v
+        elif isinstance(default, tuple) or k in ("positions", "road_seeds", "weights"):
+            if not isinstance(v, (list, tuple)):
+                raise ConfigError(f"[{section}] {k} = {v!r} must be a list")
+            kind = int if k == "road_seeds" else float
+            out[k] = tuple(_num(section, f"{k}[{i}]", x, kind) for i, x in enumerate(v))
+        elif isinstance(default, str) or k in ("file",):
+            if not isinstance(v, str):
+                raise ConfigError(f"[{section}] {k} = {v!r} must be a string")
+            out[k] = v
+        elif isinstance(default, int) and not isinstance(default, bool) and k not in ("length",):
+            out[k] = _num(section, k, v, int if k in ("n_modes", "particles", "iterations", "seed", "elite", "n_harmonics") else float)
+        else:
+            out[k] = _num(section, k, v)
+    return out
+
+
+def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
+    """Build a validated :class:`Scenario` from a parsed TOML mapping."""
+    if not isinstance(data, dict):
+        raise ConfigError("a scenario must be a TOML table")
+    _reject_unknown("top level", data, _SECTIONS)
+    kw = {}
+    try:
+        for name, cls in _SIMPLE.items():
+            sec = dict(data.get(name, {}))
+            if not isinstance(data.get(name, {}), dict):
+                raise ConfigError(f"[{name}] must be a table")
+            valid = [f.name for f in fields(cls)]
+            if name == "bridge":
+                _reject_unknown(name, sec, valid)
+                args = _coerce(name, cls, {k: v for k, v in sec.items() if k not in ("left", "right")})
+                for end in ("left", "right"):
+                    e = sec.get(end, {})
+                    if not isinstance(e, dict):
+                        raise ConfigError(f"[bridge.{end}] must be a table with keys {', '.join(_SUPPORT_KEYS)}")
+                    _reject_unknown(f"bridge.{end}", e, _SUPPORT_KEYS)
+                    args[end] = tuple((k, _num(f"bridge.{end}", k, v)) for k, v in e.items())
+            else:
+                _reject_unknown(name, sec, valid)
+                args = _coerce(name, cls, sec)
+            kw[name] = cls(**args)
+        # road: key "class" maps to road_class
+        rsec = dict(data.get("road", {}))
+        rvalid = ["class", "seed", "n_min", "n_max", "n_harmonics", "file", "smooth"]
+        _reject_unknown("road", rsec, rvalid)
+        if "class" in rsec:
+            rsec["road_class"] = rsec.pop("class")
+        kw["road"] = RoadConfig(**_coerce("road", RoadConfig, rsec))
+        # vehicle: keys depend on model
+        vsec = dict(data.get("vehicle", {}))
+        model = vsec.pop("model", "quarter-car")
+        if model not in VEHICLE_MODELS:
+            raise ConfigError(f"[vehicle] model = {model!r} is unknown; choose one of {', '.join(VEHICLE_MODELS)}")
+        vkeys = [f.name for f in fields(VEHICLE_MODELS[model])]
+        for k in vsec:
+            if k not in vkeys:
+                allk = sorted({f.name for c in VEHICLE_MODELS.values() for f in fields(c)} | {"model"})
+                hint = f" it is not a parameter of model {model!r}" if k in allk else _nearest(k, vkeys + ["model"])
+                raise ConfigError(f"unknown key {k!r} in [vehicle]{hint}; model {model!r} takes: model, {', '.join(vkeys)}")
+        kw["vehicle"] = VehicleConfig(model=model, params=tuple((k, _num("vehicle", k, v)) for k, v in vsec.items()))
+    except ConfigError:
+        raise
+    except VbikitError as e:
+        raise ConfigError(str(e)) from None
+    except TypeError as e:  # wrong value types reaching dataclasses
+        raise ConfigError(f"bad value in scenario: {e}") from None
+    return Scenario(**kw, base_dir=base_dir)
+
+
+def loads(text: str, base_dir: str | None = None) -> Scenario:
+    """Parse a TOML string into a :class:`Scenario`."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"not valid TOML: {e}") from None
+    return from_dict(data, base_dir=base_dir)
+
+
+def load(path=None) -> Scenario:
+    """Load a scenario file; ``None`` gives the paper's defaults."""
+    if path is None:
+        return Scenario()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file {str(p)!r} does not exist")
+    return loads(p.read_text(encoding="utf-8"), base_dir=str(p.parent.resolve()))
+
+
+def to_dict(s: Scenario) -> dict:
+    """The scenario as a TOML-ready nested mapping (``None`` values left out)."""
+    b = asdict(s.bridge)
+    b.pop("left"), b.pop("right")
+    bridge = {k: v for k, v in b.items() if v is not None}
+    bridge["left"] = dict(s.bridge.left)
+    bridge["right"] = dict(s.bridge.right)
+    road = {k: v for k, v in asdict(s.road).items() if v is not None}
+    road["class"] = road.pop("road_class")
+    vehicle = {"model": s.vehicle.model, **dict(s.vehicle.params)}
+    sim = asdict(s.simulation)
+    sim["positions"] = list(sim["positions"])
+    ctrl = {k: v for k, v in asdict(s.controller).items() if v is not None}
+    ctrl["weights"] = list(ctrl["weights"])
+    pso = {k: v for k, v in asdict(s.pso).items() if v is not None}
+    pso["road_seeds"] = list(pso["road_seeds"])
+    return {"bridge": bridge, "road": road, "vehicle": vehicle, "simulation": sim, "controller": ctrl, "pso": pso}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} to TOML")
+
+
+def to_toml(s: Scenario) -> str:
+    """Write a scenario as TOML text that :func:`loads` reads back to an equal scenario."""
+    d = to_dict(s)
+    lines = []
+    for sec, body in d.items():
+        lines.append(f"[{sec}]")
+        subs = {}
+        for k, v in body.items():
+            if isinstance(v, dict):
+                subs[k] = v
+            else:
+                lines.append(f"{k} = {_toml_value(v)}")
+        lines.append("")
+        for k, v in subs.items():
+            lines.append(f"[{sec}.{k}]")
+            lines.extend(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items())
+            lines.append("")
+    return "\n".join(lines)
+
+
+def get_value(s: Scenario, key: str) -> Any:
+    """Value of a dotted key such as ``vehicle.b_s`` or ``bridge.left.k_r``."""
+    d = to_dict(s)
+    parts = key.split(".")
+    cur: Any = d
+    for i, p in enumerate(parts):
+        if not isinstance(cur, dict) or p not in cur:
+            if parts[0] == "vehicle" and len(parts) == 2:
+                return s.vehicle.value(parts[1])
+            if parts[0] == "bridge" and len(parts) == 3 and parts[1] in ("left", "right"):
+                left, right = s.bridge.supports_pair()
+                return getattr(left if parts[1] == "left" else right, parts[2])
+            raise ConfigError(f"unknown key {key!r}")
+        cur = cur[p]
+    return cur
+
+
+def with_values(s: Scenario, values: dict) -> Scenario:
+    """A new scenario with dotted keys replaced, e.g. ``{"vehicle.b_s": 300, "road.class": "B"}``.
+
+    Raises :class:`ConfigError` naming the key if it is unknown or its value is out of range.
+    """
+    d = to_dict(s)
+    for key, value in values.items():
+        parts = key.split(".")
+        if parts[0] not in d:
+            raise ConfigError(f"unknown key {key!r}: section {parts[0]!r} is not one of {', '.join(_SECTIONS)}{_nearest(parts[0], _SECTIONS)}")
+        cur = d
+        for p in parts[:-1]:
+            if p not in cur or not isinstance(cur[p], dict):
+                if p in ("left", "right") and parts[0] == "bridge":
+                    cur.setdefault(p, {})
+                else:
+                    raise ConfigError(f"unknown key {key!r}")
+            cur = cur[p]
+        cur[parts[-1]] = value
+    try:
+        return from_dict(d, base_dir=s.base_dir)
+    except ConfigError as e:
+        raise ConfigError(f"{key if len(values) == 1 else ', '.join(values)}: {e}") from None
+
+
+# ---------------------------------------------------------------- building the objects
+
+def build_system(s: Scenario, modes=None):
+    """The :class:`system.CoupledSystem` of a scenario."""
+    from .system import coupled_system
+
+    return coupled_system(s.bridge.beam(), s.vehicle.build(), s.simulation.speed, s.bridge.n_modes,
+                          method=s.bridge.method, gravity=s.simulation.gravity, modes=modes)
+
+
+def build_plan(s: Scenario, system=None):
+    """The :class:`simulate.Plan` (time grid and discretised matrices) of a scenario."""
+    from .simulate import prepare
+
+    system = build_system(s) if system is None else system
+    n_max = 0.0 if (s.road.smooth or s.road.file is not None) else s.road.n_max
+    return prepare(system, s.simulation.dt, s.simulation.x_start, s.simulation.t_after,
+                   positions=s.simulation.positions, n_max_road=n_max)
+
+
+def build_road(s: Scenario, plan=None, seeds=None):
+    """The road profile(s) of a scenario; checks that a measured profile covers the path of ``plan``."""
+    prof = s.road.profile(seeds=seeds, base=Path(s.base_dir) if s.base_dir else None)
+    if plan is not None and prof is not None and s.road.file is not None:
+        x0, x1 = float(plan.x_c[0]), float(plan.x_c[-1])
+        if not prof.covers(x0, x1):
+            raise _road_error(
+                f"road file {s.road.file!r} covers x = {prof.x_min:g}..{prof.x_max:g} m but the path needs "
+                f"x = {x0:g}..{x1:g} m (x_start to L + speed * t_after)"
+            )
+    return prof
+
+
+def _road_error(msg):
+    from .errors import RoadFileError
+
+    return RoadFileError(msg)
+
+
+def build_controller(s: Scenario, weights=None):
+    """The controller of a scenario (``control.Passive`` or ``control.LQR``); ``weights`` overrides."""
+    from . import control
+
+    c = s.controller
+    if c.kind == "passive" and weights is None:
+        return control.Passive()
+    return control.LQR(weights=c.weights if weights is None else weights, reading=c.reading, design=c.design,
+                       schedule=c.schedule, r=c.r, force_limit=c.force_limit, n_min=s.road.n_min)

@@ -1,0 +1,135 @@
+"""Figures and report files (PNG via matplotlib's Agg backend; atomic writes)."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import amplitude_spectrum  # noqa: E402
+
+__all__ = ["atomic_write_text", "atomic_savefig", "write_json", "plot_modes", "plot_road", "plot_responses",
+           "LABELS"]
+
+#: Axis labels with units of the outputs.
+LABELS = {
+    "body_acceleration": ("Body acceleration", "m/s$^2$"),
+    "suspension_travel": ("Suspension travel", "m"),
+    "tire_deflection": ("Tire deflection", "m"),
+    "tire_force": ("Tire dynamic force", "N"),
+    "contact_force": ("Contact force (with W)", "N"),
+    "actuator_force": ("Actuator force", "N"),
+    "bridge_contact_displacement": ("Bridge displacement at contact", "m"),
+    "bridge_midspan_displacement": ("Bridge displacement at midspan", "m"),
+}
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and rename (never half-written)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path, obj) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def atomic_savefig(fig, path, dpi: int = 110) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    finally:
+        plt.close(fig)
+
+
+def plot_modes(modes_list, path, labels=None) -> None:
+    """Mode shapes with their frequencies (paper Fig. 4); one column per mode set."""
+    modes_list = list(modes_list)
+    n = modes_list[0].n
+    fig, axes = plt.subplots(n, len(modes_list), figsize=(4.2 * len(modes_list), 1.6 * n + 0.6), squeeze=False,
+                             sharex=True)
+    for c, md in enumerate(modes_list):
+        x = np.linspace(0.0, md.beam.length, 401)
+        phi = md.phi(x)
+        for i in range(n):
+            ax = axes[i, c]
+            s = phi[i] / (np.max(np.abs(phi[i])) or 1.0)
+            ax.plot(x, s, lw=1.5)
+            ax.axhline(0, color="0.7", lw=0.6)
+            ax.set_ylim(-1.15, 1.15)
+            ax.set_ylabel(f"mode {i + 1}")
+            ax.set_title(f"{md.freq_hz[i]:.3f} Hz", fontsize=9, loc="right")
+            if i == n - 1:
+                ax.set_xlabel("x (m)")
+        if labels:
+            axes[0, c].set_title(labels[c], fontsize=10, loc="left")
+    fig.suptitle("Normalised mode shapes and natural frequencies", fontsize=11)
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+
+
+def plot_road(x, r, n, psd, n_iso, g_iso, path, title="") -> None:
+    """Road profile (m) and its Welch PSD against the ISO 8608 line (paper Fig. 3)."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.6))
+    a1.plot(x, r * 1e3, lw=0.8)
+    a1.set_xlabel("x (m)")
+    a1.set_ylabel("elevation (mm)")
+    a1.set_title(title or "Road profile")
+    a2.loglog(n[1:], psd[1:], lw=0.8, label="Welch PSD of the profile")
+    a2.loglog(n_iso, g_iso, "k--", lw=1.2, label="ISO 8608 $G_d(n)$")
+    a2.set_xlabel("spatial frequency n (cycle/m)")
+    a2.set_ylabel("$G_d$ (m$^3$)")
+    a2.legend(fontsize=8)
+    a2.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+
+
+def plot_responses(cases: dict, name: str, path, fmax: float = 30.0, scale: float = 1.0, unit: str | None = None) -> None:
+    """Time history and amplitude spectrum of one output for several labelled cases.
+
+    ``cases`` maps a label to ``(t, y, dt)``.
+    """
+    title, u = LABELS.get(name, (name, ""))
+    unit = unit or u
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.6))
+    for label, (t, y, dt) in cases.items():
+        a1.plot(t, y * scale, lw=0.8, label=label)
+        f, A = amplitude_spectrum(y, dt)
+        m = f <= fmax
+        a2.plot(f[m], A[m] * scale, lw=0.8, label=label)
+    a1.set_xlabel("t (s)")
+    a1.set_ylabel(f"{title} ({unit})")
+    a1.set_title(f"{title}: time domain")
+    a2.set_xlabel("f (Hz)")
+    a2.set_ylabel(f"amplitude ({unit})")
+    a2.set_title(f"{title}: frequency domain")
+    for a in (a1, a2):
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_savefig(fig, path)

@@ -1,0 +1,524 @@
+"""Batched fixed-step time integration of the coupled vehicle-bridge system.
+
+Method
+------
+The trapezoidal rule (Crank-Nicolson) on the first-order system of
+``system.state_space``::
+
+    (I - h/2 A_{k+1}) z_{k+1} = (I + h/2 A_k) z_k
+                                + h/2 (B_k e_k + B_{k+1} e_{k+1} + f_k + f_{k+1} + b (F_k + F_{k+1}))
+
+with ``e = [r, r']`` the road under the wheel and ``F`` the actuator force. It
+is A-stable, second order, and adds no numerical damping, which matters for
+bridge modes whose damping ratios are 1e-7..1e-6 (MODEL.md). Everything that
+does not depend on the case (``T_k = (I - h/2 A_{k+1})^{-1} (I + h/2 A_k)`` and
+the input columns) is computed once per time step in :func:`prepare`, in one
+batched solve; the per-case work is a matrix-vector product.
+
+Feedback ``F = -(g(x_c) . z + h(x_c) r_c)`` is implicit: with
+``P = T_k z_k + ... + w_k F_k`` and ``w_k = (I - h/2 A_{k+1})^{-1} h/2 b`` the
+new state is ``z_{k+1} = P + w_k F_{k+1}`` and
+``F_{k+1} = -(g . P + h r_{k+1}) / (1 + g . w_k)`` (Sherman-Morrison of the
+rank-one feedback term), then clipped to the force limit if there is one.
+
+The default step ``DEFAULT_DT`` was chosen by measurement against
+``scipy.integrate.solve_ivp`` (Radau, rtol 1e-10): see ``tests/test_simulate.py``
+and README ("Accuracy of the time step").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from .errors import ParameterError, check_finite, check_nonnegative, check_positive
+from .system import CoupledSystem, Feedback, OutputMap, output_map, state_space
+
+__all__ = ["DEFAULT_DT", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
+
+#: Default time step, s (see module docstring).
+DEFAULT_DT = 5e-4
+
+#: Minimum number of steps per period of the highest frequency in the model.
+MIN_STEPS_PER_PERIOD = 8
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Everything a crossing shares across cases: time grid and discretised matrices.
+
+    Attributes
+    ----------
+    system : system.CoupledSystem
+    dt : float
+        Time step, s.
+    t, x_c : ndarray (nt,)
+        Time (s) and contact position (m); ``x_c = x_start + v t``.
+    on_bridge : ndarray (nt,) of bool
+        ``0 <= x_c <= L``: the window the default metrics use.
+    outputs : system.OutputMap
+        Output matrices at every step.
+    """
+
+    system: CoupledSystem
+    dt: float
+    t: np.ndarray
+    x_c: np.ndarray
+    on_bridge: np.ndarray
+    outputs: OutputMap
+    T: np.ndarray = field(repr=False)
+    Gr: np.ndarray = field(repr=False)
+    Fs: np.ndarray = field(repr=False)
+    w: np.ndarray = field(repr=False)
+    x_start: float = 0.0
+    t_after: float = 1.0
+
+    @property
+    def nt(self) -> int:
+        return self.t.size
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.outputs.names
+
+
+def highest_frequency(system: CoupledSystem, n_max_road: float = 0.0) -> float:
+    """Highest frequency in the model, Hz: bridge modes, coupled modes, road content ``v n_max``."""
+    from .system import state_space as _ss
+
+    L = system.length
+    A = _ss(system, np.array([-1.0, L / 2])).A
+    f_sys = float(np.max(np.abs(np.linalg.eigvals(A)))) / (2 * math.pi)
+    return max(f_sys, system.speed * n_max_road)
+
+
+def steps_per_period(system: CoupledSystem, dt: float, n_max_road: float = 0.0) -> float:
+    """How many steps of ``dt`` fit in the period of the model's highest frequency."""
+    return 1.0 / (dt * highest_frequency(system, n_max_road))
+
+
+def prepare(
+    system: CoupledSystem,
+    dt: float = DEFAULT_DT,
+    x_start: float = 0.0,
+    t_after: float = 1.0,
+    positions=(),
+    n_max_road: float = 0.0,
+) -> Plan:
+    """Discretise a crossing once; the plan serves any number of cases.
+
+    The wheel starts at ``x_start`` (m; the span is ``[0, L]``, a negative value
+    starts on the approach road), leaves the span at ``x = L`` and the record
+    continues for ``t_after`` seconds of free bridge vibration while the vehicle
+    rolls on over the rigid road.
+
+    Parameters
+    ----------
+    system : system.CoupledSystem
+    dt : float
+        Time step, s; must resolve the model's highest frequency with at least
+        ``MIN_STEPS_PER_PERIOD`` steps (road content ``v n_max_road`` included).
+    x_start : float
+        Initial contact position, m (<= 0 or on the span).
+    t_after : float
+        Free vibration time after the wheel leaves, s (>= 0).
+    positions : sequence of float
+        Extra positions (m) where bridge displacement is recorded.
+    n_max_road : float
+        Highest road spatial frequency, cycle/m (for the ``dt`` check).
+    """
+    dt = check_positive("simulation.dt", dt, "s")
+    x_start = check_finite("simulation.x_start", x_start)
+    t_after = check_nonnegative("simulation.t_after", t_after, "s")
+    L, v = system.length, system.speed
+    if x_start >= L:
+        raise ParameterError(f"simulation.x_start = {x_start!r} m must be < the span length {L:g} m")
+    f_max = highest_frequency(system, n_max_road)
+    if dt * f_max * MIN_STEPS_PER_PERIOD > 1.0:
+        raise ParameterError(
+            f"simulation.dt = {dt!r} s is too coarse for the highest frequency in the model "
+            f"({f_max:.1f} Hz): use dt <= {1.0 / (MIN_STEPS_PER_PERIOD * f_max):.3g} s"
+        )
+    t_end = (L - x_start) / v + t_after
+    nt = int(math.floor(t_end / dt + 1e-9)) + 1
+    t = np.arange(nt) * dt
+    x_c = x_start + v * t
+    on_bridge = (x_c >= 0.0) & (x_c <= L + 1e-9 * L)
+    ss = state_space(system, x_c)
+    out = output_map(system, x_c, positions, ss=ss)
+    nz = system.n_state
+    h2 = 0.5 * dt
+    eye = np.eye(nz)
+    S = eye - h2 * ss.A[1:]
+    rhs = np.concatenate(
+        [
+            eye + h2 * ss.A[:-1],
+            h2 * ss.B_r[:-1],
+            h2 * ss.B_r[1:],
+            (h2 * (ss.f[:-1] + ss.f[1:]))[:, :, None],
+            np.broadcast_to((h2 * ss.b)[None, :, None], (nt - 1, nz, 1)),
+        ],
+        axis=2,
+    )
+    X = np.linalg.solve(S, rhs)
+    return Plan(
+        system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
+        T=np.ascontiguousarray(X[:, :, :nz]),
+        Gr=np.ascontiguousarray(X[:, :, nz:nz + 4]),
+        Fs=np.ascontiguousarray(X[:, :, nz + 4]),
+        w=np.ascontiguousarray(X[:, :, nz + 5]),
+        x_start=x_start, t_after=t_after,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Results:
+    """Outcome of a batch of crossings.
+
+    Attributes
+    ----------
+    t, x_c, on_bridge : ndarray (nt,)
+    names : tuple of str
+        Output names (``system.OUTPUTS``), units in ``units``.
+    histories : dict name -> ndarray (B, nt)
+        Time histories of the stored outputs.
+    stats : dict
+        ``"sum"``, ``"sumsq"``, ``"min"``, ``"max"``, ``"neg"`` (count of
+        negative samples), each ``(2, ny, B)`` with window 0 the on-bridge part
+        and window 1 the whole record; ``"count"`` (2,) samples per window;
+        ``"power"`` (2, 2, B) sum of ``F_a (u_s' - u_u')`` and of its absolute value.
+    saturated : ndarray (B,) of int
+        Steps at which the actuator force was clipped.
+    """
+
+    t: np.ndarray
+    x_c: np.ndarray
+    on_bridge: np.ndarray
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    histories: dict
+    stats: dict
+    saturated: np.ndarray
+    dt: float
+
+    @property
+    def batch(self) -> int:
+        return self.stats["sumsq"].shape[2]
+
+    def rms(self, window: str = "bridge") -> dict[str, np.ndarray]:
+        """RMS of every output, shape (B,) each; window ``"bridge"`` (0 <= x_c <= L) or ``"record"``."""
+        wi = _window(window)
+        n = self.stats["count"][wi]
+        return {k: np.sqrt(self.stats["sumsq"][wi, i] / n) for i, k in enumerate(self.names)}
+
+    def peak(self, window: str = "bridge") -> dict[str, np.ndarray]:
+        """Peak absolute value of every output over the window, shape (B,) each."""
+        wi = _window(window)
+        return {
+            k: np.maximum(np.abs(self.stats["max"][wi, i]), np.abs(self.stats["min"][wi, i]))
+            for i, k in enumerate(self.names)
+        }
+
+    def mean(self, window: str = "bridge") -> dict[str, np.ndarray]:
+        wi = _window(window)
+        n = self.stats["count"][wi]
+        return {k: self.stats["sum"][wi, i] / n for i, k in enumerate(self.names)}
+
+    def minimum(self, window: str = "bridge") -> dict[str, np.ndarray]:
+        wi = _window(window)
+        return {k: self.stats["min"][wi, i] for i, k in enumerate(self.names)}
+
+    def negative_share(self, name: str, window: str = "bridge") -> np.ndarray:
+        """Share of samples in the window where output ``name`` is negative."""
+        wi = _window(window)
+        return self.stats["neg"][wi, self.names.index(name)] / self.stats["count"][wi]
+
+    def actuator_power(self, window: str = "bridge") -> tuple[np.ndarray, np.ndarray]:
+        """Mean actuator power ``F_a (u_s' - u_u')`` (W) and mean absolute power, each (B,)."""
+        wi = _window(window)
+        n = self.stats["count"][wi]
+        return self.stats["power"][wi, 0] / n, self.stats["power"][wi, 1] / n
+
+
+def _window(window: str) -> int:
+    if window in ("bridge", "on-bridge"):
+        return 0
+    if window in ("record", "whole"):
+        return 1
+    raise ParameterError(f"window = {window!r} must be 'bridge' or 'record'")
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False)
+def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
+            store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat):  # pragma: no cover - compiled
+    nt = E.shape[0]
+    B = E.shape[2]
+    nz = T.shape[1]
+    ny = Cy.shape[1]
+    z = np.zeros((nz, B))
+    P = np.zeros((nz, B))
+    F = np.zeros(B)
+    y = np.zeros(B)
+    ya = np.zeros(B)
+    yv = np.zeros(B)
+    num = np.zeros(B)
+    den = np.zeros(B)
+    # initial actuator force at z = 0: F_0 = -h(x_0) r_0
+    if has_fb:
+        i0 = kidx[0]
+        a0 = kw[0]
+        for b in range(B):
+            hb = (1.0 - a0) * Kg[i0, nz, b] + a0 * Kg[i0 + 1, nz, b]
+            F[b] = -hb * E[0, 0, b]
+            if flim > 0.0:
+                if F[b] > flim:
+                    F[b] = flim
+                    sat[b] += 1
+                elif F[b] < -flim:
+                    F[b] = -flim
+                    sat[b] += 1
+    for k in range(nt):
+        # outputs at step k
+        for i in range(ny):
+            for b in range(B):
+                y[b] = d0[k, i] + Dr[k, i, 0] * E[k, 0, b] + Dr[k, i, 1] * E[k, 1, b] + da[i] * F[b]
+            for j in range(nz):
+                c = Cy[k, i, j]
+                if c != 0.0:
+                    for b in range(B):
+                        y[b] += c * z[j, b]
+            for b in range(B):
+                yb = y[b]
+                for wdw in range(2):
+                    if wdw == 0 and not win[k]:
+                        continue
+                    s_sum[wdw, i, b] += yb
+                    s_sq[wdw, i, b] += yb * yb
+                    if yb < s_min[wdw, i, b]:
+                        s_min[wdw, i, b] = yb
+                    if yb > s_max[wdw, i, b]:
+                        s_max[wdw, i, b] = yb
+                    if yb < 0.0:
+                        s_neg[wdw, i, b] += 1
+            si = store[i]
+            if si >= 0:
+                for b in range(B):
+                    hist[si, b, k] = y[b]
+            if i == i_act:
+                for b in range(B):
+                    ya[b] = y[b]
+            if i == i_vel:
+                for b in range(B):
+                    yv[b] = y[b]
+        if i_act >= 0 and i_vel >= 0:
+            for b in range(B):
+                p = ya[b] * yv[b]
+                for wdw in range(2):
+                    if wdw == 0 and not win[k]:
+                        continue
+                    s_pow[wdw, 0, b] += p
+                    s_pow[wdw, 1, b] += abs(p)
+        if k == nt - 1:
+            break
+        # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k
+        for i in range(nz):
+            g0 = Gr[k, i, 0]
+            g1 = Gr[k, i, 1]
+            g2 = Gr[k, i, 2]
+            g3 = Gr[k, i, 3]
+            fs = Fs[k, i]
+            wi = w[k, i]
+            for b in range(B):
+                P[i, b] = (fs + wi * F[b] + g0 * E[k, 0, b] + g1 * E[k, 1, b]
+                           + g2 * E[k + 1, 0, b] + g3 * E[k + 1, 1, b])
+            for j in range(nz):
+                tij = T[k, i, j]
+                if tij != 0.0:
+                    for b in range(B):
+                        P[i, b] += tij * z[j, b]
+        if has_fb:
+            ik = kidx[k + 1]
+            ak = kw[k + 1]
+            for b in range(B):
+                num[b] = 0.0
+                den[b] = 1.0
+            for j in range(nz + 1):
+                for b in range(B):
+                    gj = (1.0 - ak) * Kg[ik, j, b] + ak * Kg[ik + 1, j, b]
+                    if j < nz:
+                        num[b] += gj * P[j, b]
+                        den[b] += gj * w[k, j]
+                    else:
+                        num[b] += gj * E[k + 1, 0, b]
+            for b in range(B):
+                Fb = -num[b] / den[b]
+                if flim > 0.0:
+                    if Fb > flim:
+                        Fb = flim
+                        sat[b] += 1
+                    elif Fb < -flim:
+                        Fb = -flim
+                        sat[b] += 1
+                F[b] = Fb
+        for i in range(nz):
+            wi = w[k, i]
+            for b in range(B):
+                z[i, b] = P[i, b] + wi * F[b]
+
+
+def _road_inputs(plan: Plan, road) -> np.ndarray:
+    """Road elevation and slope under the wheel, layout (nt, 2, B)."""
+    if isinstance(road, np.ndarray) or isinstance(road, tuple):
+        r, dr = road
+        r = np.atleast_2d(np.asarray(r, dtype=float))
+        dr = np.atleast_2d(np.asarray(dr, dtype=float))
+        if r.shape[-1] != plan.nt or dr.shape != r.shape:
+            raise ParameterError(f"road arrays must have shape (B, {plan.nt}); got {r.shape} and {dr.shape}")
+    elif road is None:
+        r = np.zeros((1, plan.nt))
+        dr = np.zeros((1, plan.nt))
+    else:
+        r, dr = road.on_grid(plan.x_c[0], plan.system.speed * plan.dt, plan.nt)
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(dr))):
+        raise ParameterError("road elevation or slope has NaN or infinite values on the path")
+    return np.ascontiguousarray(np.stack([r, dr], axis=0).transpose(2, 0, 1))
+
+
+def _gain_table(plan: Plan, fb: Feedback | None, B: int):
+    nz = plan.system.n_state
+    if fb is None:
+        return (np.zeros((2, nz + 1, 1)), np.zeros(plan.nt, dtype=np.int64), np.zeros(plan.nt), False, -1.0)
+    K = np.asarray(fb.K, dtype=float)
+    h = np.asarray(fb.h, dtype=float)
+    grid = np.asarray(fb.grid, dtype=float)
+    if K.ndim != 3 or K.shape[2] != nz or h.shape != K.shape[:2] or grid.shape != (K.shape[1],):
+        raise ParameterError(
+            f"feedback gains must have shapes K (B, G, {nz}), h (B, G), grid (G,); "
+            f"got {K.shape}, {h.shape}, {grid.shape}"
+        )
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(h))):
+        raise ParameterError("feedback gains contain NaN or infinite values")
+    tab = np.concatenate([K, h[:, :, None]], axis=2)  # (Bc, G, nz+1)
+    if tab.shape[0] not in (1, B):
+        raise ParameterError(f"controller batch {tab.shape[0]} does not match road batch {B}")
+    tab = np.broadcast_to(tab, (B,) + tab.shape[1:])
+    # append a copy of the last grid point so index+1 is always valid
+    tab = np.concatenate([tab, tab[:, -1:, :]], axis=1)
+    Gn = grid.size
+    if Gn == 1:
+        idx = np.zeros(plan.nt, dtype=np.int64)
+        wgt = np.zeros(plan.nt)
+    else:
+        xc = np.clip(plan.x_c, grid[0], grid[-1])
+        idx = np.clip(np.searchsorted(grid, xc, side="right") - 1, 0, Gn - 2).astype(np.int64)
+        wgt = (xc - grid[idx]) / (grid[idx + 1] - grid[idx])
+    flim = -1.0 if fb.force_limit is None else float(fb.force_limit)
+    return np.ascontiguousarray(tab.transpose(1, 2, 0)), idx, wgt, True, flim
+
+
+def simulate(
+    plan: Plan,
+    road=None,
+    feedback: Feedback | None = None,
+    store=True,
+    chunk: int = 256,
+    workers: int | None = None,
+) -> Results:
+    """Run a batch of crossings on a prepared plan.
+
+    Parameters
+    ----------
+    plan : Plan
+        From :func:`prepare`.
+    road : road profile, tuple (r, r') of arrays (B, nt), or None
+        Anything with ``on_grid(x0, dx, m) -> (r, r')`` (``road.HarmonicProfile``,
+        ``road.MeasuredProfile``); ``None`` is a smooth road.
+    feedback : Feedback or None
+        Linear actuator feedback for the batch (``control`` builds it); ``None`` is passive.
+        Its batch must be 1 or equal the road batch.
+    store : bool or sequence of str
+        Which output time histories to keep (``True``: all; ``False``: none,
+        statistics only, as optimisation and studies need).
+    chunk : int
+        Cases per kernel call (bounds memory).
+    workers : int, optional
+        Threads running chunks in parallel (default: ``min(2, os.cpu_count())``).
+
+    Returns
+    -------
+    Results
+    """
+    E_all = _road_inputs(plan, road)
+    Bc = 1 if feedback is None else feedback.batch
+    Br = E_all.shape[2]
+    if Br != Bc and 1 not in (Br, Bc):
+        raise ParameterError(f"road batch ({Br}) and controller batch ({Bc}) must match or be 1")
+    B = max(Br, Bc)
+    if Br == 1 and B > 1:
+        E_all = np.ascontiguousarray(np.broadcast_to(E_all, (plan.nt, 2, B)))
+    Kg, kidx, kw, has_fb, flim = _gain_table(plan, feedback, B)
+    out = plan.outputs
+    names = out.names
+    ny = len(names)
+    if store is True:
+        stored = list(names)
+    elif store is False or store is None:
+        stored = []
+    else:
+        stored = list(store)
+        for s in stored:
+            out.index(s)
+    store_idx = np.full(ny, -1, dtype=np.int64)
+    for j, s in enumerate(stored):
+        store_idx[names.index(s)] = j
+    i_act = names.index("actuator_force") if "actuator_force" in names else -1
+    i_vel = names.index("suspension_velocity") if "suspension_velocity" in names else -1
+    nt = plan.nt
+    win = plan.on_bridge.astype(np.bool_)
+
+    hist = np.zeros((len(stored), B, nt))
+    s_sum = np.zeros((2, ny, B))
+    s_sq = np.zeros((2, ny, B))
+    s_min = np.full((2, ny, B), np.inf)
+    s_max = np.full((2, ny, B), -np.inf)
+    s_neg = np.zeros((2, ny, B), dtype=np.int64)
+    s_pow = np.zeros((2, 2, B))
+    sat = np.zeros(B, dtype=np.int64)
+    Cy = np.ascontiguousarray(out.C)
+    Dr = np.ascontiguousarray(out.D_r)
+    d0 = np.ascontiguousarray(out.d_0)
+
+    def run(lo, hi):
+        sl = slice(lo, hi)
+        Kc = np.ascontiguousarray(Kg[:, :, sl]) if has_fb else Kg
+        res = [np.ascontiguousarray(a[..., sl]) for a in (s_sum, s_sq, s_min, s_max, s_neg, s_pow)]
+        hc = np.zeros((len(stored), hi - lo, nt))
+        satc = np.zeros(hi - lo, dtype=np.int64)
+        _kernel(plan.T, plan.Gr, plan.Fs, plan.w, Cy, Dr, out.d_a, d0,
+                np.ascontiguousarray(E_all[:, :, sl]), Kc, kidx, kw, has_fb, flim, win,
+                store_idx, hc, *res[:5], i_act, i_vel, res[5], satc)
+        for a, r in zip((s_sum, s_sq, s_min, s_max, s_neg, s_pow), res):
+            a[..., sl] = r
+        hist[:, sl, :] = hc
+        sat[sl] = satc
+
+    bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
+    nw = min(2, os.cpu_count() or 1) if workers is None else workers
+    if len(bounds) == 1 or nw <= 1:
+        for lo, hi in bounds:
+            run(lo, hi)
+    else:
+        with ThreadPoolExecutor(max_workers=nw) as ex:
+            list(ex.map(lambda b: run(*b), bounds))
+
+    count = np.array([win.sum(), nt], dtype=float)
+    stats = {"sum": s_sum, "sumsq": s_sq, "min": s_min, "max": s_max, "neg": s_neg, "count": count, "power": s_pow}
+    return Results(
+        t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=out.units,
+        histories={s: hist[j] for j, s in enumerate(stored)}, stats=stats, saturated=sat, dt=plan.dt,
+    )

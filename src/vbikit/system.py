@@ -1,0 +1,382 @@
+"""The coupled vehicle-bridge model (MODEL.md, "Bridge" and "Vehicle" sections, paper Eq. (11)).
+
+Degrees of freedom ``q_all = [q_1..q_N, u_1..u_nv]``: the bridge's modal
+coordinates (modes of unit generalised mass) and the vehicle's displacements
+(m, from static equilibrium, positive upward). With the contact point
+``x_c`` the system is::
+
+    M q_all'' + C(x_c) q_all' + K(x_c) q_all = D_r(x_c) [r, r']^T + f_W(x_c) + b_a F_a
+
+where, for a vehicle with a wheel on the tire ``k_u, c_u`` (MODEL.md)::
+
+    delta  = u_w - r(x_c) - phi(x_c) . q
+    delta' = u_w' - v r'(x_c) - phi(x_c) . q' - v phi'(x_c) . q
+    q'' + C^b q' + Omega^2 q = phi(x_c) (k_u delta + c_u delta' - W)
+
+so ``C`` holds ``c_u phi phi^T`` and ``K`` holds ``k_u phi phi^T + v c_u phi phi'^T``
+(the ``v phi'`` term of the deck velocity under the wheel). Off the span
+(``x_c < 0`` or ``x_c > L``) ``phi = phi' = 0``: the wheel runs on a rigid
+road and the bridge vibrates freely.
+
+The state is ``z = [q_all, q_all']`` of dimension ``2 (N + n_v)``. All
+functions take an array of contact positions and return stacked matrices, so
+a whole crossing is assembled in one call. SI units throughout.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bridge import Beam, Modes, damping_matrix, modes as bridge_modes
+from .errors import ParameterError, check_positive
+from .vehicle import G, QuarterCar, VehicleMatrices
+
+__all__ = [
+    "CoupledSystem",
+    "coupled_system",
+    "mode_shapes_at",
+    "second_order",
+    "StateSpace",
+    "state_space",
+    "OutputMap",
+    "output_map",
+    "OUTPUTS",
+    "Feedback",
+]
+
+#: Outputs every result carries (where the vehicle model has them), SI units.
+OUTPUTS = {
+    "body_acceleration": "m/s^2",
+    "suspension_travel": "m",
+    "suspension_velocity": "m/s",
+    "tire_deflection": "m",
+    "tire_force": "N",
+    "contact_force": "N",
+    "actuator_force": "N",
+    "bridge_contact_displacement": "m",
+    "bridge_midspan_displacement": "m",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class CoupledSystem:
+    """A vehicle on a bridge at constant speed: everything the time loop shares.
+
+    Attributes
+    ----------
+    modes : bridge.Modes
+        The ``N`` bridge modes (``omega`` rad/s, shapes ``phi`` of unit generalised mass).
+    vehicle : vehicle.VehicleMatrices
+        The vehicle's linear model (``W`` included when gravity is on).
+    speed : float
+        Vehicle speed ``v``, m/s.
+    C_b : ndarray, shape (N, N)
+        Modal damping matrix of the support dashpots plus structural damping (MODEL.md ``C^b``).
+    """
+
+    modes: Modes
+    vehicle: VehicleMatrices
+    speed: float
+    C_b: np.ndarray
+
+    @property
+    def n_modes(self) -> int:
+        return self.modes.n
+
+    @property
+    def n_dof(self) -> int:
+        return self.modes.n + self.vehicle.n_dof
+
+    @property
+    def n_state(self) -> int:
+        return 2 * self.n_dof
+
+    @property
+    def length(self) -> float:
+        return self.modes.beam.length
+
+    def vehicle_index(self, i: int) -> int:
+        """Index in ``q_all`` of vehicle degree of freedom ``i``."""
+        return self.modes.n + i
+
+
+def coupled_system(
+    beam: Beam,
+    vehicle=None,
+    speed: float = 20.0,
+    n_modes: int = 5,
+    method: str = "exact",
+    gravity: bool = True,
+    g: float = G,
+    modes: Modes | None = None,
+) -> CoupledSystem:
+    """Assemble the coupled system of a vehicle model crossing ``beam`` at ``speed`` (m/s).
+
+    Parameters
+    ----------
+    beam : bridge.Beam
+    vehicle : QuarterCar, MovingForce or MovingMass, optional
+        Defaults to the paper's quarter car.
+    speed : float
+        ``v`` in m/s, > 0.
+    n_modes : int
+        Number of bridge modes ``N`` kept in the modal superposition.
+    method : {"exact", "fem"}
+        How the modes are computed (``bridge.modes``).
+    gravity : bool
+        Include the static axle load ``W = (m_s + m_u) g`` on the deck (MODEL.md).
+    modes : bridge.Modes, optional
+        Precomputed modes (overrides ``n_modes`` and ``method``).
+    """
+    speed = check_positive("simulation.speed", speed, "m/s")
+    vehicle = QuarterCar() if vehicle is None else vehicle
+    if modes is None:
+        modes = bridge_modes(beam, n_modes, method=method)
+    vm = vehicle.matrices(gravity=gravity, g=g)
+    return CoupledSystem(modes=modes, vehicle=vm, speed=speed, C_b=damping_matrix(modes))
+
+
+def mode_shapes_at(system: CoupledSystem, x) -> tuple[np.ndarray, np.ndarray]:
+    """``phi(x)`` and ``phi'(x)``, each shape ``(len(x), N)``; zero off the span.
+
+    Off the span the wheel is on the rigid road, so the contact terms vanish.
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    L = system.length
+    on = (x >= 0.0) & (x <= L)
+    phi = np.zeros((x.size, system.n_modes))
+    dphi = np.zeros_like(phi)
+    if on.any():
+        p, dp = system.modes.shapes(np.clip(x[on], 0.0, L))
+        phi[on] = p.T
+        dphi[on] = dp.T
+    return phi, dphi
+
+
+def second_order(system: CoupledSystem, x_c):
+    """Second-order matrices of paper Eq. (11) at contact positions ``x_c`` (m).
+
+    Returns
+    -------
+    M : ndarray (n, n)
+        Constant mass matrix (identity on the modal block, inerter coupling in the vehicle block).
+    C, K : ndarray (G, n, n)
+        Damping (N s/m-like) and stiffness at each of the ``G`` positions.
+    D_r : ndarray (G, n, 2)
+        Coefficients of the road elevation ``r`` (m) and slope ``r'`` (-) on the right-hand side.
+    f_W : ndarray (G, n)
+        Static load (gravity ``W`` or moving force ``P``) on the right-hand side, N.
+    b_a : ndarray (n,)
+        Generalised force of a unit actuator force ``F_a``.
+    """
+    vm = system.vehicle
+    N, n = system.n_modes, system.n_dof
+    v = system.speed
+    x_c = np.atleast_1d(np.asarray(x_c, dtype=float))
+    Gn = x_c.size
+    phi, dphi = mode_shapes_at(system, x_c)
+
+    M = np.zeros((n, n))
+    M[:N, :N] = np.eye(N)
+    M[N:, N:] = vm.M
+    C = np.zeros((Gn, n, n))
+    K = np.zeros((Gn, n, n))
+    C[:, :N, :N] = system.C_b
+    K[:, :N, :N] = np.diag(system.modes.omega**2)
+    C[:, N:, N:] = vm.C
+    K[:, N:, N:] = vm.K
+    D_r = np.zeros((Gn, n, 2))
+    f_W = np.zeros((Gn, n))
+    f_W[:, :N] = -vm.load * phi
+    if vm.wheel is not None:
+        w = N + vm.wheel
+        ku, cu = vm.k_u, vm.c_u
+        C[:, :N, :N] += cu * phi[:, :, None] * phi[:, None, :]
+        K[:, :N, :N] += ku * phi[:, :, None] * phi[:, None, :] + v * cu * phi[:, :, None] * dphi[:, None, :]
+        C[:, :N, w] -= cu * phi
+        K[:, :N, w] -= ku * phi
+        C[:, w, :N] -= cu * phi
+        K[:, w, :N] -= ku * phi + v * cu * dphi
+        C[:, w, w] += cu
+        K[:, w, w] += ku
+        D_r[:, :N, 0] = -ku * phi
+        D_r[:, :N, 1] = -cu * v * phi
+        D_r[:, w, 0] = ku
+        D_r[:, w, 1] = cu * v
+    b_a = np.zeros(n)
+    b_a[N:] = vm.actuator
+    return M, C, K, D_r, f_W, b_a
+
+
+@dataclass(frozen=True, eq=False)
+class StateSpace:
+    """First-order form ``z' = A z + B_r [r, r'] + f + b F_a`` at ``G`` contact positions.
+
+    Attributes
+    ----------
+    A : ndarray (G, nz, nz)
+    B_r : ndarray (G, nz, 2)
+    f : ndarray (G, nz)
+    b : ndarray (nz,)
+        Actuator input vector (constant: ``M`` does not depend on ``x_c``).
+    """
+
+    A: np.ndarray
+    B_r: np.ndarray
+    f: np.ndarray
+    b: np.ndarray
+
+
+def state_space(system: CoupledSystem, x_c) -> StateSpace:
+    """State-space matrices of the coupled system at contact positions ``x_c`` (paper Eq. (12))."""
+    M, C, K, D_r, f_W, b_a = second_order(system, x_c)
+    n = system.n_dof
+    Gn = C.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((Gn, 2 * n, 2 * n))
+    A[:, :n, n:] = np.eye(n)
+    A[:, n:, :n] = -Minv @ K
+    A[:, n:, n:] = -Minv @ C
+    B_r = np.zeros((Gn, 2 * n, 2))
+    B_r[:, n:, :] = Minv @ D_r
+    f = np.zeros((Gn, 2 * n))
+    f[:, n:] = f_W @ Minv.T
+    b = np.zeros(2 * n)
+    b[n:] = Minv @ b_a
+    return StateSpace(A=A, B_r=B_r, f=f, b=b)
+
+
+@dataclass(frozen=True, eq=False)
+class OutputMap:
+    """Outputs ``y = C z + D_r [r, r'] + d_a F_a + d_0`` at ``G`` contact positions.
+
+    Attributes
+    ----------
+    names : tuple of str
+    C : ndarray (G, ny, nz)
+    D_r : ndarray (G, ny, 2)
+    d_a : ndarray (ny,)
+    d_0 : ndarray (G, ny)
+    units : tuple of str
+    """
+
+    names: tuple[str, ...]
+    C: np.ndarray
+    D_r: np.ndarray
+    d_a: np.ndarray
+    d_0: np.ndarray
+    units: tuple[str, ...]
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise ParameterError(f"output {name!r} is not available; this model has {', '.join(self.names)}") from None
+
+
+def displacement_name(x: float) -> str:
+    """Output name of the bridge displacement at a requested position ``x`` (m)."""
+    return f"bridge_displacement_at_{x:g}m"
+
+
+def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None = None) -> OutputMap:
+    """The outputs of MODEL.md (``Y``) and the bridge displacements, at contact positions ``x_c``.
+
+    Outputs: ``body_acceleration`` (``u_s''``), ``suspension_travel`` (``u_s - u_u``),
+    ``suspension_velocity``, ``tire_deflection`` (``delta``), ``tire_force``
+    (``F_t = k_u delta + c_u delta'``), ``contact_force`` (``W - F_t``, the
+    compressive wheel-deck force, N; negative means the wheel would lift off),
+    ``actuator_force`` (``F_a``), ``bridge_contact_displacement`` (``w(x_c)``),
+    ``bridge_midspan_displacement`` (``w(L/2)``) and ``w`` at each requested
+    position. Outputs a vehicle model lacks (no suspension, no tire) are omitted.
+    """
+    x_c = np.atleast_1d(np.asarray(x_c, dtype=float))
+    if ss is None:
+        ss = state_space(system, x_c)
+    vm = system.vehicle
+    N, n, nz = system.n_modes, system.n_dof, system.n_state
+    v, L = system.speed, system.length
+    Gn = x_c.size
+    phi, dphi = mode_shapes_at(system, x_c)
+    rows: list[tuple[str, str, np.ndarray, np.ndarray, float, np.ndarray]] = []
+
+    def add(name, unit, c, dr=None, da=0.0, d0=None):
+        c = np.broadcast_to(c, (Gn, nz))
+        dr = np.zeros((Gn, 2)) if dr is None else np.broadcast_to(dr, (Gn, 2))
+        d0 = np.zeros(Gn) if d0 is None else np.broadcast_to(d0, (Gn,))
+        rows.append((name, unit, c, dr, da, d0))
+
+    if vm.body is not None:
+        i = n + N + vm.body
+        add("body_acceleration", "m/s^2", ss.A[:, i, :], ss.B_r[:, i, :], ss.b[i], ss.f[:, i])
+    if vm.suspension is not None:
+        c = np.zeros(nz)
+        c[N:n] = vm.suspension
+        add("suspension_travel", "m", c)
+        cv = np.zeros(nz)
+        cv[n + N:] = vm.suspension
+        add("suspension_velocity", "m/s", cv)
+    if vm.wheel is not None:
+        w = N + vm.wheel
+        c = np.zeros((Gn, nz))
+        c[:, :N] = -phi
+        c[:, w] = 1.0
+        add("tire_deflection", "m", c, np.array([-1.0, 0.0]))
+        cf = np.zeros((Gn, nz))
+        cf[:, :N] = -vm.k_u * phi - vm.c_u * v * dphi
+        cf[:, w] = vm.k_u
+        cf[:, n:n + N] = -vm.c_u * phi
+        cf[:, n + w] = vm.c_u
+        drf = np.array([-vm.k_u, -vm.c_u * v])
+        add("tire_force", "N", cf, drf)
+        add("contact_force", "N", -cf, -drf, 0.0, np.full(Gn, vm.load))
+    else:
+        add("contact_force", "N", np.zeros(nz), None, 0.0, np.full(Gn, vm.load))
+    if np.any(vm.actuator != 0.0):
+        add("actuator_force", "N", np.zeros(nz), None, 1.0)
+    c = np.zeros((Gn, nz))
+    c[:, :N] = phi
+    add("bridge_contact_displacement", "m", c)
+    for name, x in [("bridge_midspan_displacement", L / 2)] + [(displacement_name(p), p) for p in positions]:
+        if not (0.0 <= x <= L):
+            raise ParameterError(f"requested output position x = {x!r} m must be on the span [0, {L:g}] m")
+        c = np.zeros(nz)
+        c[:N] = system.modes.phi(np.array([x]))[:, 0]
+        add(name, "m", c)
+    return OutputMap(
+        names=tuple(r[0] for r in rows),
+        units=tuple(r[1] for r in rows),
+        C=np.stack([r[2] for r in rows], axis=1),
+        D_r=np.stack([r[3] for r in rows], axis=1),
+        d_a=np.array([r[4] for r in rows]),
+        d_0=np.stack([r[5] for r in rows], axis=1),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Feedback:
+    """Linear state feedback ``F_a = -(K(x_c) z + h(x_c) r_c)`` for a batch of cases.
+
+    Attributes
+    ----------
+    K : ndarray (B, G, nz)
+        Gains on the coupled state at ``G`` grid positions (``G = 1``: constant gain).
+    h : ndarray (B, G)
+        Gain on the road elevation under the wheel ``r_c`` (m), N/m.
+    grid : ndarray (G,)
+        Contact positions (m) of the gain table, increasing; gains are linearly
+        interpolated between them and held constant beyond the ends.
+    force_limit : float or None
+        Saturation ``|F_a| <= force_limit`` (N).
+    """
+
+    K: np.ndarray
+    h: np.ndarray
+    grid: np.ndarray
+    force_limit: float | None = None
+
+    @property
+    def batch(self) -> int:
+        return self.K.shape[0]
