@@ -31,6 +31,7 @@ def _scenario(args):
     s = config.load(getattr(args, "config", None))
     over = {}
     for attr, key in [("speed", "simulation.speed"), ("dt", "simulation.dt"), ("seed", "road.seed"),
+                      ("road_seed", "road.seed"),
                       ("road_class", "road.class"), ("road_file", "road.file"), ("modes", "bridge.n_modes"),
                       ("method", "bridge.method"), ("controller", "controller.kind"),
                       ("weights", "controller.weights"), ("reading", "controller.reading"),
@@ -252,6 +253,191 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _EXTRA = []  # sub-command registrars added by later features
+
+# ------------------------------------------------------------------ optimize
+
+class _Progress:
+    """Progress bar on a terminal (iteration, best fitness, elapsed, remaining), plain lines otherwise."""
+
+    def __init__(self, total: int, stream=None, every: int = 10):
+        self.total = total
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.every = every
+
+    def __call__(self, it: int, state: dict):
+        el = state["elapsed"]
+        done = max(it - state.get("start_iteration", 0), 1)
+        rem = el / done * (self.total - it)
+        msg = f"iteration {it}/{self.total}  best fitness {state['best_cost']:.5f}  elapsed {el:.1f} s  remaining {rem:.1f} s"
+        if self.tty:
+            w = 24
+            fill = int(w * it / self.total)
+            print(f"\r[{'#' * fill}{'.' * (w - fill)}] {msg}", end="", file=self.stream, flush=True)
+            if it == self.total:
+                print(file=self.stream)
+        elif it % self.every == 0 or it == self.total or it == 1:
+            print(msg, file=self.stream, flush=True)
+        return False
+
+
+def _plot_convergence(best, mean, path):
+    from .report import atomic_savefig, plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    it = np.arange(1, len(best) + 1)
+    ax.plot(it, best, lw=1.6, label="global best H")
+    ax.plot(it, mean, lw=0.8, alpha=0.7, label="swarm mean (finite)")
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("fitness H (feasible < 3)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("PSO convergence")
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+
+
+def _plot_landscape(a, b, cost, best_ratios, path):
+    from .report import atomic_savefig, plt
+
+    fig, ax = plt.subplots(figsize=(6.2, 5.0))
+    C = np.where(np.isfinite(cost), cost, np.nan)
+    im = ax.pcolormesh(a, b, C.T, shading="auto", cmap="viridis", vmin=np.nanmin(C), vmax=min(np.nanmax(C), 4.0))
+    fig.colorbar(im, ax=ax, label="fitness (H if feasible, 3 + H if not)")
+    feas = np.where(np.isfinite(cost) & (cost < 3.0), 1.0, 0.0)
+    if feas.any() and not feas.all():
+        ax.contour(a, b, feas.T, levels=[0.5], colors="w", linewidths=1.0)
+    ax.plot(*best_ratios, "r*", ms=14, label="PSO optimum")
+    ax.set_xlabel("log10(theta_2 / theta_1)")
+    ax.set_ylabel("log10(theta_3 / theta_1)")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title("Fitness over the two weight ratios (white: feasibility edge)")
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+
+
+def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, reading=None, design=None,
+                 resume=False, landscape_n=25, quiet=False):
+    """The ``optimize`` command's work; returns (TuningResult, best dict)."""
+    from . import config, tuning
+    from .report import atomic_write_text, write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    seed = s.pso.seed if seed is None else seed
+    prob = tuning.tuning_problem(s, reading=reading, design=design)
+    opts = tuning.pso_options(s, particles, iterations)
+    cb = None if quiet else _Progress(opts.iterations)
+    res = tuning.tune(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume)
+    best = res.as_dict()
+    best["reading"], best["design"], best["schedule"] = prob.lqr.reading, prob.lqr.design, prob.lqr.schedule
+    best["road_seeds"] = list(prob.seeds)
+    best["pso_seed"] = seed
+    best["particles"], best["iterations_requested"] = opts.particles, opts.iterations
+    best["passive_rms"] = {k: float(v) for k, v in zip(tuning.RATIO_KEYS, prob.passive.mean(axis=0))}
+    if res.pso.stopped == "interrupted":
+        return res, best
+    write_json(out / "best.json", best)
+    rows = ["iteration,best_fitness,mean_fitness"] + [
+        f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in enumerate(zip(res.pso.best_cost, res.pso.mean_cost))]
+    atomic_write_text(out / "history.csv", "\n".join(rows) + "\n")
+    _plot_convergence(res.pso.best_cost, res.pso.mean_cost, out / "convergence.png")
+    best_s = config.with_values(s, {"controller.kind": "lqr", "controller.weights": [float(x) for x in res.theta],
+                                    "controller.reading": prob.lqr.reading, "controller.design": prob.lqr.design})
+    atomic_write_text(out / "best.toml", "# written by vbikit optimize: the PSO-LQR weights\n" + config.to_toml(best_s))
+    if landscape_n:
+        ra = np.log10(res.theta[1] / res.theta[0])
+        rb = np.log10(res.theta[2] / res.theta[0])
+        a, b, cost = tuning.landscape(prob, n=landscape_n)
+        lines = ["log10_theta2_over_theta1,log10_theta3_over_theta1,fitness"] + [
+            f"{a[i]:.6g},{b[j]:.6g},{cost[i, j]:.12g}" for i in range(a.size) for j in range(b.size)]
+        atomic_write_text(out / "landscape.csv", "\n".join(lines) + "\n")
+        _plot_landscape(a, b, cost, (ra, rb), out / "landscape.png")
+        best["landscape_min_fitness"] = float(np.min(cost))
+        write_json(out / "best.json", best)
+    return res, best
+
+
+def cmd_optimize(args) -> int:
+    from .report import write_json
+
+    out = Path(args.resume or args.out)
+    run_file = out / "run.json"
+    if args.resume:
+        if not run_file.is_file():
+            raise VbikitError(f"--resume {args.resume}: no run.json there; start a run with --out {args.resume}")
+        saved = json.loads(run_file.read_text())
+        for k, v in saved.items():
+            if getattr(args, k, None) is None:
+                setattr(args, k, v)
+    elif args.out is None:
+        raise VbikitError("give --out DIR (or --resume DIR to continue an interrupted run)")
+    s = _scenario(args)
+    if not args.resume:
+        write_json(run_file, {k: getattr(args, k) for k in ("config", "particles", "iterations", "pso_seed", "reading",
+                                                             "design", "speed", "road_class", "road_seed", "road_file",
+                                                             "dt")
+                              if getattr(args, k, None) is not None})
+    res, best = run_optimize(s, out, args.particles, args.iterations, args.pso_seed, args.reading, args.design,
+                             resume=bool(args.resume), landscape_n=args.landscape)
+    if res.pso.stopped == "interrupted":
+        print(f"interrupted after iteration {res.pso.iterations}; the checkpoint in {out} is intact. "
+              f"Resume with: vbikit optimize --resume {out}", file=sys.stderr)
+        return 130
+    r = best["ratios"]
+    print(f"PSO-LQR ({best['reading']}, {best['design']}, {best['schedule']}): {best['particles']} particles x "
+          f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
+    print(f"  weights theta = ({', '.join(f'{x:.4g}' for x in best['weights'])}); "
+          f"theta2/theta1 = {best['weight_ratios']['theta2/theta1']:.4g}, theta3/theta1 = {best['weight_ratios']['theta3/theta1']:.4g}")
+    print(f"  fitness H = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
+          + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in r.items()))
+    print(f"results written to {out} (best.json, best.toml, history.csv, convergence.png, landscape.png)")
+    return 0
+
+
+def _add_optimize(sub):
+    p = sub.add_parser("optimize", help="PSO tuning of the LQR weights (the paper's Sec. 3-4)")
+    _common(p)
+    p.add_argument("--speed", type=float, metavar="V", help="vehicle speed, m/s")
+    p.add_argument("--road-class", dest="road_class", metavar="C", help="ISO 8608 road class A..H")
+    p.add_argument("--road-file", metavar="CSV", help="measured profile (columns x_m, elevation_m)")
+    p.add_argument("--road-seed", dest="road_seed", type=int, help="road seed")
+    p.add_argument("--dt", type=float, help="time step, s")
+    p.add_argument("--particles", type=int)
+    p.add_argument("--iterations", type=int)
+    p.add_argument("--seed", dest="pso_seed", type=int, help="PSO seed")
+    p.add_argument("--reading", choices=["road-aware", "road-blind"])
+    p.add_argument("--design", choices=["coupled", "vehicle"])
+    p.add_argument("--landscape", type=int, default=25, metavar="N", help="N x N weight-ratio map (0: none)")
+    p.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
+    p.add_argument("--out", metavar="DIR")
+    p.set_defaults(func=cmd_optimize)
+
+
+_EXTRA.append(_add_optimize)
+
+
+# ------------------------------------------------------------------ paper
+
+def cmd_paper(args) -> int:
+    from .paper import run_paper
+
+    s = _scenario(args)
+    out = Path(args.out)
+    summ = run_paper(s, out, quick=args.quick, log=lambda m: print(m, file=sys.stderr, flush=True))
+    print(f"report written to {out / 'report.html'} (and report.md, summary.json, figures/) in {summ['elapsed_s']:.0f} s")
+    return 0
+
+
+def _add_paper(sub):
+    p = sub.add_parser("paper", help="the paper's whole case study as a report (what `make run` runs)")
+    _common(p)
+    p.add_argument("--out", metavar="DIR", default="results/paper")
+    p.add_argument("--quick", action="store_true", help="small swarm and few seeds (about 30 s)")
+    p.set_defaults(func=cmd_paper)
+
+
+_EXTRA.append(_add_paper)
 
 
 def main(argv=None) -> int:

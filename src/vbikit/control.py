@@ -86,6 +86,7 @@ class CareSolution:
     K: np.ndarray
     residual: np.ndarray
     max_real: np.ndarray
+    ok: np.ndarray | None = None
 
 
 def _residual(A, b, Q, R, N, P):
@@ -97,7 +98,7 @@ def _residual(A, b, Q, R, N, P):
     return np.linalg.norm(Res, axis=(1, 2)) / np.where(scale > 0, scale, 1.0)
 
 
-def care(A, b, Q, R, N=None, labels=None, workers: int = 2) -> CareSolution:
+def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "raise") -> CareSolution:
     """Solve ``A^T P + P A - (P b + N) R^-1 (b^T P + N^T) + Q = 0`` for a batch, single input.
 
     The one Riccati routine of vbikit. The cross term is removed
@@ -124,6 +125,9 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2) -> CareSolution:
         Cross weight.
     labels : sequence of str, optional
         What each batch element is (weights, position), for error messages.
+    on_failure : {"raise", "flag"}
+        ``"flag"`` returns failed elements with ``ok[i] = False`` and zero gain
+        instead of raising (a swarm of candidate weights needs this).
 
     Returns
     -------
@@ -190,24 +194,30 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2) -> CareSolution:
     res = _residual(A, b, Q, R, N, P)
     Acl = A - b[:, :, None] * K[:, None, :]
     max_real = np.linalg.eigvals(Acl).real.max(axis=1)
-    bad = ~((res < RESIDUAL_TOL) & (max_real < 0) & (nneg == n) & np.all(np.isfinite(P), axis=(1, 2)))
+    with np.errstate(all="ignore"):
+        bad = ~((res < RESIDUAL_TOL) & (max_real < 0) & (nneg == n) & np.all(np.isfinite(P), axis=(1, 2)))
+    ok = np.ones(Bn, dtype=bool)
     for i in np.flatnonzero(bad):
         what = labels[i] if labels is not None else f"batch element {i}"
         try:
             Pi = sla.solve_continuous_are(A[i], b[i][:, None], Q[i], np.array([[R[i]]]), s=N[i][:, None])
+            Pi = 0.5 * (Pi + Pi.T)
+            Ki = (Pi @ b[i] + N[i]) / R[i]
+            ri = _residual(A[i:i + 1], b[i:i + 1], Q[i:i + 1], R[i:i + 1], N[i:i + 1], Pi[None])[0]
+            mi = np.linalg.eigvals(A[i] - np.outer(b[i], Ki)).real.max()
+            msg = (f"Riccati equation for {what} has no acceptable stabilising solution "
+                   f"(relative residual {ri:.1e}, largest closed-loop real part {mi:.3g} 1/s)")
+            good = bool(ri < RESIDUAL_TOL and mi < 0)
         except (np.linalg.LinAlgError, ValueError) as e:
-            raise RiccatiError(f"no stabilising Riccati solution for {what}: {e}") from None
-        Pi = 0.5 * (Pi + Pi.T)
-        Ki = (Pi @ b[i] + N[i]) / R[i]
-        ri = _residual(A[i:i + 1], b[i:i + 1], Q[i:i + 1], R[i:i + 1], N[i:i + 1], Pi[None])[0]
-        mi = np.linalg.eigvals(A[i] - np.outer(b[i], Ki)).real.max()
-        if not (ri < RESIDUAL_TOL and mi < 0):
-            raise RiccatiError(
-                f"Riccati equation for {what} has no acceptable stabilising solution "
-                f"(relative residual {ri:.1e}, largest closed-loop real part {mi:.3g} 1/s)"
-            )
+            msg, good = f"no stabilising Riccati solution for {what}: {e}", False
+        if not good:
+            if on_failure == "raise":
+                raise RiccatiError(msg)
+            ok[i] = False
+            P[i], K[i] = 0.0, 0.0
+            continue
         P[i], K[i], res[i], max_real[i] = Pi, Ki, ri, mi
-    return CareSolution(P=P, K=K, residual=res, max_real=max_real)
+    return CareSolution(P=P, K=K, residual=res, max_real=max_real, ok=ok)
 
 
 # ---------------------------------------------------------------------------- design model
@@ -283,7 +293,7 @@ def _check_weights(weights) -> np.ndarray:
 
 
 def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", design="coupled", r=0.0,
-                 n_min=0.011, workers=2):
+                 n_min=0.011, workers=2, on_failure="raise"):
     """LQR gains for a batch of weight vectors at contact positions ``x_c``.
 
     Parameters
@@ -299,7 +309,8 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
     -------
     K : ndarray (B, G, nz)   gains on the coupled state ``z``
     h : ndarray (B, G)       gain on ``r_c`` (zero for road-blind)
-    info : dict              ``residual`` and ``max_real`` (B, G)
+    info : dict              ``residual``, ``max_real`` (B, G) and ``ok`` (B,): False where a
+                             design failed (only with ``on_failure="flag"``; its gains are zero)
     """
     W = _check_weights(weights)
     if not (math.isfinite(r) and r >= 0):
@@ -313,6 +324,7 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
     h = np.zeros((Bn, Gn))
     residual = np.zeros((Bn, Gn))
     max_real = np.zeros((Bn, Gn))
+    ok = np.ones(Bn, dtype=bool)
     Wn = W / W[:, :1]  # only the ratios matter; exact scale invariance
     rn = r / W[:, 0]
     # off the span the bridge is uncoupled: the design is the vehicle design there
@@ -333,7 +345,9 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
         labels = [f"weights {tuple(float(x) for x in W[i])} at x_c = {dm.x_c[j]:g} m ({reading}, {dsg})"
                   for i in range(Bn) for j in range(Gg)]
         sol = care(np.broadcast_to(dm.A[None], (Bn, Gg, m, m)).reshape(-1, m, m), dm.b,
-                   Q.reshape(-1, m, m), R.reshape(-1), Nc.reshape(-1, m), labels=labels, workers=workers)
+                   Q.reshape(-1, m, m), R.reshape(-1), Nc.reshape(-1, m), labels=labels, workers=workers,
+                   on_failure=on_failure)
+        ok &= sol.ok.reshape(Bn, Gg).all(axis=1)
         Kd = sol.K.reshape(Bn, Gg, m)
         zi = dm.index >= 0
         if dsg == "vehicle" and gidx.size == 1 and np.any(off):
@@ -347,7 +361,9 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
                 h[:, c] = Kd[:, jj, -1]
             residual[:, c] = sol.residual.reshape(Bn, Gg)[:, jj]
             max_real[:, c] = sol.max_real.reshape(Bn, Gg)[:, jj]
-    return K, h, {"residual": residual, "max_real": max_real}
+    K[~ok] = 0.0
+    h[~ok] = 0.0
+    return K, h, {"residual": residual, "max_real": max_real, "ok": ok}
 
 
 # ---------------------------------------------------------------------------- controllers
@@ -428,19 +444,24 @@ class LQR:
             pts = pts + [L + eps, plan.x_c[-1] + eps]
         return np.array(pts)
 
-    def gains(self, plan):
+    def gains(self, plan, on_failure="raise"):
         """``(K, h, grid, info)`` for the plan's system (see :func:`design_gains`)."""
         x = self.positions(plan)
-        K, h, info = design_gains(plan.system, self.weights, x, self.reading, self.design, self.r, self.n_min)
+        K, h, info = design_gains(plan.system, self.weights, x, self.reading, self.design, self.r, self.n_min,
+                                  on_failure=on_failure)
         return K, h, x, info
 
-    def feedback(self, plan) -> Feedback:
-        K, h, x, _ = self.gains(plan)
+    def feedback(self, plan, on_failure="raise") -> Feedback:
+        """The :class:`system.Feedback` for a plan (batch of one per weight vector)."""
+        return self.feedback_with_info(plan, on_failure)[0]
+
+    def feedback_with_info(self, plan, on_failure="raise"):
+        K, h, x, info = self.gains(plan, on_failure)
         if self.design == "vehicle" or self.schedule == "constant":
             # a constant design holds everywhere except off the span, where the
             # bridge is uncoupled; for simplicity the constant gain is held there too
-            return Feedback(K=K, h=h, grid=x[:1], force_limit=self.force_limit)
-        return Feedback(K=K, h=h, grid=x, force_limit=self.force_limit)
+            return Feedback(K=K, h=h, grid=x[:1], force_limit=self.force_limit), info
+        return Feedback(K=K, h=h, grid=x, force_limit=self.force_limit), info
 
     def describe(self) -> str:
         w = np.atleast_2d(np.asarray(self.weights, dtype=float))

@@ -253,7 +253,7 @@ def _window(window: str) -> int:
     raise ParameterError(f"window = {window!r} must be 'bridge' or 'record'")
 
 
-@numba.njit(cache=True, nogil=True, fastmath=False)
+@numba.njit(cache=True, nogil=True, fastmath=True)
 def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
             store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat):  # pragma: no cover - compiled
     nt = E.shape[0]
@@ -428,6 +428,7 @@ def simulate(
     store=True,
     chunk: int = 256,
     workers: int | None = None,
+    outputs=None,
 ) -> Results:
     """Run a batch of crossings on a prepared plan.
 
@@ -448,6 +449,9 @@ def simulate(
         Cases per kernel call (bounds memory).
     workers : int, optional
         Threads running chunks in parallel (default: ``min(2, os.cpu_count())``).
+    outputs : sequence of str, optional
+        Compute only these outputs (default: all of ``plan.outputs``); fewer
+        outputs make the time loop cheaper (tuning needs three).
 
     Returns
     -------
@@ -463,7 +467,12 @@ def simulate(
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, (plan.nt, 2, B)))
     Kg, kidx, kw, has_fb, flim = _gain_table(plan, feedback, B)
     out = plan.outputs
-    names = out.names
+    if outputs is None:
+        sel = list(range(len(out.names)))
+    else:
+        sel = [out.index(o) for o in outputs]
+    names = tuple(out.names[i] for i in sel)
+    units = tuple(out.units[i] for i in sel)
     ny = len(names)
     if store is True:
         stored = list(names)
@@ -472,7 +481,8 @@ def simulate(
     else:
         stored = list(store)
         for s in stored:
-            out.index(s)
+            if s not in names:
+                raise ParameterError(f"stored output {s!r} is not among the computed outputs {', '.join(names)}")
     store_idx = np.full(ny, -1, dtype=np.int64)
     for j, s in enumerate(stored):
         store_idx[names.index(s)] = j
@@ -489,9 +499,10 @@ def simulate(
     s_neg = np.zeros((2, ny, B), dtype=np.int64)
     s_pow = np.zeros((2, 2, B))
     sat = np.zeros(B, dtype=np.int64)
-    Cy = np.ascontiguousarray(out.C)
-    Dr = np.ascontiguousarray(out.D_r)
-    d0 = np.ascontiguousarray(out.d_0)
+    Cy = np.ascontiguousarray(out.C[:, sel])
+    Dr = np.ascontiguousarray(out.D_r[:, sel])
+    d0 = np.ascontiguousarray(out.d_0[:, sel])
+    da = np.ascontiguousarray(out.d_a[sel])
 
     def run(lo, hi):
         sl = slice(lo, hi)
@@ -499,7 +510,7 @@ def simulate(
         res = [np.ascontiguousarray(a[..., sl]) for a in (s_sum, s_sq, s_min, s_max, s_neg, s_pow)]
         hc = np.zeros((len(stored), hi - lo, nt))
         satc = np.zeros(hi - lo, dtype=np.int64)
-        _kernel(plan.T, plan.Gr, plan.Fs, plan.w, Cy, Dr, out.d_a, d0,
+        _kernel(plan.T, plan.Gr, plan.Fs, plan.w, Cy, Dr, da, d0,
                 np.ascontiguousarray(E_all[:, :, sl]), Kc, kidx, kw, has_fb, flim, win,
                 store_idx, hc, *res[:5], i_act, i_vel, res[5], satc)
         for a, r in zip((s_sum, s_sq, s_min, s_max, s_neg, s_pow), res):
@@ -507,8 +518,9 @@ def simulate(
         hist[:, sl, :] = hc
         sat[sl] = satc
 
-    bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
     nw = min(2, os.cpu_count() or 1) if workers is None else workers
+    chunk = max(1, min(chunk, -(-B // max(nw, 1))))
+    bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
     if len(bounds) == 1 or nw <= 1:
         for lo, hi in bounds:
             run(lo, hi)
@@ -519,6 +531,6 @@ def simulate(
     count = np.array([win.sum(), nt], dtype=float)
     stats = {"sum": s_sum, "sumsq": s_sq, "min": s_min, "max": s_max, "neg": s_neg, "count": count, "power": s_pow}
     return Results(
-        t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=out.units,
+        t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units,
         histories={s: hist[j] for j, s in enumerate(stored)}, stats=stats, saturated=sat, dt=plan.dt,
     )

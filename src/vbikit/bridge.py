@@ -1,0 +1,1081 @@
+"""Euler-Bernoulli bridge with general boundary conditions: modes and modal damping.
+
+Implements MODEL.md, section "Bridge: Euler-Bernoulli beam with general boundary
+conditions".  SI units throughout: lengths in m, masses in kg, forces in N,
+frequencies ``omega`` in rad/s.
+
+The beam ``rho A w_tt + E I w_xxxx = p delta(x - x_c)`` rests at each end on a
+translational spring/dashpot ``k_t, c_t``, a rotational spring/dashpot ``k_r, c_r``
+and carries a lumped mass ``M_0`` and rotary inertia ``I_0``:
+
+    x = 0:  E I w_xx = +(k_r w_x + c_r w_xt + I_0 w_xtt),  E I w_xxx = -(k_t w + c_t w_t + M_0 w_tt)
+    x = L:  E I w_xx = -(k_r w_x + c_r w_xt + I_0 w_xtt),  E I w_xxx = +(k_t w + c_t w_t + M_0 w_tt)
+
+The undamped modes (dashpots dropped) are computed by two independent methods:
+
+``"exact"``
+    The frequency equation of the elastically supported beam.  With
+    ``xi = x / L`` and ``lambda = beta L`` (``beta^4 = rho A omega^2 / E I``) the
+    shape is ``phi = a cos(lambda xi) + b sin(lambda xi) + c exp(-lambda xi) +
+    d exp(-lambda (1 - xi))`` (no overflow at any ``lambda``).  The springs enter
+    nondimensionally, ``kappa_t = (k_t - omega^2 M_0) L^3 / E I`` and
+    ``kappa_r = (k_r - omega^2 I_0) L / E I``; every boundary row is scaled to
+    unit norm, and an infinite spring becomes the constraint row ``w = 0`` or
+    ``w' = 0``.  For ``lambda < 1.5`` (near-rigid modes of soft supports) the
+    exponential basis degenerates, so the Krylov-Duncan functions ``S, T/lambda,
+    U/lambda^2, V/lambda^3`` (power series) are used instead, with the ``x = 0``
+    conditions eliminated exactly, leaving a 2x2 determinant free of O(1)
+    cancellation.  No root is missed: the number of eigenvalues below any
+    ``lambda`` is counted exactly with the Wittrick-Williams algorithm (sign
+    count of the nondimensional dynamic stiffness matrix of the span plus the
+    clamped-clamped count ``J_0``); roots are isolated by bisection on that
+    count and refined with Brent's method on the scaled determinant to full
+    double precision.  Mode coefficients are the SVD null vector; the mass
+    integral uses composite 12-point Gauss-Legendre quadrature (one panel per
+    radian of ``lambda``), plus the end-mass terms.
+
+``"fem"``
+    Hermite-cubic Euler-Bernoulli elements with consistent mass; springs,
+    end masses and end inertias on the end degrees of freedom; infinite
+    springs remove the DOF.  Default mesh: ``n_elements = max(40,
+    ceil(8 (n + 1/2) pi))``, i.e. ``beta_n h <= 1/8`` since the
+    clamped-clamped value ``(n + 1/2) pi`` bounds the ``n``-th ``beta L``
+    from above for any supports; the discretisation error of ``omega_n`` is
+    then about ``(beta_n h)^4 / 1440 < 2e-7`` (139 elements for ``n = 5``).
+
+    Round-off trap, measured on the paper's bridge (``k_t = 4.5e10 N/m``,
+    ``k_r = 8.6e12 N m/rad``): relative error of ``omega_1`` against the exact
+    method (``benchmarks/bench_bridge.py`` reprints this table):
+
+    ==========  ===============  ======================  ===========
+    n_elements  plain eigh(K,M)  shift-invert Lanczos    vbikit FEM
+    ==========  ===============  ======================  ===========
+    40          8.8e-08          1.4e-07                 1.4e-07
+    80          3.8e-07          8.4e-09                 8.5e-09
+    160         7.2e-07          6.4e-10                 5.3e-10
+    320         4.8e-07          1.9e-08                 3.3e-11
+    640         1.2e-04          2.8e-07                 2.1e-12
+    1280        5.1e-04          6.1e-06                 1.3e-13
+    ==========  ===============  ======================  ===========
+
+    The plain solve (Cholesky of ``M``, then a symmetric eigensolve) is
+    accurate only to ``eps * omega_max^2`` in absolute terms, and
+    ``omega_max^2`` grows like ``n_elements^4``; shift-invert Lanczos makes
+    the low modes dominant but still factors ``K``, whose rounding errors do
+    not respect the near-cancellation of element forces in a smooth low mode,
+    so its error also grows with the mesh.  Remedy used here: shift-invert
+    Lanczos (``scipy.sparse.linalg.eigsh``, shift ``-E I / (rho A L^4)``, which
+    keeps ``K + s M`` positive definite when rigid modes exist; dense
+    ``scipy.linalg.eigh`` on the shifted inverse problem for small meshes) for
+    the subspace, then a Rayleigh-Ritz step whose stiffness is the Gram matrix
+    ``(G X)^T (G X)`` of the element curvatures at the Gauss points (and
+    ``sqrt(k)`` times the end displacements), computed from nodal
+    differences without cancellation, per cluster of eigenvalues so that
+    scales never mix.  The error then falls like ``h^4`` down to machine
+    precision.  Rotations are scaled to ``h theta`` so every DOF is in metres.
+    Limitation: the near-rigid modes of absurdly soft supports are limited by
+    eigenvector round-off (bending energy of 1e-13 noise against a tiny
+    spring energy): on the paper's bridge with 264 elements and all springs
+    equal to ``k``, ``omega_1`` errs by 2e-11 at ``k = 1 N/m``, 4e-9 at
+    ``1e-3 N/m`` and 3e-6 at ``1e-6 N/m``; the exact method stays accurate
+    there (it matches the rigid bar on springs to 1e-14).
+
+Rigid-body modes (zero frequency) exist when the springs vanish on a rigid
+motion ``w = alpha + theta x`` (for instance ``k_t = 0`` at both ends gives the
+translation).  They are built analytically (translation, and rotation about
+the centre of mass including the end masses), flagged ``rigid=True``, and are
+identical in both methods.
+
+All modes are normalised to unit generalised mass, end masses included
+(MODEL.md):
+``int_0^L rho A phi_i phi_j dx + sum_ends (M_0 phi_i phi_j + I_0 phi_i' phi_j') = delta_ij``.
+Sign convention: on the grid of ``max(4001, 40 n + 1)`` equally spaced points,
+the first point from ``x = 0`` where ``|phi| >= max |phi| / 2`` has ``phi > 0``.
+(The plainer rule "largest sample positive" is ambiguous for the
+antisymmetric modes of a symmetric beam, whose extrema are mirror images.)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
+from scipy.optimize import brentq
+
+from vbikit.errors import ParameterError, check_nonnegative, check_positive
+
+__all__ = [
+    "Support",
+    "Beam",
+    "SUPPORT_PRESETS",
+    "support_preset",
+    "paper_beam",
+    "Modes",
+    "modes",
+    "damping_matrix",
+]
+
+
+# --------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Support:
+    """Boundary element at one beam end (MODEL.md, bridge boundary conditions).
+
+    Parameters
+    ----------
+    k_t : float
+        Translational spring [N/m]; ``math.inf`` is an ideal pin (``w = 0``).
+    c_t : float
+        Translational dashpot [N s/m].
+    k_r : float
+        Rotational spring [N m/rad]; ``math.inf`` is an ideal clamp (``w' = 0``).
+    c_r : float
+        Rotational dashpot [N m s/rad].
+    M_0 : float
+        Lumped end mass [kg].
+    I_0 : float
+        Lumped end rotary inertia [kg m^2].
+
+    All values must be ``>= 0`` and not NaN; only ``k_t`` and ``k_r`` may be
+    ``+inf``.
+    """
+
+    k_t: float = 0.0
+    c_t: float = 0.0
+    k_r: float = 0.0
+    c_r: float = 0.0
+    M_0: float = 0.0
+    I_0: float = 0.0
+
+    def __post_init__(self) -> None:
+        units = {"k_t": "N/m", "c_t": "N s/m", "k_r": "N m/rad", "c_r": "N m s/rad", "M_0": "kg", "I_0": "kg m^2"}
+        for name, unit in units.items():
+            v = check_nonnegative(f"Support.{name}", getattr(self, name), unit, allow_inf=name in ("k_t", "k_r"))
+            object.__setattr__(self, name, v)
+
+
+@dataclass(frozen=True)
+class Beam:
+    """Uniform Euler-Bernoulli beam with general end supports (MODEL.md).
+
+    Parameters
+    ----------
+    length : float
+        Span ``L`` [m].
+    density : float
+        Mass density ``rho`` [kg/m^3].
+    youngs_modulus : float
+        Young's modulus ``E`` [Pa].
+    area : float
+        Cross-section area ``A`` [m^2].
+    inertia : float
+        Second moment of area ``I`` [m^4].
+    left, right : Support
+        Supports at ``x = 0`` and ``x = L``.
+    damping_ratio : float
+        Optional uniform modal damping ratio ``zeta`` of the structure, in
+        ``[0, 1)``; adds ``2 zeta omega_i`` to the diagonal of the modal
+        damping matrix (:func:`damping_matrix`).
+    """
+
+    length: float
+    density: float
+    youngs_modulus: float
+    area: float
+    inertia: float
+    left: Support = Support()
+    right: Support = Support()
+    damping_ratio: float = 0.0
+
+    def __post_init__(self) -> None:
+        units = {"length": "m", "density": "kg/m^3", "youngs_modulus": "Pa", "area": "m^2", "inertia": "m^4"}
+        for name, unit in units.items():
+            object.__setattr__(self, name, check_positive(f"Beam.{name}", getattr(self, name), unit))
+        for name in ("left", "right"):
+            if not isinstance(getattr(self, name), Support):
+                raise ParameterError(
+                    f"Beam.{name} = {getattr(self, name)!r} must be a vbikit.bridge.Support instance"
+                )
+        zeta = check_nonnegative("Beam.damping_ratio", self.damping_ratio)
+        if zeta >= 1.0:
+            raise ParameterError(f"Beam.damping_ratio = {self.damping_ratio!r} must be in [0, 1)")
+        object.__setattr__(self, "damping_ratio", zeta)
+
+    @classmethod
+    def rectangular(
+        cls,
+        length: float,
+        width: float,
+        height: float,
+        density: float,
+        youngs_modulus: float,
+        left: Support = Support(),
+        right: Support = Support(),
+        damping_ratio: float = 0.0,
+    ) -> "Beam":
+        """Beam of solid rectangular section ``A = b h``, ``I = b h^3 / 12``.
+
+        Parameters
+        ----------
+        length, width, height : float
+            Span ``L``, width ``b`` and height ``h`` [m].
+        density : float
+            ``rho`` [kg/m^3].
+        youngs_modulus : float
+            ``E`` [Pa].
+        left, right : Support
+            End supports.
+        damping_ratio : float
+            Uniform modal damping ratio in ``[0, 1)``.
+        """
+        b = check_positive("width", width, "m")
+        h = check_positive("height", height, "m")
+        return cls(length, density, youngs_modulus, b * h, b * h**3 / 12.0, left, right, damping_ratio)
+
+    @property
+    def mass_per_length(self) -> float:
+        """``rho A`` [kg/m]."""
+        return self.density * self.area
+
+    @property
+    def bending_stiffness(self) -> float:
+        """``E I`` [N m^2]."""
+        return self.youngs_modulus * self.inertia
+
+
+_INF = math.inf
+
+SUPPORT_PRESETS: tuple[str, ...] = ("simply-supported", "clamped", "clamped-free", "clamped-pinned", "free", "paper")
+
+
+def support_preset(name: str) -> tuple[Support, Support]:
+    """Named pair of supports ``(left, right)``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`SUPPORT_PRESETS`: ``"simply-supported"`` (``k_t = inf``,
+        ``k_r = 0`` at both ends), ``"clamped"`` (``k_t = k_r = inf``),
+        ``"clamped-free"``, ``"clamped-pinned"``, ``"free"`` (all zero) and
+        ``"paper"`` (Table 1 of the paper: ``k_t = 4.5e10 N/m``,
+        ``c_t = 1e5 N s/m``, ``k_r = 8.6e12 N m/rad``, ``c_r = 2.5e8 N m s/rad``
+        at both ends, no end masses).
+
+    Returns
+    -------
+    tuple of Support
+    """
+    pin = Support(k_t=_INF)
+    clamp = Support(k_t=_INF, k_r=_INF)
+    free = Support()
+    paper = Support(k_t=4.5e10, c_t=1e5, k_r=8.6e12, c_r=2.5e8)
+    table = {
+        "simply-supported": (pin, pin),
+        "clamped": (clamp, clamp),
+        "clamped-free": (clamp, free),
+        "clamped-pinned": (clamp, pin),
+        "free": (free, free),
+        "paper": (paper, paper),
+    }
+    key = name.strip().lower() if isinstance(name, str) else name
+    if key not in table:
+        raise ParameterError(f"support preset = {name!r} is unknown; valid names: {', '.join(SUPPORT_PRESETS)}")
+    return table[key]
+
+
+def paper_beam(supports: str = "paper", damping_ratio: float = 0.0) -> Beam:
+    """The paper's bridge (Table 1): ``L = 45 m``, ``b = 9.8 m``, ``h = 1.8 m``,
+    ``rho = 2500 kg/m^3``, ``E = 7e9 Pa``.
+
+    Parameters
+    ----------
+    supports : str
+        Name of a support preset (:func:`support_preset`), default ``"paper"``.
+    damping_ratio : float
+        Uniform modal damping ratio in ``[0, 1)``.
+    """
+    left, right = support_preset(supports)
+    return Beam.rectangular(45.0, 9.8, 1.8, 2500.0, 7e9, left, right, damping_ratio)
+
+
+# --------------------------------------------------------------------------
+# Nondimensional end data
+# --------------------------------------------------------------------------
+
+# Below this beta L the Krylov-Duncan basis is used, above it the exponential one.
+_LAM_SWITCH = 1.5
+
+
+@dataclass(frozen=True)
+class _Ends:
+    """Nondimensional supports: index 0 is x = 0, index 1 is x = L."""
+
+    kappa_t: tuple[float, float]  # k_t L^3 / EI (inf allowed)
+    kappa_r: tuple[float, float]  # k_r L / EI (inf allowed)
+    mu_t: tuple[float, float]  # M_0 / (rho A L)
+    mu_r: tuple[float, float]  # I_0 / (rho A L^3)
+
+    @classmethod
+    def of(cls, beam: Beam) -> "_Ends":
+        L, EI, m = beam.length, beam.bending_stiffness, beam.mass_per_length
+        s = (beam.left, beam.right)
+        return cls(
+            tuple(e.k_t * L**3 / EI for e in s),
+            tuple(e.k_r * L / EI for e in s),
+            tuple(e.M_0 / (m * L) for e in s),
+            tuple(e.I_0 / (m * L**3) for e in s),
+        )
+
+    def effective(self, lam: float) -> tuple[list[float], list[float]]:
+        """Effective springs ``kappa - lambda^4 mu`` (inf stays inf)."""
+        l4 = lam**4
+        kt = [k if math.isinf(k) else k - l4 * mu for k, mu in zip(self.kappa_t, self.mu_t)]
+        kr = [k if math.isinf(k) else k - l4 * mu for k, mu in zip(self.kappa_r, self.mu_r)]
+        return kt, kr
+
+
+# --------------------------------------------------------------------------
+# Bases of w'''' = lambda^4 w on xi in [0, 1]
+# --------------------------------------------------------------------------
+
+_N_SERIES = 12
+# _SERIES[j, m] = 1 / (4 m + j)!
+_SERIES = np.array([[1.0 / math.factorial(4 * m + j) for m in range(_N_SERIES)] for j in range(4)])
+
+
+def _krylov(lam: float | np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """Krylov-Duncan basis ``g = (S, T/lam, U/lam^2, V/lam^3)(lam xi)`` by power series.
+
+    ``g -> (1, xi, xi^2/2, xi^3/6)`` as ``lam -> 0``; ``g' = (lam^4 g_4, g_1, g_2, g_3)``.
+    ``lam`` is a scalar or an array broadcasting against ``xi``.  Returns an
+    array of shape ``(4, *broadcast shape)``.
+    """
+    t = (lam * xi) ** 4
+    out = []
+    for j in range(4):
+        acc = np.zeros_like(t) + _SERIES[j, -1]
+        for m in range(_N_SERIES - 2, -1, -1):
+            acc = acc * t + _SERIES[j, m]
+        out.append(acc * xi**j)
+    return np.stack(out)
+
+
+def _krylov_derivative(g: np.ndarray, lam, k: int) -> np.ndarray:
+    """k-th xi-derivative of the Krylov basis from its values ``g`` (shape (4, ...))."""
+    l4 = lam**4
+    out = []
+    for i in range(4):
+        j = i - k
+        out.append(g[j] if j >= 0 else l4 * g[j + 4])
+    return np.stack(out)
+
+
+def _exp_scaled(lam, xi: np.ndarray, k: int) -> np.ndarray:
+    """k-th xi-derivative divided by ``lam^k`` of ``(cos, sin, e^{-lam xi}, e^{-lam(1-xi)})``."""
+    z = lam * xi
+    c, s = np.cos(z), np.sin(z)
+    e3, e4 = np.exp(-z), np.exp(z - lam)
+    k %= 4
+    trig = [(c, s), (-s, c), (-c, -s), (s, -c)][k]
+    return np.stack([trig[0], trig[1], e3 if k % 2 == 0 else -e3, e4])
+
+
+def _end_values(lam: float, kind: str) -> tuple[np.ndarray, float]:
+    """Scaled derivatives at both ends: ``V[end, k, basis] = (d/dxi)^k g / s^k``.
+
+    ``s = lam`` for the exponential basis, ``s = 1`` for the Krylov basis.
+    """
+    if kind == "exp":
+        c, s, E = math.cos(lam), math.sin(lam), math.exp(-lam)
+        V = np.array(
+            [
+                [[1.0, 0.0, 1.0, E], [0.0, 1.0, -1.0, E], [-1.0, 0.0, 1.0, E], [0.0, -1.0, -1.0, E]],
+                [[c, s, E, 1.0], [-s, c, -E, 1.0], [-c, -s, E, 1.0], [s, -c, -E, 1.0]],
+            ]
+        )
+        return V, lam
+    t = lam**4
+    g = []
+    for j in range(4):
+        acc = 0.0
+        for coef in _SERIES[j, ::-1]:
+            acc = acc * t + coef
+        g.append(acc)
+    g1, g2, g3, g4 = g
+    V = np.array(
+        [
+            np.eye(4),
+            [[g1, g2, g3, g4], [t * g4, g1, g2, g3], [t * g3, t * g4, g1, g2], [t * g2, t * g3, t * g4, g1]],
+        ]
+    )
+    return V, 1.0
+
+
+def _bc_matrix(lam: float, kind: str, ends: _Ends) -> np.ndarray:
+    """Boundary-condition matrix (rows of unit norm) whose null vector gives the mode."""
+    V, s = _end_values(lam, kind)
+    kt, kr = ends.effective(lam)
+    rows = []
+    for e, sign in ((0, 1.0), (1, -1.0)):
+        # translation: w''' = -/+ kappa_t w   ->  V3 +/- (kappa_t / s^3) V0
+        if math.isinf(kt[e]):
+            rows.append(V[e, 0])
+        else:
+            r = kt[e] / s**3
+            rows.append((V[e, 3] + sign * r * V[e, 0]) / math.hypot(1.0, r))
+        # rotation: w'' = +/- kappa_r w'  ->  V2 -/+ (kappa_r / s) V1
+        if math.isinf(kr[e]):
+            rows.append(V[e, 1])
+        else:
+            q = kr[e] / s
+            rows.append((V[e, 2] - sign * q * V[e, 1]) / math.hypot(1.0, q))
+    A = np.array(rows)
+    return A / np.linalg.norm(A, axis=1, keepdims=True)
+
+
+def _krylov_reduced(lam: float, ends: _Ends) -> tuple[np.ndarray, np.ndarray]:
+    """Krylov basis with the x = 0 conditions eliminated: ``c = N p``, ``D p = 0``.
+
+    In the Krylov basis the conditions at ``xi = 0`` only couple ``(c_1, c_4)``
+    (translation) and ``(c_2, c_3)`` (rotation), so their null space ``N``
+    (4x2, orthonormal) is written down exactly.  ``D`` (2x2) holds the
+    ``xi = 1`` rows times ``N``; its entries are sums of small terms
+    (``lambda^4``, ``kappa``) without O(1) cancellation, so ``det D`` stays
+    accurate for the near-rigid modes of very soft supports.
+    """
+    V, _ = _end_values(lam, "krylov")
+    kt, kr = ends.effective(lam)
+    N = np.zeros((4, 2))
+    # translation at 0: w_xxx + kappa_t w = 0 -> c_4 = -kappa_t c_1 (pin: c_1 = 0)
+    if math.isinf(kt[0]):
+        N[3, 0] = 1.0
+    else:
+        N[0, 0], N[3, 0] = 1.0 / math.hypot(1.0, kt[0]), -kt[0] / math.hypot(1.0, kt[0])
+    # rotation at 0: w_xx - kappa_r w_x = 0 -> c_3 = kappa_r c_2 (clamp: c_2 = 0)
+    if math.isinf(kr[0]):
+        N[2, 1] = 1.0
+    else:
+        N[1, 1], N[2, 1] = 1.0 / math.hypot(1.0, kr[0]), kr[0] / math.hypot(1.0, kr[0])
+    rows = []
+    if math.isinf(kt[1]):
+        rows.append(V[1, 0])
+    else:
+        rows.append((V[1, 3] - kt[1] * V[1, 0]) / math.hypot(1.0, kt[1]))
+    if math.isinf(kr[1]):
+        rows.append(V[1, 1])
+    else:
+        rows.append((V[1, 2] + kr[1] * V[1, 1]) / math.hypot(1.0, kr[1]))
+    return np.array(rows) @ N, N
+
+
+def _j0(lam: float) -> int:
+    """Number of clamped-clamped eigenvalues below ``lam`` (Wittrick-Williams J_0)."""
+    j = int(math.floor(lam / math.pi))
+    sgn = math.copysign(1.0, 1.0 / math.cosh(lam) - math.cos(lam)) if lam < 700 else math.copysign(1.0, -math.cos(lam))
+    return j - int(round((1 - (-1) ** j * sgn) / 2))
+
+
+def _count(lam: float, ends: _Ends) -> int:
+    """Wittrick-Williams count: number of eigenvalues ``beta L < lam`` (rigid modes included)."""
+    kind = "exp" if lam >= _LAM_SWITCH else "krylov"
+    V, s = _end_values(lam, kind)
+    B = np.array([V[0, 0], V[0, 1], V[1, 0], V[1, 1]])
+    F = np.array([V[0, 3], -V[0, 2], -V[1, 3], V[1, 2]])
+    try:
+        P = np.linalg.solve(B.T, F.T).T  # scaled dynamic stiffness F B^-1
+    except np.linalg.LinAlgError:  # lam is exactly a clamped-clamped eigenvalue
+        return _count(lam * (1.0 + 1e-13), ends)
+    P = 0.5 * (P + P.T)
+    kt, kr = ends.effective(lam)
+    springs = [kt[0] / s**3, kr[0] / s, kt[1] / s**3, kr[1] / s]
+    keep = [i for i, k in enumerate(springs) if not math.isinf(k)]
+    P = P[np.ix_(keep, keep)] + np.diag([springs[i] for i in keep])
+    n = _j0(lam)
+    if P.size:
+        d = np.sqrt(np.abs(np.diag(P)))
+        d[d == 0.0] = 1.0
+        n += int(np.count_nonzero(np.linalg.eigvalsh(P / np.outer(d, d)) < 0.0))
+    return n
+
+
+# --------------------------------------------------------------------------
+# Rigid-body modes
+# --------------------------------------------------------------------------
+
+
+def _rigid_modes(beam: Beam, ends: _Ends) -> np.ndarray:
+    """Mass-orthonormal rigid modes ``phi = alpha + theta xi`` as rows ``(alpha, theta)``.
+
+    Dimensional shapes: ``phi(x) = alpha + theta x / L`` with unit generalised mass.
+    """
+    rows = []
+    if beam.left.k_t > 0:
+        rows.append((1.0, 0.0))
+    if beam.right.k_t > 0:
+        rows.append((1.0, 1.0))
+    if beam.left.k_r > 0 or beam.right.k_r > 0:
+        rows.append((0.0, 1.0))
+    rank = np.linalg.matrix_rank(np.array(rows)) if rows else 0
+    mt0, mtL = ends.mu_t
+    mr = ends.mu_r[0] + ends.mu_r[1]
+    m_total = 1.0 + mt0 + mtL  # in units of rho A L
+    if rank == 2:
+        return np.zeros((0, 2))
+    if rank == 0:
+        xi_cm = (0.5 + mtL) / m_total
+        modes_ = [(1.0, 0.0), (-xi_cm, 1.0)]
+    else:
+        r = np.array(rows[0])  # all rows are parallel
+        modes_ = [(-r[1], r[0])]
+    out = []
+    for a, t in modes_:
+        gm = a * a + a * t + t * t / 3.0 + mt0 * a * a + mtL * (a + t) ** 2 + mr * t * t
+        scale = 1.0 / math.sqrt(gm * beam.mass_per_length * beam.length)
+        out.append((a * scale, t * scale))
+    return np.array(out)
+
+
+# --------------------------------------------------------------------------
+# Modes container
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Modes:
+    """Undamped modes of a :class:`Beam` (MODEL.md), unit generalised mass.
+
+    Attributes
+    ----------
+    beam : Beam
+        The beam the modes belong to.
+    method : str
+        ``"exact"`` or ``"fem"``.
+    omega : numpy.ndarray
+        ``(n,)`` natural circular frequencies [rad/s], ascending, 0 for rigid modes.
+    rigid : numpy.ndarray
+        ``(n,)`` bool, True for rigid-body (zero-frequency) modes.
+    """
+
+    beam: Beam
+    method: str
+    omega: np.ndarray
+    rigid: np.ndarray
+    # exact: beta L, basis kind (True = Krylov), coefficients (n, 4)
+    _lam: np.ndarray = field(default=None, repr=False)
+    _krylov: np.ndarray = field(default=None, repr=False)
+    _coef: np.ndarray = field(default=None, repr=False)
+    # fem: nodal displacements and slopes (n, n_elements + 1)
+    _w: np.ndarray = field(default=None, repr=False)
+    _theta: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def n(self) -> int:
+        """Number of modes."""
+        return int(self.omega.shape[0])
+
+    @property
+    def freq_hz(self) -> np.ndarray:
+        """Natural frequencies ``omega / 2 pi`` [Hz]."""
+        return self.omega / (2.0 * math.pi)
+
+    @property
+    def beta(self) -> np.ndarray:
+        """Wavenumbers ``beta = (rho A omega^2 / E I)^(1/4)`` [1/m]."""
+        b = self.beam
+        if self._lam is not None:
+            return self._lam / b.length
+        return (b.mass_per_length * self.omega**2 / b.bending_stiffness) ** 0.25
+
+    @property
+    def n_elements(self) -> int | None:
+        """Number of finite elements (``None`` for the exact method)."""
+        return None if self._w is None else self._w.shape[1] - 1
+
+    def _xi(self, x) -> tuple[np.ndarray, tuple[int, ...]]:
+        xa = np.asarray(x, dtype=float)
+        L = self.beam.length
+        if not np.all(np.isfinite(xa)):
+            raise ParameterError("x contains NaN or inf; positions must be finite numbers in [0, L] m")
+        tol = 1e-9 * L
+        if xa.size and (xa.min() < -tol or xa.max() > L + tol):
+            bad = xa.min() if xa.min() < -tol else xa.max()
+            raise ParameterError(f"x = {bad!r} is outside the span; positions must be in [0, L] = [0, {L:g}] m")
+        return np.clip(xa.ravel() / L, 0.0, 1.0), xa.shape
+
+    def derivative(self, x, k: int) -> np.ndarray:
+        """``k``-th derivative ``d^k phi_i / dx^k`` at positions ``x`` [m].
+
+        Parameters
+        ----------
+        x : array_like
+            Positions in ``[0, L]`` [m], any shape.
+        k : int
+            Order 0..3 (0: ``phi`` [kg^-1/2], 1: ``phi'`` [kg^-1/2 m^-1], ...).
+            For ``"fem"`` modes, orders 2 and 3 are the piecewise
+            linear/constant Hermite-cubic derivatives.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(n, *np.shape(x))``.
+        """
+        if k not in (0, 1, 2, 3):
+            raise ParameterError(f"k = {k!r} must be a derivative order 0, 1, 2 or 3")
+        xi, shape = self._xi(x)
+        out = self._eval(xi, k)
+        return out.reshape((self.n,) + shape)
+
+    def _eval(self, xi: np.ndarray, k: int) -> np.ndarray:
+        L = self.beam.length
+        if self._w is not None:
+            return _hermite_eval(self._w, self._theta, L, xi, k)
+        out = np.empty((self.n, xi.size))
+        kry = self._krylov
+        if np.any(~kry):
+            lam = self._lam[~kry][:, None]
+            V = _exp_scaled(lam, xi[None, :], k)  # (4, m, P)
+            out[~kry] = np.einsum("mb,bmp->mp", self._coef[~kry], V) * (lam / L) ** k
+        if np.any(kry):
+            lam = self._lam[kry][:, None]
+            g = _krylov_derivative(_krylov(lam, xi[None, :]), lam, k)
+            out[kry] = np.einsum("mb,bmp->mp", self._coef[kry], g) / L**k
+        return out
+
+    def shapes(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Mode shapes and slopes at positions ``x``.
+
+        Parameters
+        ----------
+        x : array_like
+            Positions in ``[0, L]`` [m] (a tolerance of ``1e-9 L`` is allowed).
+
+        Returns
+        -------
+        phi, dphi : numpy.ndarray
+            ``phi_i(x)`` [kg^-1/2] and ``phi_i'(x)`` [kg^-1/2 m^-1], each of
+            shape ``(n, *np.shape(x))``.
+
+        Raises
+        ------
+        ParameterError
+            If any position is outside the span or not finite.
+        """
+        xi, shape = self._xi(x)
+        full = (self.n,) + shape
+        return self._eval(xi, 0).reshape(full), self._eval(xi, 1).reshape(full)
+
+    def phi(self, x) -> np.ndarray:
+        """Mode shapes ``phi_i(x)`` [kg^-1/2], shape ``(n, *np.shape(x))``."""
+        return self.derivative(x, 0)
+
+    def dphi(self, x) -> np.ndarray:
+        """Mode slopes ``phi_i'(x)`` [kg^-1/2 m^-1], shape ``(n, *np.shape(x))``."""
+        return self.derivative(x, 1)
+
+
+def _hermite_eval(w: np.ndarray, theta: np.ndarray, L: float, xi: np.ndarray, k: int) -> np.ndarray:
+    """Hermite-cubic interpolation of nodal values/slopes (uniform mesh), k-th derivative."""
+    ne = w.shape[1] - 1
+    h = L / ne
+    u = xi * ne
+    e = np.minimum(u.astype(np.intp), ne - 1)
+    s = u - e
+    if k == 0:
+        N = (1 - 3 * s**2 + 2 * s**3, h * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, h * (s**3 - s**2))
+    elif k == 1:
+        N = ((6 * s**2 - 6 * s) / h, 1 - 4 * s + 3 * s**2, (6 * s - 6 * s**2) / h, 3 * s**2 - 2 * s)
+    elif k == 2:
+        N = ((12 * s - 6) / h**2, (6 * s - 4) / h, (6 - 12 * s) / h**2, (6 * s - 2) / h)
+    else:
+        one = np.ones_like(s)
+        N = (12 * one / h**3, 6 * one / h**2, -12 * one / h**3, 6 * one / h**2)
+    return w[:, e] * N[0] + theta[:, e] * N[1] + w[:, e + 1] * N[2] + theta[:, e + 1] * N[3]
+
+
+def _sign_grid(n: int) -> np.ndarray:
+    return np.linspace(0.0, 1.0, max(4001, 40 * n + 1))
+
+
+def _sign_fix(values: np.ndarray) -> np.ndarray:
+    """Signs (+1/-1) making, per row, the first sample with |phi| >= max|phi|/2 positive."""
+    a = np.abs(values)
+    first = np.argmax(a >= 0.5 * a.max(axis=1, keepdims=True), axis=1)
+    return np.where(values[np.arange(values.shape[0]), first] < 0.0, -1.0, 1.0)
+
+
+# --------------------------------------------------------------------------
+# Exact method
+# --------------------------------------------------------------------------
+
+
+def _isolate(count, lo: float, hi: float, first: int, last: int) -> list[tuple[float, float]]:
+    """Brackets ``(a, b)`` each holding exactly eigenvalue number i, for first <= i < last."""
+    points = [lo, hi] if not (lo < _LAM_SWITCH < hi) else [lo, _LAM_SWITCH, hi]
+    counts = [count(p) for p in points]
+    stack = [(points[i], counts[i], points[i + 1], counts[i + 1]) for i in range(len(points) - 1)]
+    found: dict[int, tuple[float, float]] = {}
+    while stack:
+        a, na, b, nb = stack.pop()
+        if nb <= first or na >= last or nb <= na:
+            continue
+        if nb - na == 1 or b - a <= 1e-14 * b:
+            for i in range(na, nb):
+                found[i] = (a, b)
+            continue
+        m = 0.5 * (a + b)
+        nm = min(max(count(m), na), nb)
+        stack.append((a, na, m, nm))
+        stack.append((m, nm, b, nb))
+    brackets = [found[i] for i in range(first, last)]
+    if len(set(brackets)) < len(brackets):
+        # Never met for a single span (its non-zero eigenvalues are simple); refuse rather
+        # than return two copies of one mode.
+        raise RuntimeError(
+            f"the frequency equation has a multiple root near beta L = {brackets[0][0]:.6g}; "
+            "use method='fem'"
+        )
+    return brackets
+
+
+def _refine(a: float, b: float, count, target: int, ends: _Ends) -> float:
+    """Eigenvalue ``beta L`` number ``target`` inside the bracket ``[a, b]``."""
+    if b <= _LAM_SWITCH:
+
+        def f(lam: float) -> float:
+            return float(np.linalg.det(_krylov_reduced(lam, ends)[0]))
+
+    else:
+
+        def f(lam: float) -> float:
+            return float(np.linalg.det(_bc_matrix(lam, "exp", ends)))
+
+    fa, fb = f(a), f(b)
+    if fa == 0.0:
+        return a
+    if fb == 0.0:
+        return b
+    if fa * fb < 0.0:
+        return brentq(f, a, b, xtol=1e-300, rtol=4 * np.finfo(float).eps, maxiter=200)
+    # No sign change (multiple root or round-off at the bracket ends): bisect the count.
+    while b - a > 4e-16 * b:
+        m = 0.5 * (a + b)
+        if count(m) > target:
+            b = m
+        else:
+            a = m
+    return 0.5 * (a + b)
+
+
+def _gauss_panels(lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Composite 12-point Gauss-Legendre nodes/weights on [0, 1], one panel per radian."""
+    n_pan = max(2, int(math.ceil(lam)))
+    x, wts = np.polynomial.legendre.leggauss(12)
+    edges = np.linspace(0.0, 1.0, n_pan + 1)
+    half = 0.5 * np.diff(edges)
+    nodes = (edges[:-1, None] + half[:, None] * (x[None, :] + 1.0)).ravel()
+    weights = (half[:, None] * wts[None, :]).ravel()
+    return nodes, weights
+
+
+def _exact_modes(beam: Beam, n: int) -> Modes:
+    ends = _Ends.of(beam)
+    L, m = beam.length, beam.mass_per_length
+    rig = _rigid_modes(beam, ends)
+    n_rig = min(rig.shape[0], n)
+    count = lambda lam: _count(lam, ends)  # noqa: E731
+
+    # Bracket [lo, hi]: below lo only the rigid modes, above hi at least n eigenvalues
+    # ((n + 1/2) pi, the clamped-clamped value, bounds the n-th beta L for any supports).
+    lo = 1e-2
+    while count(lo) > rig.shape[0]:
+        lo *= 0.1
+        if lo < 1e-6:
+            raise ParameterError(
+                "supports are too soft to resolve: a near-rigid mode has beta L < 1e-6 "
+                f"(left={beam.left}, right={beam.right}); set such springs to 0 (free) instead"
+            )
+    hi = (n + 1) * math.pi
+    while count(hi) < n:
+        hi *= 1.5
+    brackets = _isolate(count, lo, hi, rig.shape[0], n) if n > n_rig else []
+
+    lam = np.zeros(n)
+    kry = np.ones(n, dtype=bool)
+    coef = np.zeros((n, 4))
+    coef[:n_rig, :2] = rig[:n_rig]
+    for j, (a, b) in enumerate(brackets):
+        i = n_rig + j
+        lam_i = _refine(a, b, count, i, ends)
+        kind = "krylov" if b <= _LAM_SWITCH else "exp"
+        if kind == "exp":
+            c = np.linalg.svd(_bc_matrix(lam_i, kind, ends))[2][-1]
+        else:
+            D, N = _krylov_reduced(lam_i, ends)
+            c = N @ np.linalg.svd(D)[2][-1]
+        # generalised mass (nondimensional, in units of rho A L)
+        nodes, wts = _gauss_panels(lam_i)
+        if kind == "exp":
+            g = _exp_scaled(lam_i, nodes, 0)
+        else:
+            g = _krylov(lam_i, nodes)
+        phi = c @ g
+        V, s = _end_values(lam_i, kind)
+        end_phi = V[:, 0, :] @ c
+        end_dphi = s * (V[:, 1, :] @ c)
+        gm = float(wts @ phi**2)
+        gm += sum(ends.mu_t[e] * end_phi[e] ** 2 + ends.mu_r[e] * end_dphi[e] ** 2 for e in (0, 1))
+        lam[i], kry[i], coef[i] = lam_i, kind == "krylov", c / math.sqrt(gm * m * L)
+
+    omega = np.sqrt(beam.bending_stiffness / m) * lam**2 / L**2
+    rigid = np.zeros(n, dtype=bool)
+    rigid[:n_rig] = True
+    out = Modes(beam, "exact", omega, rigid, _lam=lam, _krylov=kry, _coef=coef)
+    sgn = _sign_fix(out._eval(_sign_grid(n), 0))
+    coef *= sgn[:, None]
+    for arr in (omega, rigid, lam, kry, coef):
+        arr.flags.writeable = False
+    return out
+
+
+# --------------------------------------------------------------------------
+# Finite-element method
+# --------------------------------------------------------------------------
+
+_KE = np.array([[12.0, 6.0, -12.0, 6.0], [6.0, 4.0, -6.0, 2.0], [-12.0, -6.0, 12.0, -6.0], [6.0, 2.0, -6.0, 4.0]])
+_ME = np.array(
+    [[156.0, 22.0, 54.0, -13.0], [22.0, 4.0, 13.0, -3.0], [54.0, 13.0, 156.0, -22.0], [-13.0, -3.0, -22.0, 4.0]]
+) / 420.0
+# Below this many free DOFs a dense eigensolver is used instead of sparse shift-invert Lanczos.
+_DENSE_DOFS = 160
+
+
+def default_n_elements(n: int) -> int:
+    """Default FE mesh for ``n`` modes: ``max(40, ceil(8 (n + 1/2) pi))`` elements.
+
+    ``(n + 1/2) pi`` bounds ``beta_n L`` from above for any supports (the
+    clamped-clamped value), so the element size satisfies ``beta_n h <= 1/8``
+    and the Hermite-cubic error of ``omega_n``, about ``(beta_n h)^4 / 1440``,
+    stays below ``2e-7``.
+    """
+    return max(40, int(math.ceil(8.0 * (n + 0.5) * math.pi)))
+
+
+def _fem_matrices(beam: Beam, ne: int):
+    """Sparse stiffness and mass on the free DOFs, and the kept-DOF mask.
+
+    DOFs are ``(w_j, h theta_j)`` [m] at nodes ``x_j = j h``; springs, end
+    masses and inertias sit on the end DOFs; infinite springs remove the DOF.
+    """
+    L, EI, m = beam.length, beam.bending_stiffness, beam.mass_per_length
+    h = L / ne
+    nd = 2 * (ne + 1)
+    idx = 2 * np.arange(ne)[:, None] + np.arange(4)[None, :]  # (ne, 4)
+    rows = np.repeat(idx, 4, axis=1).ravel()
+    cols = np.tile(idx, (1, 4)).ravel()
+    dk = np.zeros(nd)
+    dm = np.zeros(nd)
+    keep = np.ones(nd, dtype=bool)
+    for sup, (dw, dt) in ((beam.left, (0, 1)), (beam.right, (nd - 2, nd - 1))):
+        for dof, k, mass in ((dw, sup.k_t, sup.M_0), (dt, sup.k_r / h**2, sup.I_0 / h**2)):
+            if math.isinf(k):
+                keep[dof] = False
+            else:
+                dk[dof] += k
+                dm[dof] += mass
+    diag = np.arange(nd)
+    rows = np.concatenate([rows, diag])
+    cols = np.concatenate([cols, diag])
+    K = scipy.sparse.csc_array(
+        (np.concatenate([np.tile((EI / h**3) * _KE.ravel(), ne), dk]), (rows, cols)), shape=(nd, nd)
+    )
+    M = scipy.sparse.csc_array(
+        (np.concatenate([np.tile((m * h) * _ME.ravel(), ne), dm]), (rows, cols)), shape=(nd, nd)
+    )
+    free = np.flatnonzero(keep)
+    return K[free][:, free], M[free][:, free], keep
+
+
+def _fem_energy_factor(beam: Beam, ne: int, full: np.ndarray) -> np.ndarray:
+    """``G x`` with ``x^T K x = |G x|^2``, for full nodal vectors (columns of ``full``).
+
+    Rows: ``sqrt(E I h / 2) w''`` at the two Gauss points of every element
+    (exact for the linear curvature of a Hermite cubic), then ``sqrt(k) w``
+    and ``sqrt(k_r) w'`` for the finite end springs.  Curvatures are formed
+    from nodal differences, so the bending energy of a smooth low mode is
+    obtained without the cancellation that ``x^T K x`` suffers.
+    """
+    h = beam.length / ne
+    w, t = full[0::2], full[1::2]
+    dw = w[:-1] - w[1:]
+    parts = []
+    for s in (0.5 - 0.5 / math.sqrt(3.0), 0.5 + 0.5 / math.sqrt(3.0)):
+        parts.append(((12 * s - 6) * dw + (6 * s - 4) * t[:-1] + (6 * s - 2) * t[1:]) * (math.sqrt(beam.bending_stiffness * h / 2) / h**2))
+    for sup, (iw, it) in ((beam.left, (0, 0)), (beam.right, (-1, -1))):
+        if math.isfinite(sup.k_t) and sup.k_t > 0:
+            parts.append(math.sqrt(sup.k_t) * w[iw][None, :])
+        if math.isfinite(sup.k_r) and sup.k_r > 0:
+            parts.append((math.sqrt(sup.k_r) / h) * t[it][None, :])
+    return np.vstack(parts)
+
+
+def _fem_modes(beam: Beam, n: int, ne: int) -> Modes:
+    ends = _Ends.of(beam)
+    L, EI, m = beam.length, beam.bending_stiffness, beam.mass_per_length
+    h = L / ne
+    Kf, Mf, keep = _fem_matrices(beam, ne)
+    nf = Kf.shape[0]
+    rig = _rigid_modes(beam, ends)
+    n_rig_all = rig.shape[0]
+    n_rig = min(n_rig_all, n)
+    n_el = n - n_rig
+    shift = EI / (m * L**4)  # omega^2 of beta L = 1: keeps K + s M positive definite
+
+    # Rigid modes, exact in the Hermite-cubic space.
+    xn = np.linspace(0.0, 1.0, ne + 1)
+    R = np.zeros((n_rig_all, 2 * (ne + 1)))
+    for r, (a, t) in enumerate(rig):
+        R[r, 0::2] = a + t * xn
+        R[r, 1::2] = t * h / L
+    full = np.zeros((n, 2 * (ne + 1)))
+    full[:n_rig] = R[:n_rig]
+    omega = np.zeros(n)
+
+    if n_el > 0:
+        # 1) Low eigenvectors of the shifted inverse problem  M x = mu (K + s M) x.
+        p = min(nf - 1, n_el + n_rig_all + 2)
+        if nf <= _DENSE_DOFS or p < n_el + n_rig_all:
+            Kd, Md = Kf.toarray(), Mf.toarray()
+            p = min(nf, n_el + n_rig_all + 2)
+            mu, X = scipy.linalg.eigh(Md, Kd + shift * Md, subset_by_index=[nf - p, nf - 1])
+        else:
+            v0 = np.cos(np.arange(nf) * 0.7)  # deterministic start vector: reproducible runs
+            mu, X = scipy.sparse.linalg.eigsh(Kf, k=p, M=Mf, sigma=-shift, which="LM", v0=v0, tol=0.0)
+            mu = 1.0 / (mu + shift)
+        order = np.argsort(-mu)[n_rig_all:]  # ascending omega^2; drop the rigid ones
+        mu, X = mu[order], X[:, order]
+        if n_rig_all:  # remove round-off rigid content (exact rigid modes are used instead)
+            Rf = R[:, keep]
+            X = X - Rf.T @ (Rf @ (Mf @ X))
+        # 2) Rayleigh-Ritz with the stiffness formed as |G x|^2 (no cancellation), done per
+        #    cluster of eigenvalues (a new cluster where omega^2 + s jumps tenfold) so that
+        #    near-rigid modes of soft supports are not swamped by the elastic scale.
+        Xfull = np.zeros((2 * (ne + 1), X.shape[1]))
+        Xfull[keep] = X
+        GX = _fem_energy_factor(beam, ne, Xfull)
+        cuts = np.flatnonzero(mu[:-1] > 10.0 * mu[1:]) + 1
+        w2_all, Z_all = [], []
+        for g in np.split(np.arange(X.shape[1]), cuts):
+            Xg, Gg = X[:, g], GX[:, g]
+            w2, Y = scipy.linalg.eigh(Gg.T @ Gg, Xg.T @ (Mf @ Xg))
+            w2_all.append(w2)
+            Z_all.append(Xg @ Y)
+        w2 = np.concatenate(w2_all)
+        Z = np.hstack(Z_all)
+        order = np.argsort(w2)[:n_el]
+        w2, Z = w2[order], Z[:, order]
+        Z /= np.sqrt(np.einsum("ij,ij->j", Z, Mf @ Z))[None, :]
+        full[n_rig:, keep] = Z.T
+        omega[n_rig:] = np.sqrt(np.maximum(w2, 0.0))
+
+    w = np.ascontiguousarray(full[:, 0::2])
+    theta = np.ascontiguousarray(full[:, 1::2] / h)
+    rigid = np.zeros(n, dtype=bool)
+    rigid[:n_rig] = True
+    sgn = _sign_fix(_hermite_eval(w, theta, L, _sign_grid(n), 0))
+    w *= sgn[:, None]
+    theta *= sgn[:, None]
+    for arr in (omega, rigid, w, theta):
+        arr.flags.writeable = False
+    return Modes(beam, "fem", omega, rigid, _w=w, _theta=theta)
+
+
+# --------------------------------------------------------------------------
+# Public entry points
+# --------------------------------------------------------------------------
+
+
+def modes(beam: Beam, n: int, method: str = "exact", n_elements: int | None = None) -> Modes:
+    """First ``n`` undamped modes of the beam (MODEL.md, bridge section).
+
+    Parameters
+    ----------
+    beam : Beam
+        The beam and its supports (SI units).
+    n : int
+        Number of modes (rigid-body modes included), ``>= 1``.
+    method : {"exact", "fem"}
+        Frequency equation of the continuous beam, or Hermite-cubic finite elements.
+    n_elements : int, optional
+        FE mesh (``"fem"`` only); default :func:`default_n_elements`
+        ``= max(40, ceil(8 (n + 1/2) pi))``.
+
+    Returns
+    -------
+    Modes
+        Frequencies [rad/s] ascending and mass-orthonormal shapes (end masses included).
+
+    Raises
+    ------
+    ParameterError
+        For a non-Beam ``beam``, ``n < 1``, an unknown ``method`` or a bad ``n_elements``.
+    """
+    if not isinstance(beam, Beam):
+        raise ParameterError(f"beam = {beam!r} must be a vbikit.bridge.Beam instance")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ParameterError(f"n = {n!r} must be an integer >= 1 (number of modes)")
+    n = int(n)
+    if method not in ("exact", "fem"):
+        raise ParameterError(f"method = {method!r} is unknown; valid methods: 'exact', 'fem'")
+    if method == "exact":
+        if n_elements is not None:
+            raise ParameterError(f"n_elements = {n_elements!r} is only meaningful with method='fem'")
+        return _exact_modes(beam, n)
+    if n_elements is None:
+        n_elements = default_n_elements(n)
+    if isinstance(n_elements, bool) or not isinstance(n_elements, (int, np.integer)) or n_elements < 1:
+        raise ParameterError(f"n_elements = {n_elements!r} must be an integer >= 1")
+    n_elements = int(n_elements)
+    n_free = 2 * (n_elements + 1) - sum(
+        math.isinf(v) for s in (beam.left, beam.right) for v in (s.k_t, s.k_r)
+    )
+    if n_free < n:
+        raise ParameterError(
+            f"n_elements = {n_elements} gives {n_free} free DOFs, fewer than n = {n} modes; "
+            f"use n_elements >= {default_n_elements(n)}"
+        )
+    return _fem_modes(beam, n, n_elements)
+
+
+def damping_matrix(modes: Modes) -> np.ndarray:
+    """Modal damping matrix of the bridge (MODEL.md).
+
+    ``C^b_ij = sum_ends (c_t phi_i phi_j + c_r phi_i' phi_j') + delta_ij 2 zeta omega_i``
+    with the support dashpots ``c_t`` [N s/m], ``c_r`` [N m s/rad] and the
+    beam's uniform damping ratio ``zeta``.
+
+    Parameters
+    ----------
+    modes : Modes
+        Unit-mass-normalised modes.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, n)`` symmetric matrix [1/s].
+    """
+    if not isinstance(modes, Modes):
+        raise ParameterError(f"modes = {modes!r} must be a vbikit.bridge.Modes instance")
+    b = modes.beam
+    phi, dphi = modes.shapes(np.array([0.0, b.length]))
+    C = np.diag(2.0 * b.damping_ratio * modes.omega)
+    for e, sup in enumerate((b.left, b.right)):
+        C += sup.c_t * np.outer(phi[:, e], phi[:, e]) + sup.c_r * np.outer(dphi[:, e], dphi[:, e])
+    return 0.5 * (C + C.T)

@@ -1,0 +1,174 @@
+"""The paper's LQR weight-tuning problem (MODEL.md, "PSO of the weights"; paper Sec. 3-4).
+
+Particles are ``log10(theta)`` in ``[log10 lower, log10 upper]^3``. The fitness
+of a weight vector is ``H = M_1/P_1 + M_2/P_2 + M_3/P_3`` (RMS body
+acceleration, suspension travel and tire deflection of the active suspension
+over the passive one, on the same road realisation, on-bridge window) subject
+to ``M_i < P_i``. Constraint handling ranks every feasible particle before
+every infeasible one: an infeasible particle costs ``3 + H`` (a feasible ``H``
+is below 3), a weight vector whose Riccati equation has no acceptable solution
+costs ``inf``. With several road seeds the ratios are averaged over the seeds
+(robust tuning, which the paper did not do).
+
+The whole swarm is one batched Riccati design (``control.design_gains``) and
+one batched simulation (``simulate.simulate``) per iteration.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from . import pso as _pso
+from .config import Scenario, build_plan, build_road, build_system
+from .control import LQR
+from .simulate import Plan, simulate
+from .system import Feedback
+
+__all__ = ["TuningProblem", "tuning_problem", "evaluate", "fitness", "tune", "TuningResult", "RATIO_KEYS",
+           "landscape"]
+
+#: The three outputs of the fitness, in order.
+RATIO_KEYS = ("body_acceleration", "suspension_travel", "tire_deflection")
+
+
+@dataclass(frozen=True, eq=False)
+class TuningProblem:
+    """Everything the fitness needs, prepared once: plan, roads, passive RMS, LQR options."""
+
+    plan: Plan
+    road_r: np.ndarray    # (S, nt) road elevation under the wheel, m
+    road_dr: np.ndarray   # (S, nt) road slope
+    passive: np.ndarray   # (S, 3) passive RMS of RATIO_KEYS
+    lqr: LQR              # template: reading, design, schedule, r, force_limit, grid
+    seeds: tuple
+    lower: float
+    upper: float
+
+    @property
+    def n_seeds(self) -> int:
+        return self.road_r.shape[0]
+
+
+def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None) -> TuningProblem:
+    """Build the tuning problem of a scenario (its road seed, or ``road_seeds`` for robust tuning)."""
+    seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
+    system = build_system(s)
+    plan = build_plan(s, system)
+    if s.road.file is not None or s.road.smooth:
+        prof = build_road(s, plan)
+        seeds = (s.road.seed,)
+    else:
+        prof = build_road(s, plan, seeds=list(seeds))
+    if prof is None:
+        r = np.zeros((1, plan.nt))
+        dr = np.zeros((1, plan.nt))
+    else:
+        r, dr = prof.on_grid(plan.x_c[0], plan.system.speed * plan.dt, plan.nt)
+    res = simulate(plan, (r, dr), None, store=False, outputs=RATIO_KEYS)
+    rms = res.rms()
+    passive = np.stack([rms[k] for k in RATIO_KEYS], axis=1)
+    c = s.controller
+    lqr = LQR(weights=c.weights, reading=reading or c.reading, design=design or c.design,
+              schedule=schedule or c.schedule, r=c.r, force_limit=c.force_limit, n_min=s.road.n_min)
+    return TuningProblem(plan=plan, road_r=r, road_dr=dr, passive=passive, lqr=lqr, seeds=seeds,
+                         lower=s.pso.lower, upper=s.pso.upper)
+
+
+def evaluate(problem: TuningProblem, theta) -> dict:
+    """Active/passive RMS ratios of a batch of weight vectors ``theta`` (P, 3).
+
+    Returns a dict with ``ratios`` (P, 3) (averaged over road seeds), ``per_seed`` (P, S, 3),
+    ``H`` (P,), ``feasible`` (P,), ``ok`` (P,) (Riccati design succeeded).
+    """
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    P, S = theta.shape[0], problem.n_seeds
+    ctl = replace(problem.lqr, weights=theta)
+    fb, info = ctl.feedback_with_info(problem.plan, on_failure="flag")
+    if S > 1:
+        fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
+                      force_limit=fb.force_limit)
+    r = np.tile(problem.road_r, (P, 1))
+    dr = np.tile(problem.road_dr, (P, 1))
+    res = simulate(problem.plan, (r, dr), fb, store=False, outputs=RATIO_KEYS)
+    rms = res.rms()
+    M = np.stack([rms[k] for k in RATIO_KEYS], axis=1).reshape(P, S, 3)
+    per_seed = M / problem.passive[None, :, :]
+    ratios = per_seed.mean(axis=1)
+    ok = info["ok"] & np.all(np.isfinite(ratios), axis=1)
+    H = ratios.sum(axis=1)
+    feasible = ok & np.all(ratios < 1.0, axis=1)
+    return {"ratios": ratios, "per_seed": per_seed, "H": H, "feasible": feasible, "ok": ok, "M": M}
+
+
+def fitness(problem: TuningProblem, log_theta) -> np.ndarray:
+    """PSO cost of particles ``log_theta`` (P, 3): ``H`` if feasible, ``3 + H`` if not, ``inf`` if no design."""
+    ev = evaluate(problem, 10.0 ** np.asarray(log_theta, dtype=float))
+    cost = np.where(ev["feasible"], ev["H"], 3.0 + ev["H"])
+    return np.where(ev["ok"], cost, np.inf)
+
+
+@dataclass(frozen=True, eq=False)
+class TuningResult:
+    """Outcome of a tuning run: best weights, their fitness and ratios, and the PSO history."""
+
+    theta: np.ndarray
+    H: float
+    ratios: np.ndarray
+    feasible: bool
+    pso: _pso.PSOResult
+    elapsed: float
+
+    def as_dict(self) -> dict:
+        t = [float(x) for x in self.theta]
+        return {
+            "weights": t,
+            "weight_ratios": {"theta2/theta1": t[1] / t[0], "theta3/theta1": t[2] / t[0]},
+            "fitness": float(self.H),
+            "ratios": {k: float(v) for k, v in zip(RATIO_KEYS, self.ratios)},
+            "feasible": bool(self.feasible),
+            "iterations": int(self.pso.iterations),
+            "stopped": self.pso.stopped,
+            "elapsed_s": float(self.elapsed),
+        }
+
+
+def pso_options(s: Scenario, particles=None, iterations=None) -> _pso.PSOOptions:
+    p = s.pso
+    return _pso.PSOOptions(particles=particles or p.particles, iterations=iterations or p.iterations,
+                           inertia=p.inertia, w_start=p.w_start, w_end=p.w_end, c1=p.c1, c2=p.c2, elite=p.elite)
+
+
+def tune(problem: TuningProblem, options: _pso.PSOOptions, seed: int = 0, callback=None, checkpoint=None,
+         resume: bool = False) -> TuningResult:
+    """Run the PSO on the tuning problem (one batched evaluation per iteration)."""
+    lo, hi = math.log10(problem.lower), math.log10(problem.upper)
+    t0 = time.perf_counter()
+    res = _pso.minimize(lambda X: fitness(problem, X), [lo] * 3, [hi] * 3, options, seed=seed,
+                        callback=callback, checkpoint=checkpoint, resume=resume)
+    theta = 10.0 ** np.asarray(res.x, dtype=float)
+    ev = evaluate(problem, theta)
+    return TuningResult(theta=theta, H=float(ev["H"][0]), ratios=ev["ratios"][0], feasible=bool(ev["feasible"][0]),
+                        pso=res, elapsed=time.perf_counter() - t0)
+
+
+def landscape(problem: TuningProblem, n: int = 25, span=(-10.0, 10.0), theta_1: float = 1e10):
+    """Fitness over the two weight ratios ``log10(theta_2/theta_1)``, ``log10(theta_3/theta_1)``.
+
+    Only the ratios matter (``R`` scales with ``theta_1``), so a 2-D map is the
+    whole landscape. Returns ``(a, b, cost)`` with ``a``, ``b`` the log10 ratios
+    (n,) and ``cost`` (n, n) the PSO cost (``H``, ``3 + H`` infeasible, ``inf``).
+    """
+    a = np.linspace(span[0], span[1], n)
+    b = np.linspace(span[0], span[1], n)
+    A, Bm = np.meshgrid(a, b, indexing="ij")
+    theta = np.stack([np.full(A.size, theta_1), theta_1 * 10.0 ** A.ravel(), theta_1 * 10.0 ** Bm.ravel()], axis=1)
+    costs = []
+    for i in range(0, theta.shape[0], 100):
+        ev = evaluate(problem, theta[i:i + 100])
+        c = np.where(ev["feasible"], ev["H"], 3.0 + ev["H"])
+        costs.append(np.where(ev["ok"], c, np.inf))
+    return a, b, np.concatenate(costs).reshape(n, n)
