@@ -484,7 +484,19 @@ def _j0(lam: float) -> int:
 
 
 def _count(lam: float, ends: _Ends) -> int:
-    """Wittrick-Williams count: number of eigenvalues ``beta L < lam`` (rigid modes included)."""
+    """Wittrick-Williams count: number of eigenvalues ``beta L < lam`` (rigid modes included).
+
+    ``J = J_0 + s{K}``: ``J_0`` counts the clamped-clamped eigenvalues below
+    ``lam`` and ``s{K}`` the negative eigenvalues of the dynamic stiffness
+    matrix of the span on its unconstrained end DOFs ``(w(0), w_x(0), w(L),
+    w_x(L))``, with the effective springs ``k - omega^2 M_0`` added.  The end
+    forces are ``(EI w_xxx(0), -EI w_xx(0), -EI w_xxx(L), EI w_xx(L))``; after
+    the congruence ``diag(s^-3/2, s^-1/2, s^-3/2, s^-1/2)`` the nondimensional
+    matrix is simply ``F B^-1`` (scaled force rows times the inverse of the
+    scaled displacement rows, entries O(1)) and the springs become
+    ``kappa_t / s^3`` and ``kappa_r / s``.  A congruence keeps the sign count
+    (Sylvester's law of inertia).
+    """
     kind = "exp" if lam >= _LAM_SWITCH else "krylov"
     V, s = _end_values(lam, kind)
     B = np.array([V[0, 0], V[0, 1], V[1, 0], V[1, 1]])
@@ -562,6 +574,12 @@ class Modes:
         ``(n,)`` natural circular frequencies [rad/s], ascending, 0 for rigid modes.
     rigid : numpy.ndarray
         ``(n,)`` bool, True for rigid-body (zero-frequency) modes.
+
+    Shapes are evaluated at any positions by :meth:`shapes` (``phi`` and
+    ``phi'``), :meth:`phi`, :meth:`dphi` and :meth:`derivative` (orders 0-3);
+    ``phi`` is in kg^-1/2 (unit generalised mass), ``phi'`` in kg^-1/2 m^-1.
+    Exact modes are stored as basis coefficients, FEM modes as nodal values
+    and slopes (Hermite-cubic interpolation).  Arrays are read-only.
     """
 
     beam: Beam
@@ -735,13 +753,14 @@ def _isolate(count, lo: float, hi: float, first: int, last: int) -> list[tuple[f
         stack.append((a, na, m, nm))
         stack.append((m, nm, b, nb))
     brackets = [found[i] for i in range(first, last)]
-    if len(set(brackets)) < len(brackets):
-        # Never met for a single span (its non-zero eigenvalues are simple); refuse rather
-        # than return two copies of one mode.
-        raise RuntimeError(
-            f"the frequency equation has a multiple root near beta L = {brackets[0][0]:.6g}; "
-            "use method='fem'"
-        )
+    for i in range(1, len(brackets)):
+        if brackets[i] == brackets[i - 1]:
+            # Not met for a single span (its non-zero eigenvalues are simple); refuse rather
+            # than return two copies of one mode.
+            raise RuntimeError(
+                f"the frequency equation has a multiple root at beta L = {brackets[i][0]:.12g}; "
+                "use method='fem'"
+            )
     return brackets
 
 
@@ -915,9 +934,11 @@ def _fem_energy_factor(beam: Beam, ne: int, full: np.ndarray) -> np.ndarray:
     h = beam.length / ne
     w, t = full[0::2], full[1::2]
     dw = w[:-1] - w[1:]
+    scale = math.sqrt(beam.bending_stiffness * h / 2) / h**2  # 2-point Gauss weight h/2
     parts = []
     for s in (0.5 - 0.5 / math.sqrt(3.0), 0.5 + 0.5 / math.sqrt(3.0)):
-        parts.append(((12 * s - 6) * dw + (6 * s - 4) * t[:-1] + (6 * s - 2) * t[1:]) * (math.sqrt(beam.bending_stiffness * h / 2) / h**2))
+        # h^2 w''(s) = (12 s - 6)(w_1 - w_2) + (6 s - 4) h theta_1 + (6 s - 2) h theta_2
+        parts.append(((12 * s - 6) * dw + (6 * s - 4) * t[:-1] + (6 * s - 2) * t[1:]) * scale)
     for sup, (iw, it) in ((beam.left, (0, 0)), (beam.right, (-1, -1))):
         if math.isfinite(sup.k_t) and sup.k_t > 0:
             parts.append(math.sqrt(sup.k_t) * w[iw][None, :])

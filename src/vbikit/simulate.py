@@ -44,6 +44,9 @@ __all__ = ["DEFAULT_DT", "Plan", "prepare", "Feedback", "Results", "simulate", "
 #: Default time step, s (see module docstring).
 DEFAULT_DT = 5e-4
 
+#: Below this many cases per chunk the case-by-case kernel is used (measured crossover).
+SMALL_BATCH = 8
+
 #: Minimum number of steps per period of the highest frequency in the model.
 MIN_STEPS_PER_PERIOD = 8
 
@@ -77,6 +80,16 @@ class Plan:
     w: np.ndarray = field(repr=False)
     x_start: float = 0.0
     t_after: float = 1.0
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def output_arrays(self, sel: tuple):
+        """Contiguous output matrices ``(C, D_r, d_0, d_a)`` of the outputs ``sel`` (computed once per selection)."""
+        if sel not in self._cache:
+            out = self.outputs
+            idx = list(sel)
+            self._cache[sel] = tuple(np.ascontiguousarray(a[..., idx, :] if a.ndim == 3 else a[..., idx])
+                                     for a in (out.C, out.D_r, out.d_0, out.d_a))
+        return self._cache[sel]
 
     @property
     def nt(self) -> int:
@@ -154,18 +167,30 @@ def prepare(
     nz = system.n_state
     h2 = 0.5 * dt
     eye = np.eye(nz)
-    S = eye - h2 * ss.A[1:]
+    # steps with both ends off the span share one matrix (the wheel is on the rigid road): solve it once
+    off = ~on_bridge
+    same = off[:-1] & off[1:]
+    steps = np.flatnonzero(~same)
+    if same.any():
+        steps = np.r_[steps, np.flatnonzero(same)[0]]
+    S = eye - h2 * ss.A[steps + 1]
     rhs = np.concatenate(
         [
-            eye + h2 * ss.A[:-1],
-            h2 * ss.B_r[:-1],
-            h2 * ss.B_r[1:],
-            (h2 * (ss.f[:-1] + ss.f[1:]))[:, :, None],
-            np.broadcast_to((h2 * ss.b)[None, :, None], (nt - 1, nz, 1)),
+            eye + h2 * ss.A[steps],
+            h2 * ss.B_r[steps],
+            h2 * ss.B_r[steps + 1],
+            (h2 * (ss.f[steps] + ss.f[steps + 1]))[:, :, None],
+            np.broadcast_to((h2 * ss.b)[None, :, None], (steps.size, nz, 1)),
         ],
         axis=2,
     )
-    X = np.linalg.solve(S, rhs)
+    Xs = np.linalg.solve(S, rhs)
+    X = np.empty((nt - 1,) + Xs.shape[1:])
+    if same.any():
+        X[~same] = Xs[:-1]
+        X[same] = Xs[-1]
+    else:
+        X[:] = Xs
     return Plan(
         system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
         T=np.ascontiguousarray(X[:, :, :nz]),
@@ -292,19 +317,16 @@ def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
                 if c != 0.0:
                     for b in range(B):
                         y[b] += c * z[j, b]
-            for b in range(B):
-                yb = y[b]
-                for wdw in range(2):
-                    if wdw == 0 and not win[k]:
-                        continue
+            for wdw in range(2):
+                if wdw == 0 and not win[k]:
+                    continue
+                for b in range(B):
+                    yb = y[b]
                     s_sum[wdw, i, b] += yb
                     s_sq[wdw, i, b] += yb * yb
-                    if yb < s_min[wdw, i, b]:
-                        s_min[wdw, i, b] = yb
-                    if yb > s_max[wdw, i, b]:
-                        s_max[wdw, i, b] = yb
-                    if yb < 0.0:
-                        s_neg[wdw, i, b] += 1
+                    s_min[wdw, i, b] = min(s_min[wdw, i, b], yb)
+                    s_max[wdw, i, b] = max(s_max[wdw, i, b], yb)
+                    s_neg[wdw, i, b] += yb < 0.0
             si = store[i]
             if si >= 0:
                 for b in range(B):
@@ -369,6 +391,93 @@ def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
             wi = w[k, i]
             for b in range(B):
                 z[i, b] = P[i, b] + wi * F[b]
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _kernel_cases(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, hist, sat):  # pragma: no cover
+    """The same step as :func:`_kernel`, looping over cases outside the time loop.
+
+    Faster for a handful of cases (no inner loops of length one); it writes
+    every output's history to ``hist`` (ny, B, nt) and leaves the statistics
+    to :func:`_stats`. The batch kernel vectorises over cases and wins from
+    about eight cases on.
+    """
+    nt = E.shape[0]
+    B = E.shape[2]
+    nz = T.shape[1]
+    ny = Cy.shape[1]
+    z = np.zeros(nz)
+    P = np.zeros(nz)
+    for b in range(B):
+        for i in range(nz):
+            z[i] = 0.0
+        F = 0.0
+        if has_fb:
+            F = -((1.0 - kw[0]) * Kg[kidx[0], nz, b] + kw[0] * Kg[kidx[0] + 1, nz, b]) * E[0, 0, b]
+            if flim > 0.0 and abs(F) > flim:
+                F = flim if F > 0.0 else -flim
+                sat[b] += 1
+        for k in range(nt):
+            e0 = E[k, 0, b]
+            e1 = E[k, 1, b]
+            for i in range(ny):
+                yb = d0[k, i] + Dr[k, i, 0] * e0 + Dr[k, i, 1] * e1 + da[i] * F
+                for j in range(nz):
+                    yb += Cy[k, i, j] * z[j]
+                hist[i, b, k] = yb
+            if k == nt - 1:
+                break
+            n0 = E[k + 1, 0, b]
+            n1 = E[k + 1, 1, b]
+            for i in range(nz):
+                acc = (Fs[k, i] + w[k, i] * F + Gr[k, i, 0] * e0 + Gr[k, i, 1] * e1
+                       + Gr[k, i, 2] * n0 + Gr[k, i, 3] * n1)
+                for j in range(nz):
+                    acc += T[k, i, j] * z[j]
+                P[i] = acc
+            Fn = 0.0
+            if has_fb:
+                ik = kidx[k + 1]
+                ak = kw[k + 1]
+                num = 0.0
+                den = 1.0
+                for j in range(nz):
+                    gj = (1.0 - ak) * Kg[ik, j, b] + ak * Kg[ik + 1, j, b]
+                    num += gj * P[j]
+                    den += gj * w[k, j]
+                num += ((1.0 - ak) * Kg[ik, nz, b] + ak * Kg[ik + 1, nz, b]) * n0
+                Fn = -num / den
+                if flim > 0.0 and abs(Fn) > flim:
+                    Fn = flim if Fn > 0.0 else -flim
+                    sat[b] += 1
+            F = Fn
+            for i in range(nz):
+                z[i] = P[i] + w[k, i] * F
+
+
+@numba.njit(cache=True, nogil=True)
+def _stats(Y, win, i_act, i_vel, s_sum, s_sq, s_min, s_max, s_neg, s_pow):  # pragma: no cover - compiled
+    """Window statistics of full histories ``Y`` (ny, B, nt), as the batch kernel accumulates them."""
+    ny, B, nt = Y.shape
+    for b in range(B):
+        for k in range(nt):
+            for wdw in range(2):
+                if wdw == 0 and not win[k]:
+                    continue
+                for i in range(ny):
+                    yb = Y[i, b, k]
+                    s_sum[wdw, i, b] += yb
+                    s_sq[wdw, i, b] += yb * yb
+                    if yb < s_min[wdw, i, b]:
+                        s_min[wdw, i, b] = yb
+                    if yb > s_max[wdw, i, b]:
+                        s_max[wdw, i, b] = yb
+                    if yb < 0.0:
+                        s_neg[wdw, i, b] += 1
+                if i_act >= 0 and i_vel >= 0:
+                    pw = Y[i_act, b, k] * Y[i_vel, b, k]
+                    s_pow[wdw, 0, b] += pw
+                    s_pow[wdw, 1, b] += abs(pw)
 
 
 def _road_inputs(plan: Plan, road) -> np.ndarray:
@@ -499,10 +608,7 @@ def simulate(
     s_neg = np.zeros((2, ny, B), dtype=np.int64)
     s_pow = np.zeros((2, 2, B))
     sat = np.zeros(B, dtype=np.int64)
-    Cy = np.ascontiguousarray(out.C[:, sel])
-    Dr = np.ascontiguousarray(out.D_r[:, sel])
-    d0 = np.ascontiguousarray(out.d_0[:, sel])
-    da = np.ascontiguousarray(out.d_a[sel])
+    Cy, Dr, d0, da = plan.output_arrays(tuple(sel))
 
     def run(lo, hi):
         sl = slice(lo, hi)
@@ -510,9 +616,16 @@ def simulate(
         res = [np.ascontiguousarray(a[..., sl]) for a in (s_sum, s_sq, s_min, s_max, s_neg, s_pow)]
         hc = np.zeros((len(stored), hi - lo, nt))
         satc = np.zeros(hi - lo, dtype=np.int64)
-        _kernel(plan.T, plan.Gr, plan.Fs, plan.w, Cy, Dr, da, d0,
-                np.ascontiguousarray(E_all[:, :, sl]), Kc, kidx, kw, has_fb, flim, win,
-                store_idx, hc, *res[:5], i_act, i_vel, res[5], satc)
+        Ec = np.ascontiguousarray(E_all[:, :, sl])
+        if hi - lo < SMALL_BATCH:
+            Y = np.zeros((ny, hi - lo, nt))
+            _kernel_cases(plan.T, plan.Gr, plan.Fs, plan.w, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, Y, satc)
+            _stats(Y, win, i_act, i_vel, *res)
+            for j, s_ in enumerate(stored):
+                hc[j] = Y[names.index(s_)]
+        else:
+            _kernel(plan.T, plan.Gr, plan.Fs, plan.w, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, win,
+                    store_idx, hc, *res[:5], i_act, i_vel, res[5], satc)
         for a, r in zip((s_sum, s_sq, s_min, s_max, s_neg, s_pow), res):
             a[..., sl] = r
         hist[:, sl, :] = hc

@@ -1,0 +1,121 @@
+"""The vbikit command: outputs, JSON shapes, and bad input as one line with exit code 2."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from vbikit import cli
+
+
+def run(argv, capsys):
+    code = cli.main(argv)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_modes_json_and_plot(tmp_path, capsys):
+    png = tmp_path / "modes.png"
+    code, out, err = run(["modes", "--json", "--plot", str(png)], capsys)
+    assert code == 0
+    d = json.loads(out)
+    assert d["method"] == "exact" and len(d["frequencies_hz"]) == 5
+    code, out2, _ = run(["modes", "--json", "--method", "fem"], capsys)
+    f = np.array(json.loads(out2)["frequencies_hz"])
+    np.testing.assert_allclose(f, d["frequencies_hz"], rtol=1e-6)
+    assert png.stat().st_size > 1000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_road_json_csv_plot(tmp_path, capsys):
+    csv = tmp_path / "road.csv"
+    code, out, err = run(["road", "--class", "B", "--seed", "3", "--length", "100", "--out", str(csv), "--json",
+                          "--plot", str(tmp_path / "road.png")], capsys)
+    assert code == 0
+    d = json.loads(out)
+    assert d["class"] == "B" and d["seed"] == 3 and d["length_m"] == pytest.approx(100.0)
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert np.sqrt(np.mean(data[:, 1] ** 2)) == pytest.approx(d["rms_m"], rel=1e-12)
+
+
+def test_simulate_json_keys(capsys):
+    code, out, err = run(["simulate", "--json"], capsys)
+    assert code == 0
+    d = json.loads(out)
+    for key in ("body_acceleration", "suspension_travel", "tire_deflection", "tire_force", "contact_force",
+                "bridge_contact_displacement", "bridge_midspan_displacement"):
+        assert key in d["rms"] and key in d["peak"]
+    assert d["rms"]["body_acceleration"] > 0
+    # the class C road at 20 m/s lifts the wheel: the CLI must warn
+    assert d["contact"]["tensile"] and "tensile" in err
+
+
+def test_simulate_out_writes_files(tmp_path, capsys):
+    code, out, err = run(["simulate", "--road-class", "A", "--out", str(tmp_path / "o")], capsys)
+    assert code == 0
+    summ = json.loads((tmp_path / "o" / "summary.json").read_text())
+    hist = np.genfromtxt(tmp_path / "o" / "histories.csv", delimiter=",", names=True)
+    on = hist["on_bridge"] == 1
+    assert np.sqrt(np.mean(hist["body_acceleration"][on] ** 2)) == pytest.approx(summ["rms"]["body_acceleration"], rel=1e-7)
+    assert not summ["contact"]["tensile"]  # class A: the wheel stays on the deck
+    assert not [p for p in (tmp_path / "o").iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["modes", "--modes", "0"], "n_modes"),
+    (["simulate", "--speed", "-3"], "speed"),
+    (["simulate", "--speed", "nan"], "speed"),
+    (["simulate", "--dt", "0"], "dt"),
+    (["simulate", "--dt", "0.05"], "too coarse"),
+    (["simulate", "--road-class", "Q"], "class"),
+    (["simulate", "--road-file", "/no/such/road.csv"], "road.csv"),
+    (["simulate", "--controller", "lqr", "--weights", "1", "-1", "1"], "weights"),
+    (["simulate", "--config", "/no/such.toml"], "does not exist"),
+])
+def test_bad_input_one_line_exit_2(argv, fragment, capsys):
+    code, out, err = run(argv, capsys)
+    assert code == 2
+    lines = [l for l in err.strip().splitlines() if l]
+    assert len(lines) == 1 and lines[0].startswith("vbikit: error:") and fragment in lines[0]
+    assert "Traceback" not in err
+
+
+def test_bad_config_file_key(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text("[bridge]\nlenght = 40\n")
+    code, out, err = run(["modes", "--config", str(p)], capsys)
+    assert code == 2 and "did you mean 'length'" in err
+
+
+def test_bad_road_files(tmp_path, capsys):
+    cases = {
+        "missing_col.csv": "x_m,z\n0,0\n1,0\n2,0\n3,0\n",
+        "nonincreasing.csv": "x_m,elevation_m\n0,0\n1,0\n1,0\n3,0\n4,0\n",
+        "nan.csv": "x_m,elevation_m\n0,0\n1,nan\n2,0\n3,0\n4,0\n",
+    }
+    for name, text in cases.items():
+        p = tmp_path / name
+        p.write_text(text)
+        code, out, err = run(["simulate", "--road-file", str(p)], capsys)
+        assert code == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, (name, err)
+    # a valid file that does not cover the path (x_start..L + v t_after)
+    x = np.linspace(0, 30, 301)
+    p = tmp_path / "short.csv"
+    p.write_text("x_m,elevation_m\n" + "\n".join(f"{a},{0.001 * np.sin(a)}" for a in x) + "\n")
+    code, out, err = run(["simulate", "--road-file", str(p)], capsys)
+    assert code == 2 and "covers" in err
+
+
+def test_measured_road_file_runs(tmp_path, capsys):
+    x = np.linspace(-5, 80, 1701)
+    p = tmp_path / "road.csv"
+    p.write_text("x_m,elevation_m\n" + "\n".join(f"{a},{0.002 * np.sin(0.7 * a)}" for a in x) + "\n")
+    code, out, err = run(["simulate", "--road-file", str(p), "--json"], capsys)
+    assert code == 0
+    assert json.loads(out)["rms"]["tire_deflection"] > 0
+
+
+def test_entry_point_subprocess_exit_code():
+    r = subprocess.run([sys.executable, "-m", "vbikit.cli", "simulate", "--speed", "-1"], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr

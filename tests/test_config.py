@@ -1,0 +1,116 @@
+"""Config: TOML -> validated scenarios, paper defaults, unknown keys named with the nearest valid key."""
+
+import math
+
+import pytest
+
+from vbikit import bridge, config
+from vbikit.errors import ConfigError
+
+
+def test_defaults_are_the_paper_case():
+    s = config.load()
+    b = s.bridge.beam()
+    assert (b.length, b.density, b.youngs_modulus) == (45.0, 2500.0, 7e9)
+    assert b.area == pytest.approx(9.8 * 1.8, rel=1e-15)
+    assert b.inertia == pytest.approx(9.8 * 1.8**3 / 12, rel=1e-15)
+    assert (b.left.k_t, b.left.c_t, b.left.k_r, b.left.c_r) == (4.5e10, 1e5, 8.6e12, 2.5e8)
+    assert b.right == b.left
+    v = s.vehicle.build()
+    assert (v.m_s, v.m_u, v.k_s, v.c_s, v.b_s, v.k_u, v.c_u) == (1460, 80, 2.944e4, 8760, 400, 2.5e6, 700)
+    assert (s.road.road_class, s.simulation.speed, s.bridge.n_modes) == ("C", 20.0, 5)
+    assert (s.pso.particles, s.pso.iterations, s.pso.inertia, s.pso.c1, s.pso.c2) == (100, 100, 0.8, 1.5, 1.5)
+
+
+def test_sections_and_overrides():
+    s = config.loads("""
+[bridge]
+supports = "simply-supported"
+n_modes = 7
+[bridge.left]
+k_r = 1e9
+M_0 = 500.0
+[road]
+class = "b"
+seed = 4
+[vehicle]
+model = "quarter-car"
+b_s = 300
+[simulation]
+speed = 25
+gravity = false
+""")
+    b = s.bridge.beam()
+    assert math.isinf(b.left.k_t) and b.left.k_r == 1e9 and b.left.M_0 == 500.0
+    assert b.right == bridge.support_preset("simply-supported")[1]
+    assert s.bridge.n_modes == 7 and s.road.spec().road_class == "B" and s.road.seed == 4
+    assert s.vehicle.build().b_s == 300 and s.simulation.speed == 25 and s.simulation.gravity is False
+
+
+def test_area_inertia_instead_of_width_height():
+    s = config.loads("[bridge]\narea = 2.0\ninertia = 0.5\n")
+    b = s.bridge.beam()
+    assert (b.area, b.inertia) == (2.0, 0.5)
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("[bridge]\nlenght = 40\n", "'lenght' in [bridge] (did you mean 'length'?)"),
+    ("[brige]\n", "'brige' in [top level] (did you mean 'bridge'?)"),
+    ("[bridge.left]\nkt = 1\n", "(did you mean 'k_t'?)"),
+    ("[road]\nclas = 'C'\n", "(did you mean 'class'?)"),
+    ("[vehicle]\nP = 1000\n", "not a parameter of model 'quarter-car'"),
+    ("[simulation]\nsped = 3\n", "(did you mean 'speed'?)"),
+])
+def test_unknown_key_names_it_and_nearest(text, fragment):
+    with pytest.raises(ConfigError) as e:
+        config.loads(text)
+    assert fragment in str(e.value)
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("[bridge]\nlength = -1\n", "length"),
+    ("[bridge]\nyoungs_modulus = 0\n", "youngs_modulus"),
+    ("[bridge]\ndensity = nan\n", "density"),
+    ("[bridge]\nheight = inf\n", "height"),
+    ("[bridge.right]\nc_t = -5\n", "c_t"),
+    ("[bridge]\nn_modes = 0\n", "n_modes"),
+    ("[road]\nclass = 'Z'\n", "class"),
+    ("[road]\nn_min = 3.0\n", "n_m"),
+    ("[vehicle]\nm_s = 0\n", "m_s"),
+    ("[vehicle]\nk_s = -1\n", "k_s"),
+    ("[simulation]\nspeed = 0\n", "speed"),
+    ("[simulation]\ndt = -1e-3\n", "dt"),
+    ("[controller]\nweights = [1, 0, 1]\n", "weights"),
+    ("[controller]\nreading = 'psychic'\n", "reading"),
+    ("[bridge]\nlength = 'long'\n", "length"),
+    ("not toml = = =", "TOML"),
+])
+def test_bad_values_raise_config_error_naming_the_field(text, fragment):
+    with pytest.raises(ConfigError) as e:
+        config.loads(text)
+    assert fragment in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_toml_round_trip():
+    s = config.loads("[bridge]\nsupports='clamped-free'\n[bridge.right]\nI_0 = 3.0\n[vehicle]\nmodel='moving-mass'\nm=900\n"
+                     "[controller]\nkind='lqr'\nweights=[1e9, 2e10, 3e11]\n[simulation]\npositions=[10.0, 30.0]\n")
+    s2 = config.loads(config.to_toml(s))
+    assert config.to_dict(s2) == config.to_dict(s)
+    assert config.to_dict(config.loads(config.to_toml(config.load()))) == config.to_dict(config.load())
+
+
+def test_with_values_and_get_value():
+    s = config.with_values(config.load(), {"vehicle.b_s": 250, "road.class": "B", "bridge.left.k_r": 1e9})
+    assert config.get_value(s, "vehicle.b_s") == 250
+    assert config.get_value(s, "bridge.left.k_r") == 1e9
+    assert config.get_value(s, "bridge.right.k_r") == 8.6e12
+    with pytest.raises(ConfigError, match="vehicle.nonsense"):
+        config.with_values(config.load(), {"vehicle.nonsense": 1})
+    with pytest.raises(ConfigError, match="simulation.speed"):
+        config.with_values(config.load(), {"simulation.speed": -1})
+
+
+def test_missing_file():
+    with pytest.raises(ConfigError, match="does not exist"):
+        config.load("/nonexistent/scenario.toml")
