@@ -57,8 +57,11 @@ __all__ = [
 READINGS = ("road-aware", "road-blind")
 DESIGNS = ("coupled", "vehicle")
 SCHEDULES = ("frozen", "constant")
-#: Default number of on-span grid positions of the frozen schedule (measured: README).
-DEFAULT_GRID = 9
+#: Default number of on-span grid positions of the frozen schedule. Measured on the paper's case
+#: (class C, 20 m/s) against a design at every 4th time step, worst RMS output, with the gains
+#: interpolated by piecewise-cubic Lagrange: G = 9: 1.8e-3, 13: 7.9e-4, 17: 2.9e-4, 33: 2.1e-5
+#: (paper weights, road-aware: the hardest of four cases); the constant schedule differs by up to 6.5e-2.
+DEFAULT_GRID = 17
 #: Tolerance on the relative Riccati residual.
 RESIDUAL_TOL = 1e-8
 _COST_OUTPUTS = ("body_acceleration", "suspension_travel", "tire_deflection")
@@ -123,8 +126,9 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
         Input weight, > 0.
     N : ndarray (B, n) or (n,), optional
         Cross weight.
-    labels : sequence of str, optional
-        What each batch element is (weights, position), for error messages.
+    labels : sequence of str or callable, optional
+        What each batch element is (weights, position), for error messages
+        (``labels[i]`` or ``labels(i)``).
     on_failure : {"raise", "flag"}
         ``"flag"`` returns failed elements with ``ok[i] = False`` and zero gain
         instead of raising (a swarm of candidate weights needs this).
@@ -142,6 +146,8 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
     Q = 0.5 * (Q + np.swapaxes(Q, -1, -2))
     R = np.broadcast_to(np.asarray(R, dtype=float), (Bn,))
     N = np.zeros((Bn, n)) if N is None else np.broadcast_to(np.asarray(N, dtype=float), (Bn, n))
+    if on_failure not in ("raise", "flag"):
+        raise ParameterError(f"on_failure = {on_failure!r} must be 'raise' or 'flag'")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(Q)) and np.all(np.isfinite(R)) and np.all(np.isfinite(N))):
         raise RiccatiError("Riccati data contain NaN or infinite values")
     if np.any(R <= 0):
@@ -155,16 +161,19 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
     H[:, :n, n:] = -G
     H[:, n:, :n] = -Qb
     H[:, n:, n:] = -np.swapaxes(Ab, -1, -2)
-    # symplectic scaling diag(D, 1/D), as scipy's solve_continuous_are does
-    _, (sca, _) = sla.matrix_balance(np.abs(H).max(axis=0), permute=False, separate=True)
-    sca = np.log2(sca)
-    s = np.round((sca[n:] - sca[:n]) / 2)
-    D = np.exp2(s)  # z = D z_tilde, lambda = P z: scaled P_tilde = D P D
-    Ht = H.copy()
-    Ht[:, :n, :n] = Ab * (1.0 / D)[:, None] * D[None, :]
-    Ht[:, :n, n:] = -G * (1.0 / D)[:, None] * (1.0 / D)[None, :]
-    Ht[:, n:, :n] = -Qb * D[:, None] * D[None, :]
-    Ht[:, n:, n:] = -np.swapaxes(Ab, -1, -2) * D[:, None] * (1.0 / D)[None, :]
+    # symplectic scaling diag(D, 1/D) of each element (as scipy's solve_continuous_are does), so
+    # an element's solution does not depend on the rest of the batch
+    D = np.empty((Bn, n))
+    for i in range(Bn):
+        _, (sca, _) = sla.matrix_balance(np.abs(H[i]), permute=False, separate=True)
+        sca = np.log2(sca)
+        D[i] = np.exp2(np.round((sca[n:] - sca[:n]) / 2))
+    Di = 1.0 / D
+    Ht = np.empty_like(H)
+    Ht[:, :n, :n] = Ab * Di[:, :, None] * D[:, None, :]
+    Ht[:, :n, n:] = -G * Di[:, :, None] * Di[:, None, :]
+    Ht[:, n:, :n] = -Qb * D[:, :, None] * D[:, None, :]
+    Ht[:, n:, n:] = -np.swapaxes(Ab, -1, -2) * D[:, :, None] * Di[:, None, :]
 
     def solve_chunk(sl):
         lam, V = np.linalg.eig(Ht[sl])
@@ -174,7 +183,15 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
         U1 = U[:, :n, :]
         U2 = U[:, n:, :]
         with np.errstate(all="ignore"):
-            Pt = np.linalg.solve(np.swapaxes(U1, -1, -2), np.swapaxes(U2, -1, -2))
+            try:
+                Pt = np.linalg.solve(np.swapaxes(U1, -1, -2), np.swapaxes(U2, -1, -2))
+            except np.linalg.LinAlgError:  # some element singular: solve one by one, NaN where singular
+                Pt = np.full(U2.shape, np.nan, dtype=U2.dtype)
+                for j in range(U1.shape[0]):
+                    try:
+                        Pt[j] = np.linalg.solve(U1[j].T, U2[j].T)
+                    except np.linalg.LinAlgError:
+                        pass
         Pt = np.swapaxes(Pt, -1, -2).real
         nneg = np.sum(lam.real < 0, axis=1)
         return Pt, lam_s, nneg
@@ -186,19 +203,19 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
     else:
         parts = [solve_chunk(c) for c in chunks]
     Pt = np.concatenate([p[0] for p in parts])
+    lam_cl = np.concatenate([p[1] for p in parts])
     nneg = np.concatenate([p[2] for p in parts])
-    P = Pt * (D[:, None] * D[None, :])  # P = D^-1 P_tilde D^-1 in z coordinates -> here D scales
-    P = Pt / (D[:, None] * D[None, :])
+    P = Pt * (Di[:, :, None] * Di[:, None, :])  # back from the scaled coordinates
     P = 0.5 * (P + np.swapaxes(P, -1, -2))
     K = (np.einsum("bij,bi->bj", P, b) + N) / R[:, None]
     res = _residual(A, b, Q, R, N, P)
-    Acl = A - b[:, :, None] * K[:, None, :]
-    max_real = np.linalg.eigvals(Acl).real.max(axis=1)
+    # the stable eigenvalues of the Hamiltonian are those of A - b K once the residual is small
+    max_real = lam_cl.real.max(axis=1)
     with np.errstate(all="ignore"):
         bad = ~((res < RESIDUAL_TOL) & (max_real < 0) & (nneg == n) & np.all(np.isfinite(P), axis=(1, 2)))
     ok = np.ones(Bn, dtype=bool)
     for i in np.flatnonzero(bad):
-        what = labels[i] if labels is not None else f"batch element {i}"
+        what = (labels(i) if callable(labels) else labels[i]) if labels is not None else f"batch element {i}"
         try:
             Pi = sla.solve_continuous_are(A[i], b[i][:, None], Q[i], np.array([[R[i]]]), s=N[i][:, None])
             Pi = 0.5 * (Pi + Pi.T)
@@ -342,8 +359,9 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
         Nc = np.einsum("bgkm,k->bgm", EQ, dm.f)
         R = np.einsum("bk,k->b", Wn, dm.f**2)[:, None] + rn[:, None]
         R = np.broadcast_to(R, (Bn, Gg))
-        labels = [f"weights {tuple(float(x) for x in W[i])} at x_c = {dm.x_c[j]:g} m ({reading}, {dsg})"
-                  for i in range(Bn) for j in range(Gg)]
+        def labels(k, dm=dm, Gg=Gg, dsg=dsg):
+            i, j = divmod(k, Gg)
+            return f"weights {tuple(float(x) for x in W[i])} at x_c = {dm.x_c[j]:g} m ({reading}, {dsg})"
         sol = care(np.broadcast_to(dm.A[None], (Bn, Gg, m, m)).reshape(-1, m, m), dm.b,
                    Q.reshape(-1, m, m), R.reshape(-1), Nc.reshape(-1, m), labels=labels, workers=workers,
                    on_failure=on_failure)
@@ -426,29 +444,35 @@ class LQR:
             raise ParameterError(f"controller.r = {self.r!r} must be a finite number >= 0")
         if self.force_limit is not None and not (math.isfinite(self.force_limit) and self.force_limit > 0):
             raise ParameterError(f"controller.force_limit = {self.force_limit!r} must be a finite number > 0 (N)")
-        if int(self.grid) < 2:
-            raise ParameterError(f"controller grid = {self.grid!r} must be >= 2 positions")
+        if isinstance(self.grid, bool) or not isinstance(self.grid, (int, np.integer)) or self.grid < 2:
+            raise ParameterError(f"controller grid = {self.grid!r} must be an integer >= 2 (positions on the span)")
+        if not (isinstance(self.n_min, (int, float)) and math.isfinite(self.n_min) and self.n_min > 0):
+            raise ParameterError(f"road n_min = {self.n_min!r} must be a finite number > 0 cycle/m (the road-aware noise model)")
+        if self.position is not None and not (isinstance(self.position, (int, float)) and math.isfinite(self.position)):
+            raise ParameterError(f"controller position = {self.position!r} must be a finite number (m)")
 
     def positions(self, plan) -> np.ndarray:
-        """Design positions (m) for this plan: on-span grid plus the rigid road where the path is off the span."""
+        """Design positions on the span (m): the frozen grid, the constant design point, or none (vehicle)."""
         L = plan.system.length
         if self.design == "vehicle":
-            return np.array([-1.0])
+            return np.array([L / 2])
         if self.schedule == "constant":
             return np.array([L / 2 if self.position is None else float(self.position)])
-        pts = list(np.linspace(0.0, L, int(self.grid)))
-        eps = 1e-9 * L
-        if plan.x_c[0] < 0:
-            pts = [plan.x_c[0], -eps] + pts
-        if plan.x_c[-1] > L:
-            pts = pts + [L + eps, plan.x_c[-1] + eps]
-        return np.array(pts)
+        return np.linspace(0.0, L, int(self.grid))
 
     def gains(self, plan, on_failure="raise"):
-        """``(K, h, grid, info)`` for the plan's system (see :func:`design_gains`)."""
+        """``(K, h, grid, info)``: gains at the span positions, then one row for the rigid road off the span.
+
+        ``K`` is (B, G + 1, nz) and ``h`` (B, G + 1); row ``G`` is the design
+        with the wheel off the span (the vehicle design: the bridge does not
+        couple there). See :func:`design_gains`.
+        """
         x = self.positions(plan)
-        K, h, info = design_gains(plan.system, self.weights, x, self.reading, self.design, self.r, self.n_min,
-                                  on_failure=on_failure)
+        L = plan.system.length
+        if self.position is not None and not (0.0 <= self.position <= L):
+            raise ParameterError(f"controller position = {self.position!r} m must be on the span [0, {L:g}] m")
+        K, h, info = design_gains(plan.system, self.weights, np.r_[x, -1.0], self.reading, self.design, self.r,
+                                  self.n_min, on_failure=on_failure)
         return K, h, x, info
 
     def feedback(self, plan, on_failure="raise") -> Feedback:
@@ -457,11 +481,9 @@ class LQR:
 
     def feedback_with_info(self, plan, on_failure="raise"):
         K, h, x, info = self.gains(plan, on_failure)
-        if self.design == "vehicle" or self.schedule == "constant":
-            # a constant design holds everywhere except off the span, where the
-            # bridge is uncoupled; for simplicity the constant gain is held there too
-            return Feedback(K=K, h=h, grid=x[:1], force_limit=self.force_limit), info
-        return Feedback(K=K, h=h, grid=x, force_limit=self.force_limit), info
+        G = x.size
+        fb = Feedback(K=K[:, :G], h=h[:, :G], grid=x, force_limit=self.force_limit, K_off=K[:, G], h_off=h[:, G])
+        return fb, info
 
     def describe(self) -> str:
         w = np.atleast_2d(np.asarray(self.weights, dtype=float))

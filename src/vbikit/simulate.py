@@ -295,10 +295,10 @@ def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
     den = np.zeros(B)
     # initial actuator force at z = 0: F_0 = -h(x_0) r_0
     if has_fb:
-        i0 = kidx[0]
-        a0 = kw[0]
         for b in range(B):
-            hb = (1.0 - a0) * Kg[i0, nz, b] + a0 * Kg[i0 + 1, nz, b]
+            hb = 0.0
+            for m in range(4):
+                hb += kw[0, m] * Kg[kidx[0, m], nz, b]
             F[b] = -hb * E[0, 0, b]
             if flim > 0.0:
                 if F[b] > flim:
@@ -364,19 +364,22 @@ def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
                     for b in range(B):
                         P[i, b] += tij * z[j, b]
         if has_fb:
-            ik = kidx[k + 1]
-            ak = kw[k + 1]
             for b in range(B):
                 num[b] = 0.0
                 den[b] = 1.0
-            for j in range(nz + 1):
-                for b in range(B):
-                    gj = (1.0 - ak) * Kg[ik, j, b] + ak * Kg[ik + 1, j, b]
-                    if j < nz:
+            for m in range(4):
+                am = kw[k + 1, m]
+                if am == 0.0:
+                    continue
+                im = kidx[k + 1, m]
+                for j in range(nz):
+                    wj = w[k, j]
+                    for b in range(B):
+                        gj = am * Kg[im, j, b]
                         num[b] += gj * P[j, b]
-                        den[b] += gj * w[k, j]
-                    else:
-                        num[b] += gj * E[k + 1, 0, b]
+                        den[b] += gj * wj
+                for b in range(B):
+                    num[b] += am * Kg[im, nz, b] * E[k + 1, 0, b]
             for b in range(B):
                 Fb = -num[b] / den[b]
                 if flim > 0.0:
@@ -413,7 +416,10 @@ def _kernel_cases(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, h
             z[i] = 0.0
         F = 0.0
         if has_fb:
-            F = -((1.0 - kw[0]) * Kg[kidx[0], nz, b] + kw[0] * Kg[kidx[0] + 1, nz, b]) * E[0, 0, b]
+            hb = 0.0
+            for m in range(4):
+                hb += kw[0, m] * Kg[kidx[0, m], nz, b]
+            F = -hb * E[0, 0, b]
             if flim > 0.0 and abs(F) > flim:
                 F = flim if F > 0.0 else -flim
                 sat[b] += 1
@@ -437,15 +443,18 @@ def _kernel_cases(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, h
                 P[i] = acc
             Fn = 0.0
             if has_fb:
-                ik = kidx[k + 1]
-                ak = kw[k + 1]
                 num = 0.0
                 den = 1.0
-                for j in range(nz):
-                    gj = (1.0 - ak) * Kg[ik, j, b] + ak * Kg[ik + 1, j, b]
-                    num += gj * P[j]
-                    den += gj * w[k, j]
-                num += ((1.0 - ak) * Kg[ik, nz, b] + ak * Kg[ik + 1, nz, b]) * n0
+                for m in range(4):
+                    am = kw[k + 1, m]
+                    if am == 0.0:
+                        continue
+                    im = kidx[k + 1, m]
+                    for j in range(nz):
+                        gj = am * Kg[im, j, b]
+                        num += gj * P[j]
+                        den += gj * w[k, j]
+                    num += am * Kg[im, nz, b] * n0
                 Fn = -num / den
                 if flim > 0.0 and abs(Fn) > flim:
                     Fn = flim if Fn > 0.0 else -flim
@@ -498,36 +507,80 @@ def _road_inputs(plan: Plan, road) -> np.ndarray:
     return np.ascontiguousarray(np.stack([r, dr], axis=0).transpose(2, 0, 1))
 
 
+def interpolation_stencil(grid, x, L):
+    """Indices (nt, 4) and weights (nt, 4) of the gain interpolation at positions ``x`` (m).
+
+    On the span: piecewise-cubic Lagrange interpolation over the four grid points
+    around ``x`` (fewer when the grid is shorter), held constant beyond the
+    grid's ends; off the span (``x < 0`` or ``x > L``): index ``G`` (the
+    off-span row) with weight 1.
+    """
+    grid = np.asarray(grid, dtype=float)
+    x = np.asarray(x, dtype=float)
+    Gn = grid.size
+    nt = x.size
+    idx = np.zeros((nt, 4), dtype=np.int64)
+    wts = np.zeros((nt, 4))
+    on = (x >= 0.0) & (x <= L * (1 + 1e-12))
+    xs = np.clip(x[on], grid[0], grid[-1])
+    m = min(4, Gn)
+    if m == 1:
+        idx[on, 0] = 0
+        wts[on, 0] = 1.0
+    else:
+        i = np.clip(np.searchsorted(grid, xs, side="right") - 1, 0, Gn - 2)
+        start = np.clip(i - (1 if m > 2 else 0), 0, Gn - m)  # nodes i-1..i+2 for the cubic
+        nodes = start[:, None] + np.arange(m)[None, :]
+        gx = grid[nodes]
+        w = np.ones((xs.size, m))
+        for a in range(m):
+            for c in range(m):
+                if c != a:
+                    w[:, a] *= (xs - gx[:, c]) / (gx[:, a] - gx[:, c])
+        idx[on, :m] = nodes
+        wts[on, :m] = w
+    idx[~on, 0] = Gn
+    wts[~on, 0] = 1.0
+    return idx, wts
+
+
 def _gain_table(plan: Plan, fb: Feedback | None, B: int):
     nz = plan.system.n_state
     if fb is None:
-        return (np.zeros((2, nz + 1, 1)), np.zeros(plan.nt, dtype=np.int64), np.zeros(plan.nt), False, -1.0)
+        return (np.zeros((1, nz + 1, 1)), np.zeros((plan.nt, 4), dtype=np.int64), np.zeros((plan.nt, 4)), False, -1.0)
     K = np.asarray(fb.K, dtype=float)
     h = np.asarray(fb.h, dtype=float)
-    grid = np.asarray(fb.grid, dtype=float)
+    grid = np.atleast_1d(np.asarray(fb.grid, dtype=float))
+    L = plan.system.length
     if K.ndim != 3 or K.shape[2] != nz or h.shape != K.shape[:2] or grid.shape != (K.shape[1],):
         raise ParameterError(
             f"feedback gains must have shapes K (B, G, {nz}), h (B, G), grid (G,); "
             f"got {K.shape}, {h.shape}, {grid.shape}"
         )
+    if grid.size > 1 and (np.any(np.diff(grid) <= 0) or grid[0] < 0 or grid[-1] > L * (1 + 1e-12)):
+        raise ParameterError(f"feedback grid must be increasing positions on the span [0, {L:g}] m")
+    if fb.K_off is not None:
+        K_off = np.asarray(fb.K_off, dtype=float).reshape(K.shape[0], nz)
+        h_off = np.asarray(fb.h_off, dtype=float).reshape(K.shape[0])
+    else:  # hold the nearest span gain (end points) off the span: handled by two extra rows
+        K_off = h_off = None
     if not (np.all(np.isfinite(K)) and np.all(np.isfinite(h))):
         raise ParameterError("feedback gains contain NaN or infinite values")
     tab = np.concatenate([K, h[:, :, None]], axis=2)  # (Bc, G, nz+1)
     if tab.shape[0] not in (1, B):
         raise ParameterError(f"controller batch {tab.shape[0]} does not match road batch {B}")
-    tab = np.broadcast_to(tab, (B,) + tab.shape[1:])
-    # append a copy of the last grid point so index+1 is always valid
-    tab = np.concatenate([tab, tab[:, -1:, :]], axis=1)
-    Gn = grid.size
-    if Gn == 1:
-        idx = np.zeros(plan.nt, dtype=np.int64)
-        wgt = np.zeros(plan.nt)
+    if K_off is not None:
+        off = np.concatenate([K_off, h_off[:, None]], axis=1)[:, None, :]
     else:
-        xc = np.clip(plan.x_c, grid[0], grid[-1])
-        idx = np.clip(np.searchsorted(grid, xc, side="right") - 1, 0, Gn - 2).astype(np.int64)
-        wgt = (xc - grid[idx]) / (grid[idx + 1] - grid[idx])
+        off = tab[:, :1, :]
+    tab = np.concatenate([tab, off], axis=1)
+    tab = np.broadcast_to(tab, (B,) + tab.shape[1:])
+    idx, wts = interpolation_stencil(grid, plan.x_c, L)
+    if K_off is None:  # off the span: nearest end of the grid
+        after = plan.x_c > L
+        idx[after, 0] = grid.size - 1
     flim = -1.0 if fb.force_limit is None else float(fb.force_limit)
-    return np.ascontiguousarray(tab.transpose(1, 2, 0)), idx, wgt, True, flim
+    return np.ascontiguousarray(tab.transpose(1, 2, 0)), idx, wts, True, flim
 
 
 def simulate(

@@ -357,25 +357,33 @@ def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None =
 
 @dataclass(frozen=True, eq=False)
 class Feedback:
-    """Linear state feedback ``F_a = -(K(x_c) z + h(x_c) r_c)`` for a batch of cases.
+    """Linear state feedback ``F_a = -(K(x_c) z + h(x_c) r_c)`` (N) for a batch of cases.
 
     Attributes
     ----------
     K : ndarray (B, G, nz)
-        Gains on the coupled state at ``G`` grid positions (``G = 1``: constant gain).
+        Gains on the coupled state at ``G`` positions of the span (``G = 1``:
+        one gain over the whole span).
     h : ndarray (B, G)
         Gain on the road elevation under the wheel ``r_c`` (m), N/m.
     grid : ndarray (G,)
-        Contact positions (m) of the gain table, increasing; gains are linearly
-        interpolated between them and held constant beyond the ends.
+        Increasing positions on the span ``[0, L]`` (m) of the gain table.
+        Between them the gains are interpolated by piecewise-cubic Lagrange
+        interpolation (4 neighbouring grid points; linear for ``G = 2``,
+        quadratic for ``G = 3``) and held constant beyond the first and last.
     force_limit : float or None
         Saturation ``|F_a| <= force_limit`` (N).
+    K_off, h_off : ndarray (B, nz) and (B,), optional
+        Gains while the wheel is off the span (on the rigid road, where the
+        bridge does not couple); ``None`` holds the nearest span gain there.
     """
 
     K: np.ndarray
     h: np.ndarray
     grid: np.ndarray
     force_limit: float | None = None
+    K_off: np.ndarray | None = None
+    h_off: np.ndarray | None = None
 
     @property
     def batch(self) -> int:
