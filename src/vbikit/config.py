@@ -35,7 +35,7 @@ from typing import Any
 from . import bridge as _bridge
 from . import road as _road
 from .errors import ConfigError, ParameterError, VbikitError
-from .simulate import DEFAULT_DT
+from .simulate import DEFAULT_DT, DEFAULT_DT_CONTROLLED
 from .vehicle import VEHICLE_MODELS
 
 __all__ = [
@@ -191,7 +191,7 @@ class SimulationConfig:
     """``[simulation]``: speed (m/s), time step (s), start position (m), free-vibration time (s), gravity."""
 
     speed: float = 20.0
-    dt: float = DEFAULT_DT
+    dt: float | None = None  # None: DEFAULT_DT passive, DEFAULT_DT_CONTROLLED under LQR
     x_start: float = 0.0
     t_after: float = 1.0
     gravity: bool = True
@@ -201,7 +201,8 @@ class SimulationConfig:
         from .errors import check_finite, check_nonnegative, check_positive
 
         check_positive("simulation.speed", self.speed, "m/s")
-        check_positive("simulation.dt", self.dt, "s")
+        if self.dt is not None:
+            check_positive("simulation.dt", self.dt, "s")
         check_finite("simulation.x_start", self.x_start)
         check_nonnegative("simulation.t_after", self.t_after, "s")
         for p in self.positions:
@@ -399,7 +400,7 @@ def to_dict(s: Scenario) -> dict:
     road = {k: v for k, v in asdict(s.road).items() if v is not None}
     road["class"] = road.pop("road_class")
     vehicle = {"model": s.vehicle.model, **dict(s.vehicle.params)}
-    sim = asdict(s.simulation)
+    sim = {k: v for k, v in asdict(s.simulation).items() if v is not None}
     sim["positions"] = list(sim["positions"])
     ctrl = {k: v for k, v in asdict(s.controller).items() if v is not None}
     ctrl["weights"] = list(ctrl["weights"])
@@ -496,13 +497,25 @@ def build_system(s: Scenario, modes=None):
                           method=s.bridge.method, gravity=s.simulation.gravity, modes=modes)
 
 
-def build_plan(s: Scenario, system=None):
-    """The :class:`simulate.Plan` (time grid and discretised matrices) of a scenario."""
+def resolve_dt(s: Scenario, controlled: bool | None = None) -> float:
+    """The time step of a scenario: ``simulation.dt`` if set, else the default for passive or controlled runs."""
+    if s.simulation.dt is not None:
+        return s.simulation.dt
+    controlled = (s.controller.kind != "passive") if controlled is None else controlled
+    return DEFAULT_DT_CONTROLLED if controlled else DEFAULT_DT
+
+
+def build_plan(s: Scenario, system=None, controlled: bool | None = None):
+    """The :class:`simulate.Plan` (time grid and discretised matrices) of a scenario.
+
+    ``controlled`` picks the default time step when ``simulation.dt`` is not
+    set (default: whether the scenario's controller is active).
+    """
     from .simulate import prepare
 
     system = build_system(s) if system is None else system
     n_max = 0.0 if (s.road.smooth or s.road.file is not None) else s.road.n_max
-    return prepare(system, s.simulation.dt, s.simulation.x_start, s.simulation.t_after,
+    return prepare(system, resolve_dt(s, controlled), s.simulation.x_start, s.simulation.t_after,
                    positions=s.simulation.positions, n_max_road=n_max)
 
 

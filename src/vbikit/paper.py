@@ -123,7 +123,7 @@ def run_paper(s: config.Scenario | None = None, out="results/paper", quick: bool
 
     # --- system, road (Fig. 3)
     system = config.build_system(s, modes=md)
-    plan = config.build_plan(s, system)
+    plan = config.build_plan(s, system, controlled=True)  # one grid for passive and controlled cases
     prof = config.build_road(s, plan)
     if prof is not None:
         from scipy import signal
@@ -204,7 +204,7 @@ def run_paper(s: config.Scenario | None = None, out="results/paper", quick: bool
 
     # --- gravity off: the paper's convention (equilibrium under self-weight, no W)
     s_ng = config.with_values(s, {"simulation.gravity": False})
-    plan_ng = config.build_plan(s_ng, config.build_system(s_ng, modes=md))
+    plan_ng = config.build_plan(s_ng, config.build_system(s_ng, modes=md), controlled=True)
     nograv = {}
     for name, ctl in [("passive", Passive()), ("lqr", mk(settings["lqr"]["weights"])), ("pso-lqr", pso_ctl)]:
         _, summ_g = _case(s_ng, plan_ng, prof, ctl)

@@ -21,9 +21,13 @@ new state is ``z_{k+1} = P + w_k F_{k+1}`` and
 ``F_{k+1} = -(g . P + h r_{k+1}) / (1 + g . w_k)`` (Sherman-Morrison of the
 rank-one feedback term), then clipped to the force limit if there is one.
 
-The default step ``DEFAULT_DT`` was chosen by measurement against
-``scipy.integrate.solve_ivp`` (Radau, rtol 1e-10): see ``tests/test_simulate.py``
-and README ("Accuracy of the time step").
+The default steps were chosen by measurement against ``scipy.integrate.solve_ivp``
+(DOP853, rtol 1e-10; ``tests/reference.py``, ``tests/test_simulate.py``, README
+"Accuracy"): ``DEFAULT_DT = 5e-4`` s keeps every on-bridge RMS output of a
+passive crossing within 2e-4 of the reference; high-gain LQR loops are faster
+than the passive system, and the PSO optimum of the paper's case needs
+``DEFAULT_DT_CONTROLLED = 2.5e-4`` s to stay within 1e-3 (the error falls as
+dt^2: 1.7e-3 at 5e-4, 4e-4 at 2.5e-4).
 """
 
 from __future__ import annotations
@@ -39,10 +43,12 @@ import numpy as np
 from .errors import ParameterError, check_finite, check_nonnegative, check_positive
 from .system import CoupledSystem, Feedback, OutputMap, output_map, state_space
 
-__all__ = ["DEFAULT_DT", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
+__all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
 
-#: Default time step, s (see module docstring).
+#: Default time step of passive crossings, s (see module docstring).
 DEFAULT_DT = 5e-4
+#: Default time step when a controller acts, s (see module docstring).
+DEFAULT_DT_CONTROLLED = 2.5e-4
 
 #: Below this many cases per chunk the case-by-case kernel is used (measured crossover).
 SMALL_BATCH = 8

@@ -106,6 +106,8 @@ __all__ = [
     "Table",
     "read_table",
     "DASK_HINT",
+    "local_cluster",
+    "preflight",
 ]
 
 #: Version of the study folder layout (part of the definition digest).
@@ -398,8 +400,7 @@ def preflight(study: Study) -> None:
     for p in study.points:
         s = p.scenario
         d = _config.to_dict(s)
-        key = json.dumps([d["bridge"], d["vehicle"], s.simulation.speed, s.simulation.gravity, s.simulation.dt,
-                          s.simulation.x_start, s.simulation.t_after, d["road"]], sort_keys=True)
+        key = json.dumps([d["bridge"], d["vehicle"], d["simulation"], d["road"], _config.resolve_dt(s)], sort_keys=True)
         if key in seen:
             continue
         seen[key] = True
@@ -410,11 +411,12 @@ def preflight(study: Study) -> None:
                 raise ParameterError(f"simulation.x_start = {s.simulation.x_start!r} m must be < the span "
                                      f"length {L:g} m")
             n_max = 0.0 if (s.road.smooth or s.road.file is not None) else s.road.n_max
-            spp = steps_per_period(system, s.simulation.dt, n_max)
+            dt = _config.resolve_dt(s)
+            spp = steps_per_period(system, dt, n_max)
             if spp < MIN_STEPS_PER_PERIOD:
-                f_max = 1.0 / (s.simulation.dt * spp)
+                f_max = 1.0 / (dt * spp)
                 raise ParameterError(
-                    f"simulation.dt = {s.simulation.dt!r} s is too coarse for the highest frequency in the model "
+                    f"simulation.dt = {dt!r} s is too coarse for the highest frequency in the model "
                     f"({f_max:.1f} Hz): use dt <= {1.0 / (MIN_STEPS_PER_PERIOD * f_max):.3g} s")
             if s.road.file is not None:
                 prof = _config.build_road(s)
@@ -663,7 +665,7 @@ def _cost(study: Study, ch: Chunk) -> float:
     """Relative cost of a chunk: time steps x cases."""
     s = study.points[ch.point].scenario
     t = (s.bridge.length - s.simulation.x_start) / s.simulation.speed + s.simulation.t_after
-    return t / s.simulation.dt * (ch.size + 2)
+    return t / _config.resolve_dt(s) * (ch.size + 2)
 
 
 def _import_dask():
@@ -772,9 +774,42 @@ def _call_chunk(study: Study, ch: Chunk) -> dict:
         raise _failed(study, ch, e) from e
 
 
-def _run_dask(study: Study, todo, workers, scheduler, finished) -> int:
+def local_cluster(workers: int):
+    """A Dask ``LocalCluster`` set up for studies (what ``run_study(workers=N)`` starts).
+
+    ``workers`` processes with one thread each and one BLAS/OpenMP thread
+    each (``OMP_NUM_THREADS`` = ``OPENBLAS_NUM_THREADS`` = ``MKL_NUM_THREADS``
+    = 1 set before the worker processes start), no dashboard. Dask's default
+    ``MALLOC_TRIM_THRESHOLD_=65536`` is not applied: it turns off glibc's
+    adaptive mmap threshold, so every large array of a batched crossing
+    becomes a fresh mmap with page faults; measured on 2 workers, the
+    study ran 0.7-1.0x the serial speed with it and 1.6-1.8x without it.
+    Use it as a context manager, or ``close()`` it.
+    """
     import logging
 
+    import dask
+
+    distributed = _import_dask()
+    pre = "distributed.nanny.pre-spawn-environ"
+    cfg = {f"{pre}.{k}": v for k, v in _WORKER_ENV.items()}
+    cfg[f"{pre}.MALLOC_TRIM_THRESHOLD_"] = None
+    saved = {k: os.environ.get(k) for k in list(_WORKER_ENV) + ["MALLOC_TRIM_THRESHOLD_", "PYTHONHASHSEED"]}
+    try:
+        with dask.config.set(cfg):
+            return distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                            env=dict(_WORKER_ENV), dashboard_address=None,
+                                            silence_logs=logging.ERROR)
+    finally:
+        # the Nanny copies its pre-spawn environment into this process: undo that
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _run_dask(study: Study, todo, workers, scheduler, finished) -> int:
     distributed = _import_dask()
     cluster = None
     client = None
@@ -787,9 +822,7 @@ def _run_dask(study: Study, todo, workers, scheduler, finished) -> int:
             except (OSError, TimeoutError) as e:
                 raise StudyError(f"cannot connect to the Dask scheduler at {scheduler!r}: {e}") from None
         else:
-            cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                               env=dict(_WORKER_ENV), dashboard_address=None,
-                                               silence_logs=logging.ERROR)
+            cluster = local_cluster(workers)
             client = distributed.Client(cluster, set_as_default=False)
         tag = uuid.uuid4().hex[:8]
         for ch in todo:

@@ -57,7 +57,7 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
     """Build the tuning problem of a scenario (its road seed, or ``road_seeds`` for robust tuning)."""
     seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
     system = build_system(s)
-    plan = build_plan(s, system)
+    plan = build_plan(s, system, controlled=True)
     if s.road.file is not None or s.road.smooth:
         prof = build_road(s, plan)
         seeds = (s.road.seed,)
