@@ -132,19 +132,25 @@ def plot_metric(study, summary, metric: str, axis: str | None, path) -> None:
             vals = dict(p.values)
             g = tuple((k, vals[k]) for k in others)
             groups.setdefault(g, []).append((xs.index(vals[axis]), j))
-        for g, members in groups.items():
+        ng = len(groups)
+        for gi, (g, members) in enumerate(groups.items()):
             members.sort()
-            pos = np.array([float(xs[i]) if numeric else float(i) for i, _ in members])
             m = mean[[j for _, j in members]]
             s = std[[j for _, j in members]]
-            label = ", ".join(f"{k.split('.')[-1]} = {v}" for k, v in g) or None
-            line, = ax.plot(pos, m, marker="o", ms=4, lw=1.5, label=label)
-            if np.any(np.isfinite(s)):
-                ax.fill_between(pos, m - s, m + s, color=line.get_color(), alpha=0.2, lw=0)
+            label = ", ".join(f"{k} = {v}" for k, v in g) or None
+            if numeric:  # a line and a +/- std band
+                pos = np.array([float(xs[i]) for i, _ in members])
+                line, = ax.plot(pos, m, marker="o", ms=4, lw=1.5, label=label)
+                if np.any(np.isfinite(s)):
+                    ax.fill_between(pos, m - s, m + s, color=line.get_color(), alpha=0.2, lw=0)
+            else:  # categories: markers with +/- std bars, groups side by side
+                pos = np.array([float(i) for i, _ in members]) + (gi - (ng - 1) / 2) * min(0.6 / ng, 0.15)
+                ax.errorbar(pos, m, yerr=np.nan_to_num(s), fmt="o", ms=5, capsize=4, label=label)
         if not numeric:
             ax.set_xticks(range(len(xs)), [str(x) for x in xs])
+            ax.set_xlim(-0.5, len(xs) - 0.5)
         ax.set_xlabel(axis)
-        if any(label for label in (", ".join(f"{k}" for k, _ in g) for g in groups)):
+        if others:
             ax.legend(fontsize=8)
     ax.set_ylabel(_metric_label(metric))
     ax.grid(True, alpha=0.3)
@@ -167,8 +173,11 @@ def cmd_study(args) -> int:
     print(f"study {args.study}: {len(st.points)} point{'s' if len(st.points) != 1 else ''} x {st.seeds} "
           f"seed{'s' if st.seeds != 1 else ''} = {st.n_cases} cases, {len(st.chunks())} chunks, {mode}",
           file=sys.stderr, flush=True)
-    # check --plot before running anything
-    metrics_guess = None
+    for spec in args.plot or []:  # the axis part can be checked before anything runs
+        axis = spec.partition(":")[2]
+        if axis and axis not in st.keys:
+            raise VbikitError(f"--plot {spec}: {axis!r} is not an axis of the study; axes: "
+                              f"{', '.join(st.keys) or '(none)'}")
     try:
         run = st_mod.run_study(st, out, workers=args.workers, scheduler=args.scheduler,
                                progress=None if args.quiet else StudyProgress())
@@ -176,7 +185,6 @@ def cmd_study(args) -> int:
         print(f"\nvbikit: interrupted; finished chunks are kept in {out / 'chunks'}. "
               f"Re-run the same command to continue.", file=sys.stderr)
         return 130
-    del metrics_guess
     if not run.complete:  # pragma: no cover - only with max_chunks
         print(f"study incomplete: {run.ran} chunks run; re-run to continue", file=sys.stderr)
         return 1

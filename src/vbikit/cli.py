@@ -426,6 +426,14 @@ def cmd_paper(args) -> int:
     out = Path(args.out)
     summ = run_paper(s, out, quick=args.quick, log=lambda m: print(m, file=sys.stderr, flush=True))
     print(f"report written to {out / 'report.html'} (and report.md, summary.json, figures/) in {summ['elapsed_s']:.0f} s")
+    if args.readme:
+        from .paper import update_readme
+
+        try:
+            update_readme(summ, out, args.readme)
+        except (OSError, ValueError) as e:
+            raise VbikitError(f"--readme {args.readme}: {e}") from None
+        print(f"results section of {args.readme} updated")
     return 0
 
 
@@ -434,6 +442,7 @@ def _add_paper(sub):
     _common(p)
     p.add_argument("--out", metavar="DIR", default="results/paper")
     p.add_argument("--quick", action="store_true", help="small swarm and few seeds (about 30 s)")
+    p.add_argument("--readme", metavar="README.md", help="also rewrite the results section of this README")
     p.set_defaults(func=cmd_paper)
 
 

@@ -240,8 +240,8 @@ def run_paper(s: config.Scenario | None = None, out="results/paper", quick: bool
         "pso": {**best, "particles": P, "iterations_requested": I, "pso_seed": s.pso.seed,
                 "best_cost_history": [float(x) for x in tr.pso.best_cost]},
         "pso_road_blind": tr_blind.as_dict(),
-        "paper_weights_fitness": float(tuning.evaluate(prob, config.PAPER_WEIGHTS)["H"][0]),
-        "baseline_weights_fitness": float(tuning.evaluate(prob, settings["lqr"]["weights"])["H"][0]),
+        "paper_weights": _fitness_entry(prob, config.PAPER_WEIGHTS),
+        "baseline_weights": _fitness_entry(prob, settings["lqr"]["weights"]),
         "monte_carlo": {"seeds": mc_seeds, "results": mc},
         "paper_table2": PAPER_TABLE2,
         "figures": figures,
@@ -252,6 +252,12 @@ def run_paper(s: config.Scenario | None = None, out="results/paper", quick: bool
     report.atomic_write_text(out / "report.md", md_text)
     report.atomic_write_text(out / "report.html", _html(md_text, fig))
     return summary
+
+
+def _fitness_entry(prob, theta) -> dict:
+    ev = tuning.evaluate(prob, theta)
+    return {"weights": [float(x) for x in theta], "fitness": float(ev["H"][0]), "feasible": bool(ev["feasible"][0]),
+            "ratios": {k: float(v) for k, v in zip(tuning.RATIO_KEYS, ev["ratios"][0])}}
 
 
 def _drop_elapsed(summary):
@@ -361,9 +367,17 @@ def _markdown(summary) -> str:
     L.append(f"Fitness H = {pso['fitness']:.4f} ({'feasible' if pso['feasible'] else 'infeasible'}); ratios M/P: "
              + ", ".join(f"{k} {v:.3f}" for k, v in r.items())
              + f". Only theta_2/theta_1 = {pso['weight_ratios']['theta2/theta1']:.4g} and theta_3/theta_1 = "
-             f"{pso['weight_ratios']['theta3/theta1']:.4g} matter (R scales with theta_1). "
-             f"For comparison on the same road: the paper's printed weights give H = {summary['paper_weights_fitness']:.4f}, "
-             f"the untuned baseline H = {summary['baseline_weights_fitness']:.4f} (H >= 3 means infeasible: 3 + H is shown).\n")
+             f"{pso['weight_ratios']['theta3/theta1']:.4g} matter (R scales with theta_1).\n")
+    L.append("| weights | H | feasible (all M_i < P_i) | body acc. M/P | susp. travel M/P | tire defl. M/P |")
+    L.append("|---|---|---|---|---|---|")
+    for name, e in [("PSO optimum", {"weights": pso["weights"], "fitness": pso["fitness"], "feasible": pso["feasible"],
+                                      "ratios": pso["ratios"]}),
+                    ("paper's printed (1.096e14, 8.542e9, 1.448e6)", summary["paper_weights"]),
+                    ("untuned baseline", summary["baseline_weights"])]:
+        rr = e["ratios"]
+        L.append(f"| {name} | {e['fitness']:.4f} | {'yes' if e['feasible'] else 'no'} | {rr['body_acceleration']:.3f} | "
+                 f"{rr['suspension_travel']:.3f} | {rr['tire_deflection']:.3f} |")
+    L.append("")
     L.append("## Both readings of the LQR formulation\n")
     L.append("The road-aware reading feeds back the road under the wheel (tire deflection measured); the road-blind "
              "reading is the paper's text taken literally (the road is an unmodelled disturbance).\n")
@@ -432,8 +446,8 @@ def _differences(summary) -> list[str]:
                "at contact. A 15 kN load on this 45 m span deflects it by a few tenths of a millimetre (MODEL.md), five orders "
                "above the paper's figures, which do not follow from Table 1; we report ours and do not tune to theirs.")
     out.append(f"- **PSO optimum.** Paper theta = (1.096e14, 8.542e9, 1.448e6); ours {tuple(round(x, -int(np.floor(np.log10(x))) + 3) for x in summary['pso']['weights'])}. "
-               f"On our road realisation the paper's weights give fitness {summary['paper_weights_fitness']:.3f} "
-               "(>= 3: infeasible, some RMS above passive) while ours give "
+               f"On our road realisation the paper's weights give fitness {summary['paper_weights']['fitness']:.3f} "
+               f"({'feasible' if summary['paper_weights']['feasible'] else 'infeasible: some RMS above passive'}) while ours give "
                f"{summary['pso']['fitness']:.3f}. The optimum depends on the road realisation, the LQR reading and the design "
                "model, none of which the paper pins down.")
     out.append("- **Support dashpots.** We include the modal damping of the support dashpots (C^b, MODEL.md); the paper's "
@@ -503,3 +517,46 @@ def _inline(t: str) -> str:
     t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
     t = re.sub(r"\*(.+?)\*", r"<i>\1</i>", t)
     return t
+
+
+README_START = "<!-- paper-results:start -->"
+README_END = "<!-- paper-results:end -->"
+README_FIGURES = ("fig10_body_acceleration.png", "fig11_suspension_travel.png", "fig08b_weight_ratio_map.png")
+
+
+def update_readme(summary: dict, out, readme) -> None:
+    """Replace the results section of ``readme`` (between the markers) with the tables and three figures.
+
+    The figures are copied next to the README into ``docs/figures/``.
+    """
+    import shutil
+
+    readme = Path(readme)
+    text = readme.read_text(encoding="utf-8")
+    if README_START not in text or README_END not in text:
+        raise ValueError(f"{readme} has no {README_START} ... {README_END} section")
+    figdir = readme.parent / "docs" / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    for f in README_FIGURES:
+        shutil.copyfile(Path(out) / "figures" / f, figdir / f)
+    md = _markdown(summary)
+    # the Table 2 block and the Monte Carlo block of the report
+    body = md.split("## Table 2: RMS of the performance indicators\n", 1)[1]
+    table2 = body.split("## PSO tuning", 1)[0].strip()
+    pso = body.split("## PSO tuning\n", 1)[1].split("## Both readings", 1)[0].strip()
+    mc = ""
+    if "## Monte Carlo" in body:
+        mc = "### Monte Carlo" + body.split("## Monte Carlo", 1)[1].split("## Figures", 1)[0].rstrip()
+    st = summary["settings"]
+    sec = [README_START,
+           "## The paper's case study, recomputed (`vbikit paper`)",
+           "",
+           f"Regenerated by `vbikit paper --readme README.md` (vbikit {summary['vbikit_version']}, "
+           f"dt = {st['derived']['dt_s']:g} s, PSO {st['derived']['pso_particles']} x {st['derived']['pso_iterations']}). "
+           "The full report, with every figure, both LQR readings and the differences from the paper, is "
+           "`results/paper/report.html` after `make run`.",
+           "",
+           "### Table 2", "", table2, "", "### PSO", "", pso, "", mc, "",
+           *[f"![{f}](docs/figures/{f})" for f in README_FIGURES], "", README_END]
+    new = text.split(README_START, 1)[0] + "\n".join(sec) + text.split(README_END, 1)[1]
+    report.atomic_write_text(readme, new)

@@ -718,6 +718,8 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
     _claim_folder(study, out)
     cdir = out / "chunks"
     cdir.mkdir(exist_ok=True)
+    for stale in cdir.glob(".*.tmp"):  # left by a run killed while writing
+        stale.unlink(missing_ok=True)
     chunks = study.chunks()
     todo = [c for c in chunks if _read_chunk(study, cdir / f"{c.name}.csv", c) is None]
     limit = len(todo) if max_chunks is None else min(len(todo), max(0, int(max_chunks)))
