@@ -1,0 +1,41 @@
+"""Benchmark: LQR designs (LQR issue): frozen gains for one weight vector and for a batch of 100,
+and one LQR crossing. Run: python benchmarks/bench_control.py
+"""
+
+import time
+
+import numpy as np
+
+from vbikit import config, control, simulate
+
+
+def best(f, n=5):
+    f()
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
+def main():
+    s = config.with_values(config.load(), {"controller.kind": "lqr"})
+    plan = config.build_plan(s)
+    prof = config.build_road(s, plan)
+    r = prof.on_grid(plan.x_c[0], s.simulation.speed * plan.dt, plan.nt)
+    W = 10 ** np.random.default_rng(0).uniform(5, 15, (100, 3))
+    for design, schedule in [("coupled", "frozen"), ("coupled", "constant"), ("vehicle", "frozen")]:
+        one = control.LQR(weights=W[0], design=design, schedule=schedule)
+        many = control.LQR(weights=W, design=design, schedule=schedule)
+        t1 = best(lambda: one.feedback(plan))
+        t100 = best(lambda: many.feedback(plan, on_failure="flag"), n=2)
+        fb = one.feedback(plan)
+        ts = best(lambda: simulate.simulate(plan, r, fb, store=False))
+        print(f"{design:8s} {schedule:8s} ({len(one.positions(plan)) + 1} designs per weight vector): "
+              f"design 1 {t1 * 1e3:.1f} ms, design 100 {t100 * 1e3:.0f} ms, one LQR crossing {ts * 1e3:.2f} ms "
+              f"(dt {plan.dt:g} s)")
+
+
+if __name__ == "__main__":
+    main()
