@@ -368,7 +368,7 @@ class HarmonicProfile:
 
     # -- fast uniform grid (chirp-z transform) --------------------------------
 
-    def on_grid(self, x0: float, dx: float, m: int) -> tuple[np.ndarray, np.ndarray]:
+    def on_grid(self, x0: float, dx: float, m: int, workers: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Elevation and slope on the grid ``x_k = x0 + k dx``, ``k = 0..m-1``.
 
         With uniformly spaced ``n_l = n[0] + l dn`` the sum is a chirp-z
@@ -391,6 +391,8 @@ class HarmonicProfile:
             Grid spacing in m (> 0), e.g. ``v dt``.
         m : int
             Number of grid points (>= 1).
+        workers : int, optional
+            Threads of the FFTs (``scipy.fft``'s ``workers``; default one).
 
         Returns
         -------
@@ -443,9 +445,9 @@ class HarmonicProfile:
                 np.multiply(base, shift, out=stacked[:nb])
                 np.multiply(stacked[:nb], deriv, out=stacked[nb:])
                 ke = min(m, ks + mb)
-                fk = scipy.fft.fft(stacked, nfft, axis=-1)
+                fk = scipy.fft.fft(stacked, nfft, axis=-1, workers=workers)
                 fk *= kern_f
-                y = scipy.fft.ifft(fk, axis=-1, overwrite_x=True)[:, : ke - ks]
+                y = scipy.fft.ifft(fk, axis=-1, overwrite_x=True, workers=workers)[:, : ke - ks]
                 y *= post[: ke - ks]
                 r[e, ks:ke] = y[:nb].real
                 rp[e, ks:ke] = y[nb:].real
@@ -591,8 +593,8 @@ class MeasuredProfile:
         xa = self._points(x)
         return np.asarray(self._dspline(xa))[None, ...]
 
-    def on_grid(self, x0: float, dx: float, m: int) -> tuple[np.ndarray, np.ndarray]:
-        """Elevation (m) and slope (m/m) at ``x_k = x0 + k dx``, each shape ``(1, m)``."""
+    def on_grid(self, x0: float, dx: float, m: int, workers: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Elevation (m) and slope (m/m) at ``x_k = x0 + k dx``, each shape ``(1, m)`` (``workers`` unused)."""
         x0, dx, m = _grid_args(x0, dx, m)
         xk = self._points(x0 + dx * np.arange(m))
         return np.asarray(self._spline(xk))[None, :], np.asarray(self._dspline(xk))[None, :]

@@ -495,7 +495,7 @@ def _stats(Y, win, i_act, i_vel, s_sum, s_sq, s_min, s_max, s_neg, s_pow):  # pr
                     s_pow[wdw, 1, b] += abs(pw)
 
 
-def _road_inputs(plan: Plan, road) -> np.ndarray:
+def _road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
     """Road elevation and slope under the wheel, layout (nt, 2, B)."""
     if isinstance(road, np.ndarray) or isinstance(road, tuple):
         r, dr = road
@@ -507,7 +507,7 @@ def _road_inputs(plan: Plan, road) -> np.ndarray:
         r = np.zeros((1, plan.nt))
         dr = np.zeros((1, plan.nt))
     else:
-        r, dr = road.on_grid(plan.x_c[0], plan.system.speed * plan.dt, plan.nt)
+        r, dr = road.on_grid(plan.x_c[0], plan.system.speed * plan.dt, plan.nt, workers=workers)
     if not (np.all(np.isfinite(r)) and np.all(np.isfinite(dr))):
         raise ParameterError("road elevation or slope has NaN or infinite values on the path")
     return np.ascontiguousarray(np.stack([r, dr], axis=0).transpose(2, 0, 1))
@@ -625,7 +625,8 @@ def simulate(
     -------
     Results
     """
-    E_all = _road_inputs(plan, road)
+    nw = min(2, os.cpu_count() or 1) if workers is None else workers
+    E_all = _road_inputs(plan, road, nw)
     Bc = 1 if feedback is None else feedback.batch
     Br = E_all.shape[2]
     if Br != Bc and 1 not in (Br, Bc):
@@ -690,7 +691,6 @@ def simulate(
         hist[:, sl, :] = hc
         sat[sl] = satc
 
-    nw = min(2, os.cpu_count() or 1) if workers is None else workers
     chunk = max(1, min(chunk, -(-B // max(nw, 1))))
     bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
     if len(bounds) == 1 or nw <= 1:

@@ -236,7 +236,10 @@ class Study:
                 try:
                     _config.with_values(self.base, {key: v})
                 except VbikitError as e:
-                    raise _axis_error(key, f"value {_show(v)} is not valid: {e}") from None
+                    msg = str(e).removeprefix(f"{key}: ")
+                    if "unknown key" not in msg:
+                        msg = f"value {_show(v)} is not valid: {msg}"
+                    raise _axis_error(key, msg) from None
         pts = []
         keys = [k for k, _ in self.axes]
         for i, combo in enumerate(itertools.product(*[v for _, v in self.axes])):
@@ -573,31 +576,36 @@ def _flat(d, prefix=""):
     return out
 
 
-def _claim_folder(study: Study, out: Path) -> None:
-    """Write ``study.json``/``study.toml`` into ``out``, or check they describe this study."""
+def _check_folder(study: Study, out: Path) -> bool:
+    """Whether ``out`` already belongs to this study; raises if it belongs to another (or to no known study)."""
     meta = out / "study.json"
-    digest = study.digest()
     if meta.is_file():
         try:
             old = json.loads(meta.read_text(encoding="utf-8"))
         except (OSError, ValueError) as e:
             raise StudyError(f"{meta} is unreadable ({e}); use another --out folder") from None
-        if old.get("digest") != digest:
+        if old.get("digest") != study.digest():
             a, b = _flat(old.get("definition", {})), _flat(study.definition())
             diff = [k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
             shown = ", ".join(f"{k} ({a.get(k, '-')!r} there, {b.get(k, '-')!r} now)" for k in diff[:3])
             more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
             raise StudyError(f"{out} holds the results of a different study (differences: {shown or 'format'}{more}); "
                              "use another --out folder, or delete it to start over")
-        return
+        return True
     if (out / "chunks").exists() or (out / "results.csv").exists():
         raise StudyError(f"{out} holds study results but no study.json: cannot tell which study wrote them; "
                          "use another --out folder")
+    return False
+
+
+def _write_definition(study: Study, out: Path) -> None:
+    """``study.json`` (definition, digest, road seeds) and ``study.toml`` (re-runnable copy)."""
+    digest = study.digest()
     out.mkdir(parents=True, exist_ok=True)
     _atomic_write_text(out / "study.toml", f"# vbikit study definition, digest {digest}\n" + study.to_toml())
-    _atomic_write_text(meta, json.dumps({"digest": digest, "vbikit": __version__, "n_points": len(study.points),
-                                         "n_cases": study.n_cases, "road_seeds": list(study.road_seeds),
-                                         "definition": study.definition()}, indent=2) + "\n")
+    _atomic_write_text(out / "study.json", json.dumps(
+        {"digest": digest, "vbikit": __version__, "n_points": len(study.points), "n_cases": study.n_cases,
+         "road_seeds": list(study.road_seeds), "definition": study.definition()}, indent=2) + "\n")
 
 
 def _assemble(study: Study, out: Path) -> None:
@@ -715,13 +723,10 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
     t0 = time.perf_counter()
     preflight(study)
     out = Path(out)
-    _claim_folder(study, out)
     cdir = out / "chunks"
-    cdir.mkdir(exist_ok=True)
-    for stale in cdir.glob(".*.tmp"):  # left by a run killed while writing
-        stale.unlink(missing_ok=True)
     chunks = study.chunks()
-    todo = [c for c in chunks if _read_chunk(study, cdir / f"{c.name}.csv", c) is None]
+    owned = _check_folder(study, out)
+    todo = [c for c in chunks if not owned or _read_chunk(study, cdir / f"{c.name}.csv", c) is None]
     limit = len(todo) if max_chunks is None else min(len(todo), max(0, int(max_chunks)))
     skipped_cases = sum(c.size for c in chunks) - sum(c.size for c in todo)
     state = {"done": skipped_cases, "total": study.n_cases, "ran": 0, "skipped": skipped_cases,
@@ -746,14 +751,25 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
         state["chunks_done"] += 1
         report()
 
-    report()
+    def start():
+        """Claim the folder once the executor is up (a failed start leaves no folder behind)."""
+        if not owned:
+            _write_definition(study, out)
+        cdir.mkdir(parents=True, exist_ok=True)
+        for stale in cdir.glob(".*.tmp"):  # left by a run killed while writing
+            stale.unlink(missing_ok=True)
+        report()
+
     ran = 0
-    if limit and workers is None and scheduler is None:
+    if not limit:
+        start()
+    elif workers is None and scheduler is None:
+        start()
         for ch in todo[:limit]:
             finished(ch, _call_chunk(study, ch))
             ran += 1
-    elif limit:
-        ran = _run_dask(study, todo[:limit], workers, scheduler, finished)
+    else:
+        ran = _run_dask(study, todo[:limit], workers, scheduler, start, finished)
     complete = ran == len(todo)
     if complete:
         _assemble(study, out)
@@ -811,7 +827,7 @@ def local_cluster(workers: int):
                 os.environ[k] = v
 
 
-def _run_dask(study: Study, todo, workers, scheduler, finished) -> int:
+def _run_dask(study: Study, todo, workers, scheduler, start, finished) -> int:
     distributed = _import_dask()
     cluster = None
     client = None
@@ -820,12 +836,13 @@ def _run_dask(study: Study, todo, workers, scheduler, finished) -> int:
     try:
         if scheduler is not None:
             try:
-                client = distributed.Client(scheduler, timeout="20s", set_as_default=False)
+                client = distributed.Client(scheduler, timeout="10s", set_as_default=False)
             except (OSError, TimeoutError) as e:
                 raise StudyError(f"cannot connect to the Dask scheduler at {scheduler!r}: {e}") from None
         else:
             cluster = local_cluster(workers)
             client = distributed.Client(cluster, set_as_default=False)
+        start()
         tag = uuid.uuid4().hex[:8]
         for ch in todo:
             # the most expensive chunks first (longest-processing-time order balances the workers)
