@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 from .metrics import amplitude_spectrum  # noqa: E402
 
 __all__ = ["atomic_write_text", "atomic_savefig", "write_json", "plot_modes", "plot_road", "plot_responses",
-           "LABELS"]
+           "plot_metric", "LABELS"]
 
 #: Axis labels with units of the outputs.
 LABELS = {
@@ -133,3 +133,78 @@ def plot_responses(cases: dict, name: str, path, fmax: float = 30.0, scale: floa
         a.legend(fontsize=8)
     fig.tight_layout()
     atomic_savefig(fig, path)
+
+
+# ---------------------------------------------------------------- studies
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _metric_label(metric: str) -> str:
+
+    for prefix, what in (("rms_", "RMS"), ("peak_", "peak")):
+        if metric.startswith(prefix) and metric[len(prefix):] in LABELS:
+            lab, unit = LABELS[metric[len(prefix):]]
+            return f"{what} {lab[0].lower()}{lab[1:]} ({unit})"
+    return {
+        "wk_body_acceleration_rms": "ISO 2631-1 $W_k$ body acceleration RMS (m/s$^2$)",
+        "tensile_share": "share of the crossing with tensile contact force",
+        "min_contact_force": "minimum contact force (N)",
+        "actuator_power_mean_abs": "mean |actuator power| (W)",
+        "saturated_steps": "actuator saturated steps",
+    }.get(metric, metric)
+
+
+def plot_metric(study, summary, metric: str, axis: str | None, path) -> None:
+    """Mean over seeds of ``metric`` against ``axis`` (+/- one std band), one line per other-axes combination.
+
+    ``summary`` is the :class:`study.Table` of ``summary.csv``. A numeric axis
+    is plotted on a linear scale, any other axis as categories.
+    """
+
+    mean = summary.values(f"{metric}_mean")
+    std = summary.values(f"{metric}_std")
+    pidx = [int(p) for p in summary.column("point")]
+    pts = [study.points[i] for i in pidx]
+    fig, ax = plt.subplots(figsize=(6.8, 4.2))
+    if axis is None:
+        ax.errorbar([0], mean, yerr=np.nan_to_num(std), fmt="o", capsize=4)
+        ax.set_xticks([0], ["base scenario"])
+    else:
+        xs = dict(study.axes)[axis]
+        numeric = all(_is_number(x) for x in xs)
+        others = [k for k in study.keys if k != axis]
+        groups: dict = {}
+        for j, p in enumerate(pts):
+            vals = dict(p.values)
+            g = tuple((k, tuple(vals[k]) if isinstance(vals[k], list) else vals[k]) for k in others)
+            groups.setdefault(g, []).append((xs.index(vals[axis]), j))
+        ng = len(groups)
+        for gi, (g, members) in enumerate(groups.items()):
+            members.sort()
+            m = mean[[j for _, j in members]]
+            s = std[[j for _, j in members]]
+            label = ", ".join(f"{k} = {list(v) if isinstance(v, tuple) else v}" for k, v in g) or None
+            if numeric:  # a line and a +/- std band
+                pos = np.array([float(xs[i]) for i, _ in members])
+                line, = ax.plot(pos, m, marker="o", ms=4, lw=1.5, label=label)
+                if np.any(np.isfinite(s)):
+                    ax.fill_between(pos, m - s, m + s, color=line.get_color(), alpha=0.2, lw=0)
+            else:  # categories: markers with +/- std bars, groups side by side
+                pos = np.array([float(i) for i, _ in members]) + (gi - (ng - 1) / 2) * min(0.6 / ng, 0.15)
+                ax.errorbar(pos, m, yerr=np.nan_to_num(s), fmt="o", ms=5, capsize=4, label=label)
+        if not numeric:
+            ax.set_xticks(range(len(xs)), [str(x) for x in xs])
+            ax.set_xlim(-0.5, len(xs) - 0.5)
+        ax.set_xlabel(axis)
+        if others:
+            ax.legend(fontsize=8)
+    ax.set_ylabel(_metric_label(metric))
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"mean and +/- 1 std over {study.seeds} road seed{'s' if study.seeds != 1 else ''}", fontsize=9)
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+
+
+# ------------------------------------------------------------------ command

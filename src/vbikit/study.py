@@ -45,7 +45,14 @@ not depend on how chunks are scheduled: serial, on any number of Dask
 workers, or split over interrupted and resumed runs, they are identical bit
 for bit. The composition of a chunk can change the last bits of a case
 (about 1e-14 relative: SIMD over the batch in the kernel and in the W_k
-filter), so ``chunk`` is part of the study definition.
+filter), so ``chunk`` is part of the study definition. For the same reason
+a serial study runs on one thread (``simulate``'s default of two threads
+would split each batch differently); parallelism is the Dask workers'.
+
+Parallel runs (``workers=N`` or ``scheduler=ADDRESS``) need Dask
+(``pip install 'vbikit[dask]'``), imported only then. Chunks are submitted
+most expensive first; the driver process writes each chunk file as its
+future completes. On a remote cluster the workers need vbikit installed.
 
 Output folder
 -------------
