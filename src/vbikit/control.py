@@ -101,6 +101,35 @@ def _residual(A, b, Q, R, N, P):
     return np.linalg.norm(Res, axis=(1, 2)) / np.where(scale > 0, scale, 1.0)
 
 
+def _symplectic_scaling(H, sweeps: int = 8) -> np.ndarray:
+    """Diagonal scaling ``D`` (B, n) with ``diag(D, 1/D)`` balancing each Hamiltonian ``H`` (B, 2n, 2n).
+
+    A batched, per-element version of LAPACK's balancing (``dgebal`` without
+    permutations: powers of two equalising the 1-norms of each row and column,
+    Jacobi sweeps), then made symplectic as ``scipy.linalg.solve_continuous_are``
+    does: ``D_i = 2^round((s_i - s_{n+i}) / 2)``. Each element's scaling depends
+    on that element only.
+    """
+    Bn, m = H.shape[0], H.shape[1]
+    n = m // 2
+    Ha = np.abs(H)
+    idx = np.arange(m)
+    Ha[:, idx, idx] = 0.0
+    logs = np.zeros((Bn, m))
+    for _ in range(sweeps):
+        sc = np.exp2(logs)
+        M = Ha * (1.0 / sc)[:, :, None] * sc[:, None, :]  # S^-1 |H| S
+        c = M.sum(axis=1)  # column norms
+        r = M.sum(axis=2)  # row norms
+        ok = (c > 0) & (r > 0)
+        step = np.where(ok, np.round(0.5 * np.log2(np.where(ok, r, 1.0) / np.where(ok, c, 1.0))), 0.0)
+        if not np.any(step):
+            break
+        logs += step
+    # balanced = S^-1 H S with S = diag(2^logs) ~ diag(D, 1/D) up to a scalar: D_i^2 = S_i / S_{n+i}
+    return np.exp2(np.round((logs[:, :n] - logs[:, n:]) / 2))
+
+
 def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "raise") -> CareSolution:
     """Solve ``A^T P + P A - (P b + N) R^-1 (b^T P + N^T) + Q = 0`` for a batch, single input.
 
@@ -163,11 +192,7 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
     H[:, n:, n:] = -np.swapaxes(Ab, -1, -2)
     # symplectic scaling diag(D, 1/D) of each element (as scipy's solve_continuous_are does), so
     # an element's solution does not depend on the rest of the batch
-    D = np.empty((Bn, n))
-    for i in range(Bn):
-        _, (sca, _) = sla.matrix_balance(np.abs(H[i]), permute=False, separate=True)
-        sca = np.log2(sca)
-        D[i] = np.exp2(np.round((sca[n:] - sca[:n]) / 2))
+    D = _symplectic_scaling(H)
     Di = 1.0 / D
     Ht = np.empty_like(H)
     Ht[:, :n, :n] = Ab * Di[:, :, None] * D[:, None, :]
