@@ -36,12 +36,12 @@ def main(quick=False):
         t_single = time.perf_counter() - t0
         agree = np.nanmax(np.abs(single - ev["H"]) / np.abs(ev["H"]))
         # accuracy of the default dt at the optimum
-        s4 = config.with_values(s, {"simulation.dt": s.simulation.dt / 4})
+        s4 = config.with_values(s, {"simulation.dt": prob.plan.dt / 4})
         prob4 = tuning.tuning_problem(s4, design=design, schedule=schedule)
         r1 = tuning.evaluate(prob, tr.theta)["ratios"][0]
         r4 = tuning.evaluate(prob4, tr.theta)["ratios"][0]
         rows.append((design, schedule, wall, tr.H, tr.theta, t_batch, t_single, agree, np.max(np.abs(r1 / r4 - 1))))
-    print(f"PSO {P} particles x {I} iterations, paper case (class C, 20 m/s, 5 modes, dt {s.simulation.dt:g} s)")
+    print(f"PSO {P} particles x {I} iterations, paper case (class C, 20 m/s, 5 modes, dt {prob.plan.dt:g} s)")
     for d, sc, wall, H, th, tb, ts, ag, acc in rows:
         print(f"  {d:8s} {sc:8s}: {wall:6.2f} s wall, H = {H:.5f}, theta = ({', '.join(f'{x:.3g}' for x in th)})")
         print(f"      one swarm: batched {tb * 1e3:.0f} ms, one by one {ts * 1e3:.0f} ms (x{ts / tb:.1f}); "

@@ -119,3 +119,41 @@ def test_measured_road_file_runs(tmp_path, capsys):
 def test_entry_point_subprocess_exit_code():
     r = subprocess.run([sys.executable, "-m", "vbikit.cli", "simulate", "--speed", "-1"], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+def test_optimize_interrupt_and_resume_bit_identical(tmp_path, capsys, monkeypatch):
+    """Ctrl-C during a PSO iteration keeps the checkpoint; --resume ends exactly as an uninterrupted run."""
+    from vbikit import tuning
+
+    argv = ["optimize", "--particles", "6", "--iterations", "8", "--landscape", "4", "--config"]
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("[road]\nn_harmonics = 200\n[simulation]\nt_after = 0.2\n")
+    assert cli.main(argv + [str(cfg), "--out", str(tmp_path / "ref")]) == 0
+    real = tuning.fitness
+    calls = {"n": 0}
+
+    def flaky(problem, X):
+        calls["n"] += 1
+        if calls["n"] == 5:  # the 4th iteration (call 0 is the initial swarm)
+            raise KeyboardInterrupt
+        return real(problem, X)
+
+    monkeypatch.setattr(tuning, "fitness", flaky)
+    assert cli.main(argv + [str(cfg), "--out", str(tmp_path / "run")]) == 130
+    assert "--resume" in capsys.readouterr().err
+    assert not (tmp_path / "run" / "best.json").exists()
+    monkeypatch.setattr(tuning, "fitness", real)
+    assert cli.main(["optimize", "--resume", str(tmp_path / "run")]) == 0
+    for f in ("best.json", "history.csv", "landscape.csv"):
+        a = json.loads((tmp_path / "run" / f).read_text()) if f.endswith("json") else (tmp_path / "run" / f).read_text()
+        b = json.loads((tmp_path / "ref" / f).read_text()) if f.endswith("json") else (tmp_path / "ref" / f).read_text()
+        if f.endswith("json"):
+            a.pop("elapsed_s"), b.pop("elapsed_s")
+        assert a == b, f
+    # best.toml is a scenario `vbikit simulate --config` accepts, with the PSO weights
+    capsys.readouterr()
+    assert cli.main(["simulate", "--config", str(tmp_path / "run" / "best.toml"), "--json"]) == 0
+    summ = json.loads(capsys.readouterr().out)
+    best = json.loads((tmp_path / "run" / "best.json").read_text())
+    assert summ["rms"]["body_acceleration"] / best["passive_rms"]["body_acceleration"] == pytest.approx(
+        best["ratios"]["body_acceleration"], rel=1e-12)

@@ -375,11 +375,15 @@ def cmd_optimize(args) -> int:
                 setattr(args, k, v)
     elif args.out is None:
         raise VbikitError("give --out DIR (or --resume DIR to continue an interrupted run)")
+    if args.landscape is None:
+        args.landscape = 25
+    if args.landscape < 0:
+        raise VbikitError(f"--landscape {args.landscape} must be >= 0")
     s = _scenario(args)
     if not args.resume:
         write_json(run_file, {k: getattr(args, k) for k in ("config", "particles", "iterations", "pso_seed", "reading",
                                                              "design", "speed", "road_class", "road_seed", "road_file",
-                                                             "dt")
+                                                             "dt", "landscape")
                               if getattr(args, k, None) is not None})
     res, best = run_optimize(s, out, args.particles, args.iterations, args.pso_seed, args.reading, args.design,
                              resume=bool(args.resume), landscape_n=args.landscape)
@@ -394,7 +398,8 @@ def cmd_optimize(args) -> int:
           f"theta2/theta1 = {best['weight_ratios']['theta2/theta1']:.4g}, theta3/theta1 = {best['weight_ratios']['theta3/theta1']:.4g}")
     print(f"  fitness H = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in r.items()))
-    print(f"results written to {out} (best.json, best.toml, history.csv, convergence.png, landscape.png)")
+    files = "best.json, best.toml, history.csv, convergence.png" + (", landscape.csv, landscape.png" if args.landscape else "")
+    print(f"results written to {out} ({files})")
     return 0
 
 
@@ -411,7 +416,7 @@ def _add_optimize(sub):
     p.add_argument("--seed", dest="pso_seed", type=int, help="PSO seed")
     p.add_argument("--reading", choices=["road-aware", "road-blind"])
     p.add_argument("--design", choices=["coupled", "vehicle"])
-    p.add_argument("--landscape", type=int, default=25, metavar="N", help="N x N weight-ratio map (0: none)")
+    p.add_argument("--landscape", type=int, metavar="N", help="N x N weight-ratio map (default 25; 0: none)")
     p.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--out", metavar="DIR")
     p.set_defaults(func=cmd_optimize)
