@@ -48,7 +48,10 @@ def weighted_body_rms(results: Results, window: str = "bridge") -> np.ndarray | 
         return None
     aw = weighted_acceleration(a, 1.0 / results.dt, axis=-1)
     m = results.on_bridge if window in ("bridge", "on-bridge") else np.ones_like(results.on_bridge)
-    return np.sqrt(np.mean(aw[:, m] ** 2, axis=1))
+    # row by row, so a case's value does not depend on the other cases of its batch (bit for bit)
+    w = aw[:, m]
+    # (numpy's pairwise sum, not BLAS: the same bits whatever the thread settings of the process)
+    return np.sqrt(np.array([np.sum(row * row) for row in w]) / w.shape[1])
 
 
 def summary(results: Results, index: int = 0, window: str = "bridge") -> dict:

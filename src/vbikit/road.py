@@ -392,7 +392,8 @@ class HarmonicProfile:
         m : int
             Number of grid points (>= 1).
         workers : int, optional
-            Threads of the FFTs (``scipy.fft``'s ``workers``; default one).
+            Threads over blocks of profiles (default one); a profile's values
+            do not depend on it, nor on the other profiles of the batch.
 
         Returns
         -------
@@ -434,7 +435,11 @@ class HarmonicProfile:
         r = np.empty((b, m))
         rp = np.empty((b, m))
         step = max(1, _CHUNK_BYTES // (2 * 16 * 3 * nfft))
-        for s in range(0, b, step):
+        nw = 1 if workers is None else max(1, int(workers))
+        if nw > 1:
+            step = max(1, min(step, -(-b // nw)))
+
+        def rows(s):
             e = slice(s, min(b, s + step))
             base = base_w * np.exp(1j * self.phase[e])  # (Bc, K)
             nb = base.shape[0]
@@ -445,12 +450,23 @@ class HarmonicProfile:
                 np.multiply(base, shift, out=stacked[:nb])
                 np.multiply(stacked[:nb], deriv, out=stacked[nb:])
                 ke = min(m, ks + mb)
-                fk = scipy.fft.fft(stacked, nfft, axis=-1, workers=workers)
+                fk = scipy.fft.fft(stacked, nfft, axis=-1)
                 fk *= kern_f
-                y = scipy.fft.ifft(fk, axis=-1, overwrite_x=True, workers=workers)[:, : ke - ks]
+                y = scipy.fft.ifft(fk, axis=-1, overwrite_x=True)[:, : ke - ks]
                 y *= post[: ke - ks]
                 r[e, ks:ke] = y[:nb].real
                 rp[e, ks:ke] = y[nb:].real
+
+        # blocks of rows, on threads when asked: a row's result does not depend on its block
+        starts = range(0, b, step)
+        if nw > 1 and len(starts) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=nw) as ex:
+                list(ex.map(rows, starts))
+        else:
+            for s0 in starts:
+                rows(s0)
         return r, rp
 
 

@@ -179,7 +179,6 @@ def prepare(
     steps = np.flatnonzero(~same)
     if same.any():
         steps = np.r_[steps, np.flatnonzero(same)[0]]
-    S = eye - h2 * ss.A[steps + 1]
     rhs = np.concatenate(
         [
             eye + h2 * ss.A[steps],
@@ -190,7 +189,16 @@ def prepare(
         ],
         axis=2,
     )
-    Xs = np.linalg.solve(S, rhs)
+    # S = I - h/2 A_{k+1} with A = [[0, I], [A21, A22]]: eliminate the velocity block, so the
+    # batched solve is of size n = nz / 2 (S X = R  <=>  (I - h/2 A22 - h^2/4 A21) X2 = R2 + h/2 A21 R1,
+    # X1 = R1 + h/2 X2)
+    n = nz // 2
+    A21 = ss.A[steps + 1, n:, :n]
+    A22 = ss.A[steps + 1, n:, n:]
+    Seff = np.eye(n) - h2 * A22 - h2 * h2 * A21
+    R1, R2 = rhs[:, :n], rhs[:, n:]
+    X2 = np.linalg.solve(Seff, R2 + h2 * np.einsum("kij,kjm->kim", A21, R1))  # einsum: no BLAS threads
+    Xs = np.concatenate([R1 + h2 * X2, X2], axis=1)
     X = np.empty((nt - 1,) + Xs.shape[1:])
     if same.any():
         X[~same] = Xs[:-1]
@@ -284,7 +292,7 @@ def _window(window: str) -> int:
     raise ParameterError(f"window = {window!r} must be 'bridge' or 'record'")
 
 
-@numba.njit(cache=True, nogil=True, fastmath=True)
+@numba.njit(cache=True, nogil=True, fastmath=False)
 def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
             store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat):  # pragma: no cover - compiled
     nt = E.shape[0]
@@ -402,7 +410,7 @@ def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
                 z[i, b] = P[i, b] + wi * F[b]
 
 
-@numba.njit(cache=True, nogil=True, fastmath=True)
+@numba.njit(cache=True, nogil=True, fastmath=False)
 def _kernel_cases(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, hist, sat):  # pragma: no cover
     """The same step as :func:`_kernel`, looping over cases outside the time loop.
 

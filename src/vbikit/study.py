@@ -40,14 +40,13 @@ The cases of one point share a model (plan, controller gains) and are batched
 in one ``simulate.simulate`` call; ``chunk`` splits a point's seeds into
 blocks of that many (to bound memory, or to spread a point over workers).
 Each chunk is a pure function of (scenario, road seeds) computed by
-:func:`run_cases`, always with ``simulate(..., workers=1)``, so the results do
-not depend on how chunks are scheduled: serial, on any number of Dask
-workers, or split over interrupted and resumed runs, they are identical bit
-for bit. The composition of a chunk can change the last bits of a case
-(about 1e-14 relative: SIMD over the batch in the kernel and in the W_k
-filter), so ``chunk`` is part of the study definition. For the same reason
-a serial study runs on one thread (``simulate``'s default of two threads
-would split each batch differently); parallelism is the Dask workers'.
+:func:`run_cases`, so the results do not depend on how chunks are scheduled:
+serial, on any number of Dask workers, or split over interrupted and resumed
+runs, they are identical bit for bit. A case's numbers do not depend on the
+other cases of its batch either (the time-stepping kernel and the metrics are
+bit-reproducible per case), so a serial study lets ``simulate`` use its two
+threads while each Dask worker uses one; ``chunk`` (kept in the study
+definition) only bounds memory and spreads a point over workers.
 
 Parallel runs (``workers=N`` or ``scheduler=ADDRESS``) need Dask
 (``pip install 'vbikit[dask]'``), imported only then. Chunks are submitted
@@ -440,11 +439,12 @@ def preflight(study: Study) -> None:
 
 # ---------------------------------------------------------------- the cases
 
-def run_cases(scenario: _config.Scenario, seeds=None) -> dict[str, np.ndarray]:
+def run_cases(scenario: _config.Scenario, seeds=None, threads: int | None = None) -> dict[str, np.ndarray]:
     """Metrics of a batch of crossings of one scenario, one per road seed (one ``simulate`` call).
 
     A pure function of ``(scenario, seeds)``: the plan, the controller and the
-    roads are built here and ``simulate`` runs with ``workers=1``. ``seeds``
+    roads are built here and ``simulate`` runs with ``threads`` threads (default:
+    its own default; Dask workers pass 1). ``seeds``
     is ignored (one case) when the road is measured or smooth.
 
     Returns
@@ -458,7 +458,7 @@ def run_cases(scenario: _config.Scenario, seeds=None) -> dict[str, np.ndarray]:
     else:
         road = _config.build_road(scenario, plan, seeds=list(seeds) if seeds is not None else None)
     fb = _config.build_controller(scenario).feedback(plan)
-    res = simulate(plan, road, fb, store=["body_acceleration"], workers=1)
+    res = simulate(plan, road, fb, store=["body_acceleration"], workers=threads)
     rms, peak = res.rms(), res.peak()
     out = {f"rms_{k}": rms[k] for k in res.names}
     out.update({f"peak_{k}": peak[k] for k in res.names})
@@ -474,9 +474,9 @@ def run_cases(scenario: _config.Scenario, seeds=None) -> dict[str, np.ndarray]:
     return {k: np.asarray(v).copy() for k, v in out.items()}
 
 
-def _run_chunk(scenario, seeds):
+def _run_chunk(scenario, seeds, threads=None):
     """Worker entry point (module level so Dask can pickle it by reference)."""
-    return run_cases(scenario, seeds)
+    return run_cases(scenario, seeds, threads)
 
 
 # ---------------------------------------------------------------- files
@@ -853,7 +853,7 @@ def _run_dask(study: Study, todo, workers, scheduler, start, finished) -> int:
         tag = uuid.uuid4().hex[:8]
         for ch in todo:
             # the most expensive chunks first (longest-processing-time order balances the workers)
-            fut = client.submit(_run_chunk, study.points[ch.point].scenario, _chunk_seeds(study, ch),
+            fut = client.submit(_run_chunk, study.points[ch.point].scenario, _chunk_seeds(study, ch), 1,
                                 key=f"vbikit-study-{tag}-{ch.name}", pure=False, priority=_cost(study, ch),
                                 retries=0)
             futures[fut] = ch
