@@ -171,46 +171,48 @@ def prepare(
     ss = state_space(system, x_c)
     out = output_map(system, x_c, positions, ss=ss)
     nz = system.n_state
+    n = nz // 2
     h2 = 0.5 * dt
-    eye = np.eye(nz)
     # steps with both ends off the span share one matrix (the wheel is on the rigid road): solve it once
     off = ~on_bridge
     same = off[:-1] & off[1:]
     steps = np.flatnonzero(~same)
     if same.any():
         steps = np.r_[steps, np.flatnonzero(same)[0]]
-    rhs = np.concatenate(
-        [
-            eye + h2 * ss.A[steps],
-            h2 * ss.B_r[steps],
-            h2 * ss.B_r[steps + 1],
-            (h2 * (ss.f[steps] + ss.f[steps + 1]))[:, :, None],
-            np.broadcast_to((h2 * ss.b)[None, :, None], (steps.size, nz, 1)),
-        ],
-        axis=2,
-    )
-    # S = I - h/2 A_{k+1} with A = [[0, I], [A21, A22]]: eliminate the velocity block, so the
-    # batched solve is of size n = nz / 2 (S X = R  <=>  (I - h/2 A22 - h^2/4 A21) X2 = R2 + h/2 A21 R1,
-    # X1 = R1 + h/2 X2)
-    n = nz // 2
-    A21 = ss.A[steps + 1, n:, :n]
-    A22 = ss.A[steps + 1, n:, n:]
-    Seff = np.eye(n) - h2 * A22 - h2 * h2 * A21
-    R1, R2 = rhs[:, :n], rhs[:, n:]
-    X2 = np.linalg.solve(Seff, R2 + h2 * np.einsum("kij,kjm->kim", A21, R1))  # einsum: no BLAS threads
-    Xs = np.concatenate([R1 + h2 * X2, X2], axis=1)
-    X = np.empty((nt - 1,) + Xs.shape[1:])
+    # With A = [[0, I], [A21, A22]] and input columns [0; .], the step matrix
+    # (I - h/2 A_{k+1})^-1 [I + h/2 A_k | h/2 B_k | h/2 B_{k+1} | h/2 (f_k + f_{k+1}) | h/2 b]
+    # follows from one solve of size n = nz / 2 per step: eliminating the velocity block,
+    # S X = R  <=>  Seff X2 = R2 + h/2 A21 R1,  X1 = R1 + h/2 X2,  Seff = I - h/2 A22 - h^2/4 A21.
+    A21k, A22k = ss.A[steps, n:, :n], ss.A[steps, n:, n:]
+    A21n, A22n = ss.A[steps + 1, n:, :n], ss.A[steps + 1, n:, n:]
+    eye_n = np.eye(n)
+    Seff = eye_n - h2 * A22n - h2 * h2 * A21n
+    m = steps.size
+    R2 = np.empty((m, n, nz + 6))
+    R2[:, :, :n] = h2 * (A21k + A21n)                      # R1 = [I, h/2 I | 0]: h/2 A21_{k+1} R1 added
+    R2[:, :, n:nz] = eye_n + h2 * A22k + h2 * h2 * A21n
+    R2[:, :, nz:nz + 2] = h2 * ss.B_r[steps, n:]
+    R2[:, :, nz + 2:nz + 4] = h2 * ss.B_r[steps + 1, n:]
+    R2[:, :, nz + 4] = h2 * (ss.f[steps, n:] + ss.f[steps + 1, n:])
+    R2[:, :, nz + 5] = h2 * ss.b[n:]
+    X2 = np.linalg.solve(Seff, R2)                          # (m, n, nz + 6)
+    X1 = h2 * X2
+    X1[:, :, :n] += eye_n
+    X1[:, :, n:nz] += h2 * eye_n
+    rows = np.arange(nt - 1)
     if same.any():
-        X[~same] = Xs[:-1]
-        X[same] = Xs[-1]
-    else:
-        X[:] = Xs
+        rows = np.where(same, m - 1, np.cumsum(~same) - 1)  # which solved step serves each step
+    T = np.empty((nt - 1, nz, nz))
+    T[:, :n] = X1[rows, :, :nz]
+    T[:, n:] = X2[rows, :, :nz]
+    Gr = np.empty((nt - 1, nz, 4))
+    Gr[:, :n] = X1[rows, :, nz:nz + 4]
+    Gr[:, n:] = X2[rows, :, nz:nz + 4]
+    Fs = np.concatenate([X1[rows, :, nz + 4], X2[rows, :, nz + 4]], axis=1)
+    w = np.concatenate([X1[rows, :, nz + 5], X2[rows, :, nz + 5]], axis=1)
     return Plan(
         system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
-        T=np.ascontiguousarray(X[:, :, :nz]),
-        Gr=np.ascontiguousarray(X[:, :, nz:nz + 4]),
-        Fs=np.ascontiguousarray(X[:, :, nz + 4]),
-        w=np.ascontiguousarray(X[:, :, nz + 5]),
+        T=T, Gr=Gr, Fs=Fs, w=w,
         x_start=x_start, t_after=t_after,
     )
 
