@@ -544,6 +544,8 @@ def update_readme(summary: dict, out, readme) -> None:
     body = md.split("## Table 2: RMS of the performance indicators\n", 1)[1]
     table2 = body.split("## PSO tuning", 1)[0].strip()
     pso = body.split("## PSO tuning\n", 1)[1].split("## Both readings", 1)[0].strip()
+    readings = body.split("## Both readings of the LQR formulation\n", 1)[1].split("## Monte Carlo", 1)[0]
+    readings = readings.split("## Figures", 1)[0].strip()
     mc = ""
     if "## Monte Carlo" in body:
         mc = "### Monte Carlo" + body.split("## Monte Carlo", 1)[1].split("## Figures", 1)[0].rstrip()
@@ -556,7 +558,8 @@ def update_readme(summary: dict, out, readme) -> None:
            "The full report, with every figure, both LQR readings and the differences from the paper, is "
            "`results/paper/report.html` after `make run`.",
            "",
-           "### Table 2", "", table2, "", "### PSO", "", pso, "", mc, "",
+           "### Table 2", "", table2, "", "### PSO", "", pso, "",
+           "### Both readings of the LQR formulation (RMS, on-bridge window)", "", readings, "", mc, "",
            *[f"![{f}](docs/figures/{f})" for f in README_FIGURES], "", README_END]
     new = text.split(README_START, 1)[0] + "\n".join(sec) + text.split(README_END, 1)[1]
     report.atomic_write_text(readme, new)
