@@ -284,47 +284,11 @@ class _Progress:
         return False
 
 
-def _plot_convergence(best, mean, path):
-    from .report import atomic_savefig, plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 3.6))
-    it = np.arange(1, len(best) + 1)
-    ax.plot(it, best, lw=1.6, label="global best H")
-    ax.plot(it, mean, lw=0.8, alpha=0.7, label="swarm mean (finite)")
-    ax.set_yscale("log")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("fitness H (feasible < 3)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("PSO convergence")
-    fig.tight_layout()
-    atomic_savefig(fig, path)
-
-
-def _plot_landscape(a, b, cost, best_ratios, path):
-    from .report import atomic_savefig, plt
-
-    fig, ax = plt.subplots(figsize=(6.2, 5.0))
-    C = np.where(np.isfinite(cost), cost, np.nan)
-    im = ax.pcolormesh(a, b, C.T, shading="auto", cmap="viridis", vmin=np.nanmin(C), vmax=min(np.nanmax(C), 4.0))
-    fig.colorbar(im, ax=ax, label="fitness (H if feasible, 3 + H if not)")
-    feas = np.where(np.isfinite(cost) & (cost < 3.0), 1.0, 0.0)
-    if feas.any() and not feas.all():
-        ax.contour(a, b, feas.T, levels=[0.5], colors="w", linewidths=1.0)
-    ax.plot(*best_ratios, "r*", ms=14, label="PSO optimum")
-    ax.set_xlabel("log10(theta_2 / theta_1)")
-    ax.set_ylabel("log10(theta_3 / theta_1)")
-    ax.legend(fontsize=8, loc="upper left")
-    ax.set_title("Fitness over the two weight ratios (white: feasibility edge)")
-    fig.tight_layout()
-    atomic_savefig(fig, path)
-
-
 def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, reading=None, design=None,
                  resume=False, landscape_n=25, quiet=False):
     """The ``optimize`` command's work; returns (TuningResult, best dict)."""
     from . import config, tuning
-    from .report import atomic_write_text, write_json
+    from .report import atomic_write_text, plot_convergence, plot_landscape, write_json
 
     out.mkdir(parents=True, exist_ok=True)
     seed = s.pso.seed if seed is None else seed
@@ -344,7 +308,7 @@ def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, readi
     rows = ["iteration,best_fitness,mean_fitness"] + [
         f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in enumerate(zip(res.pso.best_cost, res.pso.mean_cost))]
     atomic_write_text(out / "history.csv", "\n".join(rows) + "\n")
-    _plot_convergence(res.pso.best_cost, res.pso.mean_cost, out / "convergence.png")
+    plot_convergence(res.pso.best_cost, res.pso.mean_cost, out / "convergence.png")
     best_s = config.with_values(s, {"controller.kind": "lqr", "controller.weights": [float(x) for x in res.theta],
                                     "controller.reading": prob.lqr.reading, "controller.design": prob.lqr.design})
     atomic_write_text(out / "best.toml", "# written by vbikit optimize: the PSO-LQR weights\n" + config.to_toml(best_s))
@@ -355,7 +319,7 @@ def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, readi
         lines = ["log10_theta2_over_theta1,log10_theta3_over_theta1,fitness"] + [
             f"{a[i]:.6g},{b[j]:.6g},{cost[i, j]:.12g}" for i in range(a.size) for j in range(b.size)]
         atomic_write_text(out / "landscape.csv", "\n".join(lines) + "\n")
-        _plot_landscape(a, b, cost, (ra, rb), out / "landscape.png")
+        plot_landscape(a, b, cost, (ra, rb), out / "landscape.png")
         best["landscape_min_fitness"] = float(np.min(cost))
         write_json(out / "best.json", best)
     return res, best

@@ -164,11 +164,11 @@ def run_paper(s: config.Scenario | None = None, out="results/paper", quick: bool
     tr = tuning.tune(prob, opts, seed=s.pso.seed)
     best = tr.as_dict()
     log(f"PSO done in {tr.elapsed:.1f} s: theta = ({', '.join(f'{x:.4g}' for x in tr.theta)}), H = {tr.H:.4f}")
-    _convergence(tr, fig / "fig08_pso_convergence.png")
+    report.plot_convergence(tr.pso.best_cost, tr.pso.mean_cost, fig / "fig08_pso_convergence.png")
     figures["fig08_pso_convergence.png"] = "PSO convergence: global best and swarm mean fitness (the paper's Fig. 8 is the flowchart)"
     a, b, cost = tuning.landscape(prob, n=n_land)
-    _landscape(a, b, cost, (np.log10(tr.theta[1] / tr.theta[0]), np.log10(tr.theta[2] / tr.theta[0])),
-               fig / "fig08b_weight_ratio_map.png")
+    report.plot_landscape(a, b, cost, (np.log10(tr.theta[1] / tr.theta[0]), np.log10(tr.theta[2] / tr.theta[0])),
+                          fig / "fig08b_weight_ratio_map.png")
     figures["fig08b_weight_ratio_map.png"] = "Fitness over the two weight ratios (only ratios matter), PSO optimum marked"
 
     # --- passive vs LQR vs PSO-LQR (Figs. 9-13)
@@ -292,37 +292,6 @@ def _settings(s, plan, md, md_fem, P, I, road_rms, quick):
     return d
 
 
-def _convergence(tr, path):
-    from .report import atomic_savefig, plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 3.6))
-    it = np.arange(1, len(tr.pso.best_cost) + 1)
-    ax.plot(it, tr.pso.best_cost, lw=1.6, label="global best H")
-    ax.plot(it, tr.pso.mean_cost, lw=0.8, alpha=0.7, label="swarm mean")
-    ax.set_yscale("log")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("fitness H (feasible < 3)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_savefig(fig, path)
-
-
-def _landscape(a, b, cost, best, path):
-    from .report import atomic_savefig, plt
-
-    fig, ax = plt.subplots(figsize=(6.2, 5.0))
-    C = np.where(np.isfinite(cost), cost, np.nan)
-    im = ax.pcolormesh(a, b, C.T, shading="auto", cmap="viridis", vmin=np.nanmin(C), vmax=min(np.nanmax(C), 4.0))
-    fig.colorbar(im, ax=ax, label="fitness (H if feasible, 3 + H if not)")
-    ax.plot(*best, "r*", ms=14, label="PSO optimum")
-    ax.set_xlabel("log10(theta_2 / theta_1)")
-    ax.set_ylabel("log10(theta_3 / theta_1)")
-    ax.legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
-    atomic_savefig(fig, path)
-
-
 def _table(summary) -> list[str]:
     cs = summary["cases"]
     pap = summary["paper_table2"]
@@ -423,12 +392,13 @@ def _differences(summary) -> list[str]:
     out.append(f"- **Modes.** Ours: {', '.join(f'{f:.3f}' for f in fr)} Hz (exact frequency equation; the FEM agrees to "
                f"{max(abs(a / b - 1) for a, b in zip(summary['frequencies_hz']['fem'], fr)):.1e}). The paper took its modes from ANSYS "
                "and prints them only in a figure; we cannot compare digit by digit.")
-    for key, label in [("body_acceleration", "Body acceleration"), ("suspension_travel", "Suspension travel"),
-                       ("contact_force", "Vehicle-bridge force")]:
+    for key, label, unit, sc in [("body_acceleration", "Body acceleration", "m/s^2", 1.0),
+                                 ("suspension_travel", "Suspension travel", "cm", 100.0),
+                                 ("contact_force", "Vehicle-bridge force", "N", 1.0)]:
         ours = [cs[k]["rms"][key] for k in ("passive", "lqr", "pso-lqr")]
         theirs = [pap[k].get(key) for k in ("passive", "lqr", "pso-lqr")]
-        out.append(f"- **{label} RMS.** Paper {' / '.join(_fmt(x) for x in theirs)}; ours {' / '.join(_fmt(x) for x in ours)} "
-                   "(passive / LQR / PSO-LQR).")
+        out.append(f"- **{label} RMS ({unit}).** Paper {' / '.join(_fmt(x, sc) for x in theirs)}; ours "
+                   f"{' / '.join(_fmt(x, sc) for x in ours)} (passive / LQR / PSO-LQR).")
     out.append("  - The passive values depend only on Table 1 and the road: their agreement or difference measures how close our "
                "road realisation and window are to the paper's (the paper's seed and harmonics are unknown; the Monte Carlo "
                "table shows the spread over realisations).")
@@ -445,7 +415,7 @@ def _differences(summary) -> list[str]:
                f"{_fmt(g0['lqr']['rms']['bridge_contact_displacement'])} / {_fmt(g0['pso-lqr']['rms']['bridge_contact_displacement'])} m "
                "at contact. A 15 kN load on this 45 m span deflects it by a few tenths of a millimetre (MODEL.md), five orders "
                "above the paper's figures, which do not follow from Table 1; we report ours and do not tune to theirs.")
-    out.append(f"- **PSO optimum.** Paper theta = (1.096e14, 8.542e9, 1.448e6); ours {tuple(round(x, -int(np.floor(np.log10(x))) + 3) for x in summary['pso']['weights'])}. "
+    out.append(f"- **PSO optimum.** Paper theta = (1.096e14, 8.542e9, 1.448e6); ours ({', '.join(f'{x:.4g}' for x in summary['pso']['weights'])}). "
                f"On our road realisation the paper's weights give fitness {summary['paper_weights']['fitness']:.3f} "
                f"({'feasible' if summary['paper_weights']['feasible'] else 'infeasible: some RMS above passive'}) while ours give "
                f"{summary['pso']['fitness']:.3f}. The optimum depends on the road realisation, the LQR reading and the design "

@@ -13,10 +13,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .files import atomic_write_text  # noqa: E402,F401  (re-exported)
 from .metrics import amplitude_spectrum  # noqa: E402
 
 __all__ = ["atomic_write_text", "atomic_savefig", "write_json", "plot_modes", "plot_road", "plot_responses",
-           "plot_metric", "LABELS"]
+           "plot_metric", "plot_convergence", "plot_landscape", "LABELS"]
 
 #: Axis labels with units of the outputs.
 LABELS = {
@@ -29,21 +30,6 @@ LABELS = {
     "bridge_contact_displacement": ("Bridge displacement at contact", "m"),
     "bridge_midspan_displacement": ("Bridge displacement at midspan", "m"),
 }
-
-
-def atomic_write_text(path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and rename (never half-written)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def write_json(path, obj) -> None:
@@ -131,6 +117,40 @@ def plot_responses(cases: dict, name: str, path, fmax: float = 30.0, scale: floa
     for a in (a1, a2):
         a.grid(True, alpha=0.3)
         a.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+
+
+def plot_convergence(best, mean, path) -> None:
+    """PSO convergence: global best and swarm mean fitness per iteration (log scale)."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    it = np.arange(1, len(best) + 1)
+    ax.plot(it, best, lw=1.6, label="global best H")
+    ax.plot(it, mean, lw=0.8, alpha=0.7, label="swarm mean (finite)")
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("fitness H (feasible < 3)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("PSO convergence")
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+
+
+def plot_landscape(a, b, cost, best_ratios, path) -> None:
+    """Fitness map over log10(theta_2/theta_1) x log10(theta_3/theta_1), the PSO optimum marked."""
+    fig, ax = plt.subplots(figsize=(6.2, 5.0))
+    C = np.where(np.isfinite(cost), cost, np.nan)
+    im = ax.pcolormesh(a, b, C.T, shading="auto", cmap="viridis", vmin=np.nanmin(C), vmax=min(np.nanmax(C), 4.0))
+    fig.colorbar(im, ax=ax, label="fitness (H if feasible, 3 + H if not)")
+    feas = np.where(np.isfinite(cost) & (cost < 3.0), 1.0, 0.0)
+    if feas.any() and not feas.all():
+        ax.contour(a, b, feas.T, levels=[0.5], colors="w", linewidths=1.0)
+    ax.plot(*best_ratios, "r*", ms=14, label="PSO optimum")
+    ax.set_xlabel("log10(theta_2 / theta_1)")
+    ax.set_ylabel("log10(theta_3 / theta_1)")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title("Fitness over the two weight ratios (white: feasibility edge)")
     fig.tight_layout()
     atomic_savefig(fig, path)
 

@@ -80,7 +80,6 @@ import itertools
 import json
 import math
 import os
-import tempfile
 import time
 import tomllib
 import uuid
@@ -93,6 +92,7 @@ from . import __version__
 from . import config as _config
 from .errors import ConfigError, ParameterError, VbikitError
 from .metrics import weighted_body_rms
+from .files import atomic_write_text
 from .simulate import MIN_STEPS_PER_PERIOD, simulate, steps_per_period
 
 __all__ = [
@@ -481,19 +481,6 @@ def _run_chunk(scenario, seeds, threads=None):
 
 # ---------------------------------------------------------------- files
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _cell(v) -> str:
     """CSV text of a value; floats as ``repr`` (round-trips exactly)."""
     if isinstance(v, (bool, np.bool_)):
@@ -609,8 +596,8 @@ def _write_definition(study: Study, out: Path) -> None:
     """``study.json`` (definition, digest, road seeds) and ``study.toml`` (re-runnable copy)."""
     digest = study.digest()
     out.mkdir(parents=True, exist_ok=True)
-    _atomic_write_text(out / "study.toml", f"# vbikit study definition, digest {digest}\n" + study.to_toml())
-    _atomic_write_text(out / "study.json", json.dumps(
+    atomic_write_text(out / "study.toml", f"# vbikit study definition, digest {digest}\n" + study.to_toml())
+    atomic_write_text(out / "study.json", json.dumps(
         {"digest": digest, "vbikit": __version__, "n_points": len(study.points), "n_cases": study.n_cases,
          "road_seeds": list(study.road_seeds), "definition": study.definition()}, indent=2) + "\n")
 
@@ -631,7 +618,7 @@ def _assemble(study: Study, out: Path) -> None:
     for t in tables:
         idx = {c: i for i, c in enumerate(t.header)}
         rows += [list(r[:len(lead)]) + [r[idx[m]] if m in idx else "" for m in metrics] for r in t.rows]
-    _atomic_write_text(out / "results.csv", _csv_text(lead + metrics, rows))
+    atomic_write_text(out / "results.csv", _csv_text(lead + metrics, rows))
     # summary: per point, mean and sample std (ddof = 1) over the seeds
     n = len(study.keys)
     vals = np.array([[float(c) if c != "" else math.nan for c in r[len(lead):]] for r in rows]).reshape(
@@ -645,7 +632,7 @@ def _assemble(study: Study, out: Path) -> None:
         srows.append([_cell(x) for _, x in p.values] + [str(p.index), str(v.shape[0])]
                      + [c for a, b in zip(mean, std) for c in (_cell(a), _cell(b))])
     sheader = list(study.keys) + ["point", "n_seeds"] + [f"{m}_{s}" for m in metrics for s in ("mean", "std")]
-    _atomic_write_text(out / "summary.csv", _csv_text(sheader, srows))
+    atomic_write_text(out / "summary.csv", _csv_text(sheader, srows))
 
 
 # ---------------------------------------------------------------- running
@@ -752,7 +739,7 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
 
     def finished(ch: Chunk, m: dict):
         header, rows = _chunk_rows(study, ch, m)
-        _atomic_write_text(cdir / f"{ch.name}.csv", _csv_text(header, rows))
+        atomic_write_text(cdir / f"{ch.name}.csv", _csv_text(header, rows))
         state["done"] += ch.size
         state["ran"] += ch.size
         state["chunks_done"] += 1
