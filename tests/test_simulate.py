@@ -442,3 +442,36 @@ def test_bad_simulate_arguments(paper_plan, road_c):
     res = simulate.simulate(p, None, store=False)
     with pytest.raises(ParameterError, match="window"):
         res.rms("nope")
+
+
+# --------------------------------------------------------------------------- any controller
+
+
+def test_callable_controller_matches_linear_feedback(paper_plan, road_c):
+    """A controller given as a Python function F_a = f(z, x_c, r_c) runs through the generic loop;
+    the same linear law as a Feedback agrees to O(dt^2). Measured: 6e-5 (on-bridge RMS, 1000 harmonics)."""
+    ctl = control.LQR(weights=LQR_WEIGHTS, schedule="constant")
+    fb = ctl.feedback(paper_plan)
+    L = paper_plan.system.length
+    K_on, h_on, K_off, h_off = fb.K[0, 0], fb.h[0, 0], fb.K_off[0], fb.h_off[0]
+
+    def law(z, x_c, r_c):
+        K, h = (K_on, h_on) if 0.0 <= x_c <= L else (K_off, h_off)
+        return -(z @ K + h * r_c)
+
+    exact = simulate.simulate(paper_plan, road_c, fb).rms()
+    generic = simulate.simulate(paper_plan, road_c, law).rms()
+    for k in exact:
+        assert generic[k][0] == pytest.approx(exact[k][0], rel=1e-3), k
+    # zero force is the passive suspension
+    zero = simulate.simulate(paper_plan, road_c, lambda z, x, r: np.zeros(z.shape[0])).rms()
+    passive = simulate.simulate(paper_plan, road_c).rms()
+    for k in passive:
+        assert zero[k][0] == pytest.approx(passive[k][0], rel=1e-12, abs=1e-300), k
+
+
+def test_callable_controller_bad_output(paper_plan):
+    with pytest.raises(ParameterError, match="finite actuator forces"):
+        simulate.simulate(paper_plan, None, lambda z, x, r: np.full(z.shape[0], np.nan))
+    with pytest.raises(ParameterError, match="finite actuator forces"):
+        simulate.simulate(paper_plan, None, lambda z, x, r: np.zeros(3))

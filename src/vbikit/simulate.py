@@ -505,6 +505,61 @@ def _stats(Y, win, i_act, i_vel, s_sum, s_sq, s_min, s_max, s_neg, s_pow):  # pr
                     s_pow[wdw, 1, b] += abs(pw)
 
 
+def _simulate_callable(plan: Plan, E: np.ndarray, fn, store, outputs) -> Results:
+    """Time loop for an arbitrary controller ``F_a = fn(z, x_c, r_c)`` (numpy, over the whole batch).
+
+    The same trapezoidal step as the compiled kernel; the force at the new
+    time level, implicit in the scheme, is found by one predictor
+    (``F_{k+1} = F_k``) and one corrector evaluation of ``fn``. For a linear
+    law this agrees with the exact implicit solution of :class:`Feedback` to
+    O(dt^2); for linear controllers use :class:`Feedback`.
+    """
+    out = plan.outputs
+    sel = list(range(len(out.names))) if outputs is None else [out.index(o) for o in outputs]
+    names = tuple(out.names[i] for i in sel)
+    Cy, Dr, d0, da = plan.output_arrays(tuple(sel))
+    nt, B = plan.nt, E.shape[2]
+    nz = plan.system.n_state
+
+    def force(z, k):
+        F = np.asarray(fn(z.T, float(plan.x_c[k]), E[k, 0]), dtype=float)
+        if F.shape != (B,) or not np.all(np.isfinite(F)):
+            raise ParameterError(f"the controller must return {B} finite actuator forces (N); got shape "
+                                 f"{F.shape}{'' if np.all(np.isfinite(F)) else ' with NaN or inf'}")
+        return F
+
+    Y = np.zeros((len(names), B, nt))
+    z = np.zeros((nz, B))
+    F = force(z, 0)
+    for k in range(nt):
+        Y[:, :, k] = Cy[k] @ z + Dr[k] @ E[k] + da[:, None] * F + d0[k][:, None]
+        if k == nt - 1:
+            break
+        P = plan.T[k] @ z + plan.Gr[k] @ np.concatenate([E[k], E[k + 1]]) + (plan.Fs[k] + 0.0)[:, None]
+        P += plan.w[k][:, None] * F
+        Fn = force(P + plan.w[k][:, None] * F, k + 1)
+        Fn = force(P + plan.w[k][:, None] * Fn, k + 1)
+        z = P + plan.w[k][:, None] * Fn
+        F = Fn
+    ny = len(names)
+    s_sum, s_sq = np.zeros((2, ny, B)), np.zeros((2, ny, B))
+    s_min, s_max = np.full((2, ny, B), np.inf), np.full((2, ny, B), -np.inf)
+    s_neg, s_pow = np.zeros((2, ny, B), dtype=np.int64), np.zeros((2, 2, B))
+    i_act = names.index("actuator_force") if "actuator_force" in names else -1
+    i_vel = names.index("suspension_velocity") if "suspension_velocity" in names else -1
+    _stats(Y, plan.on_bridge.astype(np.bool_), i_act, i_vel, s_sum, s_sq, s_min, s_max, s_neg, s_pow)
+    stored = list(names) if store is True else ([] if not store else list(store))
+    for s_ in stored:
+        if s_ not in names:
+            raise ParameterError(f"stored output {s_!r} is not among the computed outputs {', '.join(names)}")
+    stats = {"sum": s_sum, "sumsq": s_sq, "min": s_min, "max": s_max, "neg": s_neg,
+             "count": np.array([plan.on_bridge.sum(), nt], dtype=float), "power": s_pow}
+    return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names,
+                   units=tuple(out.units[i] for i in sel),
+                   histories={s_: Y[names.index(s_)].copy() for s_ in stored}, stats=stats,
+                   saturated=np.zeros(B, dtype=np.int64), dt=plan.dt)
+
+
 def _road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
     """Road elevation and slope under the wheel, layout (nt, 2, B)."""
     if isinstance(road, np.ndarray) or isinstance(road, tuple):
@@ -617,9 +672,14 @@ def simulate(
     road : road profile, tuple (r, r') of arrays (B, nt), or None
         Anything with ``on_grid(x0, dx, m) -> (r, r')`` (``road.HarmonicProfile``,
         ``road.MeasuredProfile``); ``None`` is a smooth road.
-    feedback : Feedback or None
-        Linear actuator feedback for the batch (``control`` builds it); ``None`` is passive.
-        Its batch must be 1 or equal the road batch.
+    feedback : Feedback, callable or None
+        Linear actuator feedback for the batch (``control`` builds it; exact
+        implicit treatment in the compiled loop), or any callable
+        ``F_a = f(z, x_c, r_c)`` taking the states ``z`` (B, nz), the contact
+        position (m) and the road elevation under the wheel ``r_c`` (B,) and
+        returning ``F_a`` (B,) in N (a Python time loop, about 100 times
+        slower; see :func:`_simulate_callable`); ``None`` is passive.
+        A Feedback's batch must be 1 or equal the road batch.
     store : bool or sequence of str
         Which output time histories to keep (``True``: all; ``False``: none,
         statistics only, as optimisation and studies need).
@@ -637,6 +697,10 @@ def simulate(
     """
     nw = min(2, os.cpu_count() or 1) if workers is None else workers
     E_all = _road_inputs(plan, road, nw)
+    if feedback is not None and not isinstance(feedback, Feedback):
+        if not callable(feedback):
+            raise ParameterError("feedback must be a system.Feedback, a callable F_a = f(z, x_c, r_c), or None")
+        return _simulate_callable(plan, E_all, feedback, store, outputs)
     Bc = 1 if feedback is None else feedback.batch
     Br = E_all.shape[2]
     if Br != Bc and 1 not in (Br, Bc):
