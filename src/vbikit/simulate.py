@@ -80,10 +80,11 @@ class Plan:
     x_c: np.ndarray
     on_bridge: np.ndarray
     outputs: OutputMap
-    T: np.ndarray = field(repr=False)
-    Gr: np.ndarray = field(repr=False)
-    Fs: np.ndarray = field(repr=False)
-    w: np.ndarray = field(repr=False)
+    T_unique: np.ndarray = field(repr=False)
+    Gr_unique: np.ndarray = field(repr=False)
+    Fs_unique: np.ndarray = field(repr=False)
+    w_unique: np.ndarray = field(repr=False)
+    step_row: np.ndarray = field(repr=False)
     x_start: float = 0.0
     t_after: float = 1.0
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
@@ -96,6 +97,31 @@ class Plan:
             self._cache[sel] = tuple(np.ascontiguousarray(a[..., idx, :] if a.ndim == 3 else a[..., idx])
                                      for a in (out.C, out.D_r, out.d_0, out.d_a))
         return self._cache[sel]
+
+    @property
+    def steps(self):
+        """``(T, Gr, Fs, w, step_row)``: the distinct step matrices and, per time step, which serves it."""
+        return self.T_unique, self.Gr_unique, self.Fs_unique, self.w_unique, self.step_row
+
+    @property
+    def T(self) -> np.ndarray:
+        """Step matrices ``T_k = (I - h/2 A_{k+1})^-1 (I + h/2 A_k)``, (nt - 1, nz, nz)."""
+        return self.T_unique[self.step_row]
+
+    @property
+    def Gr(self) -> np.ndarray:
+        """Road input columns of each step (coefficients of r_k, r'_k, r_{k+1}, r'_{k+1}), (nt - 1, nz, 4)."""
+        return self.Gr_unique[self.step_row]
+
+    @property
+    def Fs(self) -> np.ndarray:
+        """Static-load (W or P) contribution of each step, (nt - 1, nz)."""
+        return self.Fs_unique[self.step_row]
+
+    @property
+    def w(self) -> np.ndarray:
+        """Actuator column of each step, ``(I - h/2 A_{k+1})^-1 h/2 b``, (nt - 1, nz)."""
+        return self.w_unique[self.step_row]
 
     @property
     def nt(self) -> int:
@@ -199,20 +225,15 @@ def prepare(
     X1 = h2 * X2
     X1[:, :, :n] += eye_n
     X1[:, :, n:nz] += h2 * eye_n
-    rows = np.arange(nt - 1)
-    if same.any():
-        rows = np.where(same, m - 1, np.cumsum(~same) - 1)  # which solved step serves each step
-    T = np.empty((nt - 1, nz, nz))
-    T[:, :n] = X1[rows, :, :nz]
-    T[:, n:] = X2[rows, :, :nz]
-    Gr = np.empty((nt - 1, nz, 4))
-    Gr[:, :n] = X1[rows, :, nz:nz + 4]
-    Gr[:, n:] = X2[rows, :, nz:nz + 4]
-    Fs = np.concatenate([X1[rows, :, nz + 4], X2[rows, :, nz + 4]], axis=1)
-    w = np.concatenate([X1[rows, :, nz + 5], X2[rows, :, nz + 5]], axis=1)
+    # which solved step serves each step (the off-span steps share the last one)
+    rows = np.where(same, m - 1, np.cumsum(~same) - 1) if same.any() else np.arange(nt - 1)
+    T = np.concatenate([X1[:, :, :nz], X2[:, :, :nz]], axis=1)
+    Gr = np.concatenate([X1[:, :, nz:nz + 4], X2[:, :, nz:nz + 4]], axis=1)
+    Fs = np.concatenate([X1[:, :, nz + 4], X2[:, :, nz + 4]], axis=1)
+    w = np.concatenate([X1[:, :, nz + 5], X2[:, :, nz + 5]], axis=1)
     return Plan(
         system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
-        T=T, Gr=Gr, Fs=Fs, w=w,
+        T_unique=T, Gr_unique=Gr, Fs_unique=Fs, w_unique=w, step_row=rows.astype(np.int64),
         x_start=x_start, t_after=t_after,
     )
 
@@ -295,7 +316,7 @@ def _window(window: str) -> int:
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
-def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
+def _kernel(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
             store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat):  # pragma: no cover - compiled
     nt = E.shape[0]
     B = E.shape[2]
@@ -363,19 +384,20 @@ def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
                     s_pow[wdw, 1, b] += abs(p)
         if k == nt - 1:
             break
-        # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k
+        # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k   (row r of the step matrices serves step k)
+        r = srow[k]
         for i in range(nz):
-            g0 = Gr[k, i, 0]
-            g1 = Gr[k, i, 1]
-            g2 = Gr[k, i, 2]
-            g3 = Gr[k, i, 3]
-            fs = Fs[k, i]
-            wi = w[k, i]
+            g0 = Gr[r, i, 0]
+            g1 = Gr[r, i, 1]
+            g2 = Gr[r, i, 2]
+            g3 = Gr[r, i, 3]
+            fs = Fs[r, i]
+            wi = w[r, i]
             for b in range(B):
                 P[i, b] = (fs + wi * F[b] + g0 * E[k, 0, b] + g1 * E[k, 1, b]
                            + g2 * E[k + 1, 0, b] + g3 * E[k + 1, 1, b])
             for j in range(nz):
-                tij = T[k, i, j]
+                tij = T[r, i, j]
                 if tij != 0.0:
                     for b in range(B):
                         P[i, b] += tij * z[j, b]
@@ -389,7 +411,7 @@ def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
                     continue
                 im = kidx[k + 1, m]
                 for j in range(nz):
-                    wj = w[k, j]
+                    wj = w[r, j]
                     for b in range(B):
                         gj = am * Kg[im, j, b]
                         num[b] += gj * P[j, b]
@@ -407,13 +429,13 @@ def _kernel(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
                         sat[b] += 1
                 F[b] = Fb
         for i in range(nz):
-            wi = w[k, i]
+            wi = w[r, i]
             for b in range(B):
                 z[i, b] = P[i, b] + wi * F[b]
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
-def _kernel_cases(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, hist, sat):  # pragma: no cover
+def _kernel_cases(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, hist, sat):  # pragma: no cover
     """The same step as :func:`_kernel`, looping over cases outside the time loop.
 
     Faster for a handful of cases (no inner loops of length one); it writes
@@ -451,11 +473,12 @@ def _kernel_cases(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, h
                 break
             n0 = E[k + 1, 0, b]
             n1 = E[k + 1, 1, b]
+            r = srow[k]
             for i in range(nz):
-                acc = (Fs[k, i] + w[k, i] * F + Gr[k, i, 0] * e0 + Gr[k, i, 1] * e1
-                       + Gr[k, i, 2] * n0 + Gr[k, i, 3] * n1)
+                acc = (Fs[r, i] + w[r, i] * F + Gr[r, i, 0] * e0 + Gr[r, i, 1] * e1
+                       + Gr[r, i, 2] * n0 + Gr[r, i, 3] * n1)
                 for j in range(nz):
-                    acc += T[k, i, j] * z[j]
+                    acc += T[r, i, j] * z[j]
                 P[i] = acc
             Fn = 0.0
             if has_fb:
@@ -469,7 +492,7 @@ def _kernel_cases(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, h
                     for j in range(nz):
                         gj = am * Kg[im, j, b]
                         num += gj * P[j]
-                        den += gj * w[k, j]
+                        den += gj * w[r, j]
                     num += am * Kg[im, nz, b] * n0
                 Fn = -num / den
                 if flim > 0.0 and abs(Fn) > flim:
@@ -477,7 +500,7 @@ def _kernel_cases(T, Gr, Fs, w, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, h
                     sat[b] += 1
             F = Fn
             for i in range(nz):
-                z[i] = P[i] + w[k, i] * F
+                z[i] = P[i] + w[r, i] * F
 
 
 @numba.njit(cache=True, nogil=True)
@@ -535,11 +558,13 @@ def _simulate_callable(plan: Plan, E: np.ndarray, fn, store, outputs) -> Results
         Y[:, :, k] = Cy[k] @ z + Dr[k] @ E[k] + da[:, None] * F + d0[k][:, None]
         if k == nt - 1:
             break
-        P = plan.T[k] @ z + plan.Gr[k] @ np.concatenate([E[k], E[k + 1]]) + (plan.Fs[k] + 0.0)[:, None]
-        P += plan.w[k][:, None] * F
-        Fn = force(P + plan.w[k][:, None] * F, k + 1)
-        Fn = force(P + plan.w[k][:, None] * Fn, k + 1)
-        z = P + plan.w[k][:, None] * Fn
+        r = plan.step_row[k]
+        wk = plan.w_unique[r][:, None]
+        P = plan.T_unique[r] @ z + plan.Gr_unique[r] @ np.concatenate([E[k], E[k + 1]]) + plan.Fs_unique[r][:, None]
+        P += wk * F
+        Fn = force(P + wk * F, k + 1)
+        Fn = force(P + wk * Fn, k + 1)
+        z = P + wk * Fn
         F = Fn
     ny = len(names)
     s_sum, s_sq = np.zeros((2, ny, B)), np.zeros((2, ny, B))
@@ -753,12 +778,12 @@ def simulate(
         Ec = np.ascontiguousarray(E_all[:, :, sl])
         if hi - lo < SMALL_BATCH:
             Y = np.zeros((ny, hi - lo, nt))
-            _kernel_cases(plan.T, plan.Gr, plan.Fs, plan.w, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, Y, satc)
+            _kernel_cases(*plan.steps, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, Y, satc)
             _stats(Y, win, i_act, i_vel, *res)
             for j, s_ in enumerate(stored):
                 hc[j] = Y[names.index(s_)]
         else:
-            _kernel(plan.T, plan.Gr, plan.Fs, plan.w, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, win,
+            _kernel(*plan.steps, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, win,
                     store_idx, hc, *res[:5], i_act, i_vel, res[5], satc)
         for a, r in zip((s_sum, s_sq, s_min, s_max, s_neg, s_pow), res):
             a[..., sl] = r
