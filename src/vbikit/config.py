@@ -67,7 +67,7 @@ BASELINE_WEIGHTS = (1e8, 1e12, 1e14)
 _SUPPORT_KEYS = ("k_t", "c_t", "k_r", "c_r", "M_0", "I_0")
 
 
-def _nearest(key: str, valid) -> str:
+def nearest_key(key: str, valid) -> str:
     m = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.0)
     return f" (did you mean {m[0]!r}?)" if m else ""
 
@@ -76,7 +76,7 @@ def _reject_unknown(section: str, given: dict, valid) -> None:
     for k in given:
         if k not in valid:
             raise ConfigError(
-                f"unknown key {k!r} in [{section}]{_nearest(k, valid)}; valid keys: {', '.join(valid)}"
+                f"unknown key {k!r} in [{section}]{nearest_key(k, valid)}; valid keys: {', '.join(valid)}"
             )
 
 
@@ -291,30 +291,31 @@ _SIMPLE = {
 _SECTIONS = ("bridge", "road", "vehicle", "simulation", "controller", "pso")
 
 
-def _coerce(section: str, cls, d: dict) -> dict:
+#: Value kinds of the keys that are not plain numbers (everything else is a float).
+_INT_KEYS = {"n_modes", "particles", "iterations", "seed", "elite", "n_harmonics"}
+_LIST_KEYS = {"positions": float, "road_seeds": int, "weights": float}
+_STR_KEYS = {"supports", "method", "road_class", "file", "kind", "reading", "design", "schedule"}
+_BOOL_KEYS = {"gravity", "smooth"}
+
+
+def _coerce(section: str, d: dict) -> dict:
+    """Check the TOML value types of a section's keys and convert them (ints, floats, lists)."""
     out = {}
-    hints = {f.name: f for f in fields(cls)}
     for k, v in d.items():
-        default = hints[k].default
-        if k in ("left", "right", "params"):
-            continue
-        if isinstance(default, bool):
+        if k in _BOOL_KEYS:
             if not isinstance(v, bool):
                 raise ConfigError(f"[{section}] {k} = {v!r} must be true or false")
             out[k] = v
-        elif isinstance(default, tuple) or k in ("positions", "road_seeds", "weights"):
+        elif k in _LIST_KEYS:
             if not isinstance(v, (list, tuple)):
                 raise ConfigError(f"[{section}] {k} = {v!r} must be a list")
-            kind = int if k == "road_seeds" else float
-            out[k] = tuple(_num(section, f"{k}[{i}]", x, kind) for i, x in enumerate(v))
-        elif isinstance(default, str) or k in ("file",):
+            out[k] = tuple(_num(section, f"{k}[{i}]", x, _LIST_KEYS[k]) for i, x in enumerate(v))
+        elif k in _STR_KEYS:
             if not isinstance(v, str):
                 raise ConfigError(f"[{section}] {k} = {v!r} must be a string")
             out[k] = v
-        elif isinstance(default, int) and not isinstance(default, bool) and k not in ("length",):
-            out[k] = _num(section, k, v, int if k in ("n_modes", "particles", "iterations", "seed", "elite", "n_harmonics") else float)
         else:
-            out[k] = _num(section, k, v)
+            out[k] = _num(section, k, v, int if k in _INT_KEYS else float)
     return out
 
 
@@ -332,7 +333,7 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
             valid = [f.name for f in fields(cls)]
             if name == "bridge":
                 _reject_unknown(name, sec, valid)
-                args = _coerce(name, cls, {k: v for k, v in sec.items() if k not in ("left", "right")})
+                args = _coerce(name, {k: v for k, v in sec.items() if k not in ("left", "right")})
                 for end in ("left", "right"):
                     e = sec.get(end, {})
                     if not isinstance(e, dict):
@@ -341,7 +342,7 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
                     args[end] = tuple((k, _num(f"bridge.{end}", k, v)) for k, v in e.items())
             else:
                 _reject_unknown(name, sec, valid)
-                args = _coerce(name, cls, sec)
+                args = _coerce(name, sec)
             kw[name] = cls(**args)
         # road: key "class" maps to road_class
         rsec = dict(data.get("road", {}))
@@ -349,7 +350,7 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
         _reject_unknown("road", rsec, rvalid)
         if "class" in rsec:
             rsec["road_class"] = rsec.pop("class")
-        kw["road"] = RoadConfig(**_coerce("road", RoadConfig, rsec))
+        kw["road"] = RoadConfig(**_coerce("road", rsec))
         # vehicle: keys depend on model
         vsec = dict(data.get("vehicle", {}))
         model = vsec.pop("model", "quarter-car")
@@ -359,7 +360,7 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
         for k in vsec:
             if k not in vkeys:
                 allk = sorted({f.name for c in VEHICLE_MODELS.values() for f in fields(c)} | {"model"})
-                hint = f" it is not a parameter of model {model!r}" if k in allk else _nearest(k, vkeys + ["model"])
+                hint = f" it is not a parameter of model {model!r}" if k in allk else nearest_key(k, vkeys + ["model"])
                 raise ConfigError(f"unknown key {k!r} in [vehicle]{hint}; model {model!r} takes: model, {', '.join(vkeys)}")
         kw["vehicle"] = VehicleConfig(model=model, params=tuple((k, _num("vehicle", k, v)) for k, v in vsec.items()))
     except ConfigError:
@@ -409,7 +410,7 @@ def to_dict(s: Scenario) -> dict:
     return {"bridge": bridge, "road": road, "vehicle": vehicle, "simulation": sim, "controller": ctrl, "pso": pso}
 
 
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -421,7 +422,7 @@ def _toml_value(v) -> str:
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {v!r} to TOML")
 
 
@@ -436,11 +437,11 @@ def to_toml(s: Scenario) -> str:
             if isinstance(v, dict):
                 subs[k] = v
             else:
-                lines.append(f"{k} = {_toml_value(v)}")
+                lines.append(f"{k} = {toml_value(v)}")
         lines.append("")
         for k, v in subs.items():
             lines.append(f"[{sec}.{k}]")
-            lines.extend(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items())
+            lines.extend(f"{kk} = {toml_value(vv)}" for kk, vv in v.items())
             lines.append("")
     return "\n".join(lines)
 
@@ -471,7 +472,7 @@ def with_values(s: Scenario, values: dict) -> Scenario:
     for key, value in values.items():
         parts = key.split(".")
         if parts[0] not in d:
-            raise ConfigError(f"unknown key {key!r}: section {parts[0]!r} is not one of {', '.join(_SECTIONS)}{_nearest(parts[0], _SECTIONS)}")
+            raise ConfigError(f"unknown key {key!r}: section {parts[0]!r} is not one of {', '.join(_SECTIONS)}{nearest_key(parts[0], _SECTIONS)}")
         cur = d
         for p in parts[:-1]:
             if p not in cur or not isinstance(cur[p], dict):

@@ -369,41 +369,40 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
     ok = np.ones(Bn, dtype=bool)
     Wn = W / W[:, :1]  # only the ratios matter; exact scale invariance
     rn = r / W[:, 0]
-    # off the span the bridge is uncoupled: the design is the vehicle design there
-    groups = []
+    # Off the span the bridge is uncoupled: one rigid-road (vehicle) design serves every such
+    # position; the vehicle design is position-independent, so it serves every position.
+    if design == "vehicle":
+        off = np.ones_like(off)
+    jobs = []  # (columns of x_c, design model, whether one design serves all of them)
     if np.any(~off):
-        groups.append((np.flatnonzero(~off), design))
+        jobs.append((np.flatnonzero(~off), design, False))
     if np.any(off):
-        groups.append((np.flatnonzero(off)[:1], "vehicle"))
-    for gidx, dsg in groups:
-        dm = design_model(system, x_c[gidx], reading, dsg, n_min)
+        jobs.append((np.flatnonzero(off), "vehicle", True))
+    for cols, dsg, shared in jobs:
+        dm = design_model(system, x_c[cols[:1]] if shared else x_c[cols], reading, dsg, n_min)
         Gg, m = dm.A.shape[0], dm.A.shape[1]
-        # Q = E^T Q0 E etc., for every (weight, position) pair
+        # Q = E^T Q0 E, N = E^T Q0 f, R = f^T Q0 f + r for every (weight vector, position) pair
         EQ = dm.E[None, :, :, :] * Wn[:, None, :, None]  # (B, Gg, 3, m)
         Q = np.einsum("gkm,bgkn->bgmn", dm.E, EQ)
         Nc = np.einsum("bgkm,k->bgm", EQ, dm.f)
-        R = np.einsum("bk,k->b", Wn, dm.f**2)[:, None] + rn[:, None]
-        R = np.broadcast_to(R, (Bn, Gg))
+        R = np.broadcast_to(np.einsum("bk,k->b", Wn, dm.f**2)[:, None] + rn[:, None], (Bn, Gg))
+
         def labels(k, dm=dm, Gg=Gg, dsg=dsg):
             i, j = divmod(k, Gg)
             return f"weights {tuple(float(x) for x in W[i])} at x_c = {dm.x_c[j]:g} m ({reading}, {dsg})"
+
         sol = care(np.broadcast_to(dm.A[None], (Bn, Gg, m, m)).reshape(-1, m, m), dm.b,
                    Q.reshape(-1, m, m), R.reshape(-1), Nc.reshape(-1, m), labels=labels, workers=workers,
                    on_failure=on_failure)
         ok &= sol.ok.reshape(Bn, Gg).all(axis=1)
-        Kd = sol.K.reshape(Bn, Gg, m)
+        src = np.zeros(cols.size, dtype=int) if shared else np.arange(cols.size)  # design serving each column
+        Kd = sol.K.reshape(Bn, Gg, m)[:, src]
         zi = dm.index >= 0
-        if dsg == "vehicle" and gidx.size == 1 and np.any(off):
-            cols = np.flatnonzero(off) if groups[-1][0] is gidx else gidx
-        else:
-            cols = gidx
-        for j, c in enumerate(cols):
-            jj = min(j, Gg - 1)
-            K[:, c][:, dm.index[zi]] = Kd[:, jj, zi]
-            if reading == "road-aware":
-                h[:, c] = Kd[:, jj, -1]
-            residual[:, c] = sol.residual.reshape(Bn, Gg)[:, jj]
-            max_real[:, c] = sol.max_real.reshape(Bn, Gg)[:, jj]
+        K[np.ix_(np.arange(Bn), cols, dm.index[zi])] = Kd[:, :, zi]
+        if reading == "road-aware":
+            h[:, cols] = Kd[:, :, -1]
+        residual[:, cols] = sol.residual.reshape(Bn, Gg)[:, src]
+        max_real[:, cols] = sol.max_real.reshape(Bn, Gg)[:, src]
     K[~ok] = 0.0
     h[~ok] = 0.0
     return K, h, {"residual": residual, "max_real": max_real, "ok": ok}

@@ -114,7 +114,7 @@ def run_paper(s: config.Scenario | None = None, out="results/paper", quick: bool
     cmp_modes = [md]
     labels = [f"{s.bridge.supports} supports"]
     for preset in ("simply-supported", "clamped"):
-        b2 = replace(config.BridgeConfig(**{**_bridge_kwargs(s.bridge), "supports": preset, "left": (), "right": ()}))
+        b2 = replace(s.bridge, supports=preset, left=(), right=())
         cmp_modes.append(bridge.modes(b2.beam(), s.bridge.n_modes))
         labels.append(preset)
     report.plot_modes(cmp_modes, fig / "fig04_modes.png", labels=labels)
@@ -267,12 +267,6 @@ def _drop_elapsed(summary):
     d["pso"].pop("elapsed_s", None)
     d["pso_road_blind"].pop("elapsed_s", None)
     return d
-
-
-def _bridge_kwargs(bc: config.BridgeConfig) -> dict:
-    from dataclasses import asdict
-
-    return asdict(bc)
 
 
 def _settings(s, plan, md, md_fem, P, I, road_rms, quick):

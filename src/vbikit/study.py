@@ -313,13 +313,13 @@ class Study:
 
     def to_toml(self) -> str:
         """The study as a study file that :func:`loads_study` reads back to the same digest."""
-        from .config import _toml_value
+        from .config import toml_value
 
         lines = ["[study]", f"seeds = {self.seeds}", f"seed = {self.seed}"]
         if self.chunk is not None and self.chunk_seeds < self.seeds:
             lines.append(f"chunk = {self.chunk_seeds}")
         lines += ["", "[study.axes]"]
-        lines += [f"{json.dumps(k)} = {_toml_value(list(v))}" for k, v in self.axes]
+        lines += [f"{json.dumps(k)} = {toml_value(list(v))}" for k, v in self.axes]
         defn = self.definition()
         base = self.base
         if base.road.file is not None:
@@ -364,9 +364,9 @@ def study_from_dict(data: dict, base_dir: str | None = None) -> Study:
         raise ConfigError("[study] must be a table")
     for k in st:
         if k not in _STUDY_KEYS:
-            from .config import _nearest
+            from .config import nearest_key
 
-            raise ConfigError(f"unknown key {k!r} in [study]{_nearest(k, _STUDY_KEYS)}; "
+            raise ConfigError(f"unknown key {k!r} in [study]{nearest_key(k, _STUDY_KEYS)}; "
                               f"valid keys: {', '.join(_STUDY_KEYS)}")
     axes = st.get("axes", {})
     if not isinstance(axes, dict):
