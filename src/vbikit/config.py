@@ -68,6 +68,7 @@ _SUPPORT_KEYS = ("k_t", "c_t", "k_r", "c_r", "M_0", "I_0")
 
 
 def nearest_key(key: str, valid) -> str:
+    """``" (did you mean 'x'?)"`` naming the valid key closest to ``key`` (for error messages)."""
     m = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.0)
     return f" (did you mean {m[0]!r}?)" if m else ""
 
@@ -411,6 +412,7 @@ def to_dict(s: Scenario) -> dict:
 
 
 def toml_value(v) -> str:
+    """A Python value (bool, int, float incl. inf, str, list) as TOML text."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
