@@ -398,7 +398,7 @@ def load_study(path) -> Study:
 
 # ---------------------------------------------------------------- checks before running
 
-def preflight(study: Study) -> None:
+def preflight(study: Study, modes_cache: dict | None = None) -> None:
     """Checks that need the model but no crossing: time step, start position, measured road coverage.
 
     Raises :class:`errors.ConfigError` naming the point. (A Riccati design
@@ -414,7 +414,7 @@ def preflight(study: Study) -> None:
             continue
         seen[key] = True
         try:
-            system = _config.build_system(s)
+            system = _config.build_system(s, modes=_modes(s, modes_cache))
             L = system.length
             if s.simulation.x_start >= L:
                 raise ParameterError(f"simulation.x_start = {s.simulation.x_start!r} m must be < the span "
@@ -439,20 +439,32 @@ def preflight(study: Study) -> None:
 
 # ---------------------------------------------------------------- the cases
 
-def run_cases(scenario: _config.Scenario, seeds=None, threads: int | None = None) -> dict[str, np.ndarray]:
+def _modes(scenario: _config.Scenario, cache: dict | None):
+    """The bridge modes of a scenario, computed once per distinct bridge when a ``cache`` dict is given."""
+    if cache is None:
+        return None
+    key = json.dumps(_config.to_dict(scenario)["bridge"], sort_keys=True, default=str)
+    if key not in cache:
+        cache[key] = scenario.bridge.modes()
+    return cache[key]
+
+
+def run_cases(scenario: _config.Scenario, seeds=None, threads: int | None = None,
+              modes_cache: dict | None = None) -> dict[str, np.ndarray]:
     """Metrics of a batch of crossings of one scenario, one per road seed (one ``simulate`` call).
 
     A pure function of ``(scenario, seeds)``: the plan, the controller and the
     roads are built here and ``simulate`` runs with ``threads`` threads (default:
     its own default; Dask workers pass 1). ``seeds``
-    is ignored (one case) when the road is measured or smooth.
+    is ignored (one case) when the road is measured or smooth. ``modes_cache``
+    (a dict) shares the bridge modes between the points of a serial run.
 
     Returns
     -------
     dict metric -> ndarray (B,)
         The metrics of the module docstring, on-bridge window, SI units.
     """
-    plan = _config.build_plan(scenario)
+    plan = _config.build_plan(scenario, _config.build_system(scenario, modes=_modes(scenario, modes_cache)))
     if scenario.road.smooth or scenario.road.file is not None:
         road = _config.build_road(scenario, plan)
     else:
@@ -715,7 +727,8 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
     if workers is not None or scheduler is not None:
         _import_dask()
     t0 = time.perf_counter()
-    preflight(study)
+    modes_cache: dict = {}  # serial runs share the bridge modes between points (pure: same values)
+    preflight(study, modes_cache)
     out = Path(out)
     cdir = out / "chunks"
     chunks = study.chunks()
@@ -760,7 +773,7 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
     elif workers is None and scheduler is None:
         start()
         for ch in todo[:limit]:
-            finished(ch, _call_chunk(study, ch))
+            finished(ch, _call_chunk(study, ch, modes_cache))
             ran += 1
     else:
         ran = _run_dask(study, todo[:limit], workers, scheduler, start, finished)
@@ -779,9 +792,9 @@ def _failed(study: Study, ch: Chunk, e: Exception) -> StudyError:
     return StudyError(f"study point {ch.point} ({study.points[ch.point].label}), seeds {ch.lo}..{ch.hi - 1}: {e}")
 
 
-def _call_chunk(study: Study, ch: Chunk) -> dict:
+def _call_chunk(study: Study, ch: Chunk, modes_cache: dict | None = None) -> dict:
     try:
-        return _run_chunk(study.points[ch.point].scenario, _chunk_seeds(study, ch))
+        return run_cases(study.points[ch.point].scenario, _chunk_seeds(study, ch), modes_cache=modes_cache)
     except VbikitError as e:
         raise _failed(study, ch, e) from e
 
