@@ -157,3 +157,12 @@ def test_optimize_interrupt_and_resume_bit_identical(tmp_path, capsys, monkeypat
     best = json.loads((tmp_path / "run" / "best.json").read_text())
     assert summ["rms"]["body_acceleration"] / best["passive_rms"]["body_acceleration"] == pytest.approx(
         best["ratios"]["body_acceleration"], rel=1e-12)
+
+
+def test_simulate_plot_writes_figures(tmp_path, capsys):
+    code, out, err = run(["simulate", "--controller", "lqr", "--road-class", "B", "--out", str(tmp_path), "--plot"], capsys)
+    assert code == 0
+    for name in ("tire_force", "body_acceleration", "suspension_travel", "bridge_contact_displacement",
+                 "bridge_midspan_displacement"):
+        data = (tmp_path / f"{name}.png").read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000

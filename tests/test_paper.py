@@ -52,3 +52,19 @@ def test_summary_equals_vbikit_simulate(quick, capsys):
 def test_rerun_reproduces_summary_exactly(quick, tmp_path):
     assert cli.main(["paper", "--quick", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "summary.json").read_text() == (quick / "summary.json").read_text()
+
+
+def test_readme_section_regenerated(quick, tmp_path):
+    from vbikit.paper import README_END, README_FIGURES, README_START, update_readme
+
+    summ = json.loads((quick / "summary.json").read_text())
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# x\n\nbefore\n{README_START}\nold\n{README_END}\nafter\n")
+    update_readme(summ, quick, readme)
+    text = readme.read_text()
+    assert text.startswith("# x\n\nbefore\n") and text.endswith("after\n") and "old" not in text
+    assert "### Table 2" in text and "Both readings" in text and "Monte Carlo" in text
+    pso = summ["cases"]["pso-lqr"]["rms"]["body_acceleration"]
+    assert f"{pso:.4g}" in text
+    for f in README_FIGURES:
+        assert (tmp_path / "docs" / "figures" / f).read_bytes()[:4] == b"\x89PNG"
