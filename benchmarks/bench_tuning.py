@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from vbikit import config, pso, tuning
+from vbikit import config, tuning
 
 
 def main(quick=False):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import ConfigError, VbikitError
+from .errors import VbikitError
 
 __all__ = ["main"]
 

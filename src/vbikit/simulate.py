@@ -134,10 +134,8 @@ class Plan:
 
 def highest_frequency(system: CoupledSystem, n_max_road: float = 0.0) -> float:
     """Highest frequency in the model, Hz: bridge modes, coupled modes, road content ``v n_max``."""
-    from .system import state_space as _ss
-
     L = system.length
-    A = _ss(system, np.array([-1.0, L / 2])).A
+    A = state_space(system, np.array([-1.0, L / 2])).A
     f_sys = float(np.max(np.abs(np.linalg.eigvals(A)))) / (2 * math.pi)
     return max(f_sys, system.speed * n_max_road)
 
