@@ -43,7 +43,7 @@ import numpy as np
 from .errors import ParameterError, check_finite, check_nonnegative, check_positive
 from .system import CoupledSystem, Feedback, OutputMap, output_map, state_space
 
-__all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
+__all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "time_grid", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
 
 #: Default time step of passive crossings, s (see module docstring).
 DEFAULT_DT = 5e-4
@@ -145,6 +145,16 @@ def steps_per_period(system: CoupledSystem, dt: float, n_max_road: float = 0.0) 
     return 1.0 / (dt * highest_frequency(system, n_max_road))
 
 
+def time_grid(length: float, speed: float, dt: float, x_start: float = 0.0, t_after: float = 1.0):
+    """Time grid ``t`` (s) and contact positions ``x_c = x_start + v t`` (m) of a crossing.
+
+    From ``x_start`` to the end of the span ``length`` and ``t_after`` seconds more, step ``dt``.
+    """
+    nt = int(math.floor(((length - x_start) / speed + t_after) / dt + 1e-9)) + 1
+    t = np.arange(nt) * dt
+    return t, x_start + speed * t
+
+
 def prepare(
     system: CoupledSystem,
     dt: float = DEFAULT_DT,
@@ -187,10 +197,8 @@ def prepare(
             f"simulation.dt = {dt!r} s is too coarse for the highest frequency in the model "
             f"({f_max:.1f} Hz): use dt <= {1.0 / (MIN_STEPS_PER_PERIOD * f_max):.3g} s"
         )
-    t_end = (L - x_start) / v + t_after
-    nt = int(math.floor(t_end / dt + 1e-9)) + 1
-    t = np.arange(nt) * dt
-    x_c = x_start + v * t
+    t, x_c = time_grid(L, v, dt, x_start, t_after)
+    nt = t.size
     on_bridge = (x_c >= 0.0) & (x_c <= L + 1e-9 * L)
     ss = state_space(system, x_c)
     out = output_map(system, x_c, positions, ss=ss)

@@ -83,6 +83,7 @@ import os
 import time
 import tomllib
 import uuid
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -93,7 +94,7 @@ from . import config as _config
 from .errors import ConfigError, ParameterError, VbikitError
 from .metrics import weighted_body_rms
 from .files import atomic_write_text
-from .simulate import MIN_STEPS_PER_PERIOD, simulate, steps_per_period
+from .simulate import MIN_STEPS_PER_PERIOD, simulate, steps_per_period, time_grid
 
 __all__ = [
     "FORMAT",
@@ -464,11 +465,20 @@ def run_cases(scenario: _config.Scenario, seeds=None, threads: int | None = None
     dict metric -> ndarray (B,)
         The metrics of the module docstring, on-bridge window, SI units.
     """
-    plan = _config.build_plan(scenario, _config.build_system(scenario, modes=_modes(scenario, modes_cache)))
+    system = _config.build_system(scenario, modes=_modes(scenario, modes_cache))
     if scenario.road.smooth or scenario.road.file is not None:
+        plan = _config.build_plan(scenario, system)
         road = _config.build_road(scenario, plan)
     else:
-        road = _config.build_road(scenario, plan, seeds=list(seeds) if seeds is not None else None)
+        # synthesise the roads on the crossing's grid while the crossing is discretised
+        sim = scenario.simulation
+        dt = _config.resolve_dt(scenario)
+        _, x_c = time_grid(system.length, sim.speed, dt, sim.x_start, sim.t_after)
+        prof = _config.build_road(scenario, None, seeds=list(seeds) if seeds is not None else None)
+        with ThreadPoolExecutor(max_workers=1) as ex:
+            fut = ex.submit(prof.on_grid, x_c[0], sim.speed * dt, x_c.size, 1 if threads == 1 else 2)
+            plan = _config.build_plan(scenario, system)
+            road = fut.result()
     fb = _config.build_controller(scenario).feedback(plan)
     res = simulate(plan, road, fb, store=["body_acceleration"], workers=threads)
     rms, peak = res.rms(), res.peak()
