@@ -114,3 +114,22 @@ def test_with_values_and_get_value():
 def test_missing_file():
     with pytest.raises(ConfigError, match="does not exist"):
         config.load("/nonexistent/scenario.toml")
+
+
+def test_example_files_load():
+    """Every scenario in examples/ is valid (studies through the study loader)."""
+    from pathlib import Path
+
+    from vbikit import study
+
+    ex = Path(__file__).resolve().parent.parent / "examples"
+    files = sorted(ex.glob("*.toml"))
+    assert len(files) >= 4
+    for f in files:
+        if "[study]" in f.read_text():
+            assert study.load_study(f).n_cases > 0
+        else:
+            s = config.load(f)
+            if s.road.file is not None:
+                plan = config.build_plan(s)
+                assert config.build_road(s, plan).covers(plan.x_c[0], plan.x_c[-1])
