@@ -346,8 +346,8 @@ def cmd_optimize(args) -> int:
     s = _scenario(args)
     if not args.resume:
         write_json(run_file, {k: getattr(args, k) for k in ("config", "particles", "iterations", "pso_seed", "reading",
-                                                             "design", "speed", "road_class", "road_seed", "road_file",
-                                                             "dt", "landscape")
+                                                             "design", "schedule", "speed", "road_class", "road_seed",
+                                                             "road_file", "dt", "landscape")
                               if getattr(args, k, None) is not None})
     res, best = run_optimize(s, out, args.particles, args.iterations, args.pso_seed, args.reading, args.design,
                              resume=bool(args.resume), landscape_n=args.landscape)
@@ -380,6 +380,8 @@ def _add_optimize(sub):
     p.add_argument("--seed", dest="pso_seed", type=int, help="PSO seed")
     p.add_argument("--reading", choices=["road-aware", "road-blind"])
     p.add_argument("--design", choices=["coupled", "vehicle"])
+    p.add_argument("--schedule", choices=["frozen", "constant"],
+                   help="gain schedule of the LQR designs (frozen: the paper's reading; constant: ~5x faster)")
     p.add_argument("--landscape", type=int, metavar="N", help="N x N weight-ratio map (default 25; 0: none)")
     p.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--out", metavar="DIR")
