@@ -180,6 +180,9 @@ def cmd_simulate(args) -> int:
                         "road_seed": s.road.seed, "road_file": s.road.file, "n_modes": s.bridge.n_modes,
                         "gravity": s.simulation.gravity}
     _contact_warning(summ)
+    if np.any(plan.system.modes.rigid) and plan.system.vehicle.load > 0:
+        print("vbikit: warning: the bridge has rigid-body modes (free supports) and carries a static load: it has "
+              "no equilibrium, so its displacements grow without bound", file=sys.stderr)
     if args.out:
         out = Path(args.out)
         write_json(out / "summary.json", summ)
