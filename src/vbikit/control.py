@@ -116,11 +116,12 @@ def _symplectic_scaling(H, sweeps: int = 8) -> np.ndarray:
     idx = np.arange(m)
     Ha[:, idx, idx] = 0.0
     logs = np.zeros((Bn, m))
+    HaT = np.swapaxes(Ha, 1, 2)
     for _ in range(sweeps):
         sc = np.exp2(logs)
-        M = Ha * (1.0 / sc)[:, :, None] * sc[:, None, :]  # S^-1 |H| S
-        c = M.sum(axis=1)  # column norms
-        r = M.sum(axis=2)  # row norms
+        # 1-norms of the columns and rows of S^-1 |H| S, S = diag(sc), as matrix-vector products
+        c = sc * np.einsum("bij,bj->bi", HaT, 1.0 / sc)
+        r = np.einsum("bij,bj->bi", Ha, sc) / sc
         ok = (c > 0) & (r > 0)
         step = np.where(ok, np.round(0.5 * np.log2(np.where(ok, r, 1.0) / np.where(ok, c, 1.0))), 0.0)
         if not np.any(step):
@@ -391,12 +392,29 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
             i, j = divmod(k, Gg)
             return f"weights {tuple(float(x) for x in W[i])} at x_c = {dm.x_c[j]:g} m ({reading}, {dsg})"
 
-        sol = care(np.broadcast_to(dm.A[None], (Bn, Gg, m, m)).reshape(-1, m, m), dm.b,
-                   Q.reshape(-1, m, m), R.reshape(-1), Nc.reshape(-1, m), labels=labels, workers=workers,
-                   on_failure=on_failure)
+        # The road state r_c of the road-aware reading is exogenous (no input, no feedback into it):
+        # the z-block of P solves the Riccati equation of z alone, and the r_c column follows from
+        # the linear equation (A_cl^T - a I) p_zr = -(P_zz a_r + q_zr - K_z n_r), A_cl = A_z - b_z K_z.
+        mz = m - 1 if reading == "road-aware" else m
+        Az = np.broadcast_to(dm.A[None, :, :mz, :mz], (Bn, Gg, mz, mz)).reshape(-1, mz, mz)
+        sol = care(Az, dm.b[:mz], Q[:, :, :mz, :mz].reshape(-1, mz, mz), R.reshape(-1),
+                   Nc[:, :, :mz].reshape(-1, mz), labels=labels, workers=workers, on_failure=on_failure)
         ok &= sol.ok.reshape(Bn, Gg).all(axis=1)
+        Kfull = sol.K
+        if mz < m:
+            a_r = np.broadcast_to(dm.A[None, :, :mz, mz], (Bn, Gg, mz)).reshape(-1, mz)
+            a = -dm.A[0, mz, mz]
+            q_zr = Q[:, :, :mz, mz].reshape(-1, mz)
+            n_r = Nc[:, :, mz].reshape(-1)
+            Kz = sol.K
+            Acl = Az - dm.b[None, :mz, None] * Kz[:, None, :]
+            rhs = -(np.einsum("kij,kj->ki", sol.P, a_r) + q_zr - Kz * n_r[:, None])
+            with np.errstate(all="ignore"):
+                p_zr = np.linalg.solve(np.swapaxes(Acl, 1, 2) - a * np.eye(mz), rhs[:, :, None])[:, :, 0]
+            h_r = (p_zr @ dm.b[:mz] + n_r) / R.reshape(-1)
+            Kfull = np.concatenate([Kz, h_r[:, None]], axis=1)
         src = np.zeros(cols.size, dtype=int) if shared else np.arange(cols.size)  # design serving each column
-        Kd = sol.K.reshape(Bn, Gg, m)[:, src]
+        Kd = Kfull.reshape(Bn, Gg, m)[:, src]
         zi = dm.index >= 0
         K[np.ix_(np.arange(Bn), cols, dm.index[zi])] = Kd[:, :, zi]
         if reading == "road-aware":
