@@ -408,10 +408,11 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
             n_r = Nc[:, :, mz].reshape(-1)
             Kz = sol.K
             Acl = Az - dm.b[None, :mz, None] * Kz[:, None, :]
-            rhs = -(np.einsum("kij,kj->ki", sol.P, a_r) + q_zr - Kz * n_r[:, None])
+            # (stacked matmul: one BLAS call per element, so an element does not depend on its batch)
+            rhs = -((sol.P @ a_r[:, :, None])[:, :, 0] + q_zr - Kz * n_r[:, None])
             with np.errstate(all="ignore"):
                 p_zr = np.linalg.solve(np.swapaxes(Acl, 1, 2) - a * np.eye(mz), rhs[:, :, None])[:, :, 0]
-            h_r = (p_zr @ dm.b[:mz] + n_r) / R.reshape(-1)
+            h_r = ((p_zr[:, None, :] @ dm.b[:mz, None])[:, 0, 0] + n_r) / R.reshape(-1)
             Kfull = np.concatenate([Kz, h_r[:, None]], axis=1)
         src = np.zeros(cols.size, dtype=int) if shared else np.arange(cols.size)  # design serving each column
         Kd = Kfull.reshape(Bn, Gg, m)[:, src]
