@@ -43,7 +43,7 @@ import numpy as np
 from .errors import ParameterError, check_finite, check_nonnegative, check_positive
 from .system import CoupledSystem, Feedback, OutputMap, output_map, state_space
 
-__all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "time_grid", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
+__all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "time_grid", "road_inputs", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
 
 #: Default time step of passive crossings, s (see module docstring).
 DEFAULT_DT = 5e-4
@@ -591,8 +591,23 @@ def _simulate_callable(plan: Plan, E: np.ndarray, fn, store, outputs) -> Results
                    saturated=np.zeros(B, dtype=np.int64), dt=plan.dt)
 
 
+def road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
+    """The road under the wheel in the time loop's layout, (nt, 2, B): elevation ``r`` (m) and slope ``r'``.
+
+    ``simulate`` accepts this array as ``road``; building it once saves the
+    copy when the same roads are simulated many times (tuning).
+    """
+    return _road_inputs(plan, road, workers)
+
+
 def _road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
     """Road elevation and slope under the wheel, layout (nt, 2, B)."""
+    if isinstance(road, np.ndarray) and road.ndim == 3:  # already in the kernel's layout (road_inputs)
+        if road.shape[:2] != (plan.nt, 2):
+            raise ParameterError(f"road inputs must have shape ({plan.nt}, 2, B); got {road.shape}")
+        if not np.all(np.isfinite(road)):
+            raise ParameterError("road elevation or slope has NaN or infinite values on the path")
+        return np.ascontiguousarray(road, dtype=float)
     if isinstance(road, np.ndarray) or isinstance(road, tuple):
         r, dr = road
         r = np.atleast_2d(np.asarray(r, dtype=float))
@@ -781,7 +796,7 @@ def simulate(
         res = [np.ascontiguousarray(a[..., sl]) for a in (s_sum, s_sq, s_min, s_max, s_neg, s_pow)]
         hc = np.zeros((len(stored), hi - lo, nt))
         satc = np.zeros(hi - lo, dtype=np.int64)
-        Ec = np.ascontiguousarray(E_all[:, :, sl])
+        Ec = E_all if (lo, hi) == (0, B) else E_all[:, :, sl]  # a strided view, no copy
         if hi - lo < SMALL_BATCH:
             Y = np.zeros((ny, hi - lo, nt))
             _kernel_cases(*plan.steps, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, Y, satc)

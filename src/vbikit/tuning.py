@@ -25,7 +25,7 @@ import numpy as np
 from . import pso as _pso
 from .config import Scenario, build_plan, build_road, build_system
 from .control import LQR
-from .simulate import Plan, simulate
+from .simulate import Plan, road_inputs, simulate
 from .system import Feedback
 
 __all__ = ["TuningProblem", "tuning_problem", "evaluate", "fitness", "tune", "TuningResult", "RATIO_KEYS",
@@ -43,6 +43,7 @@ class TuningProblem:
     road_r: np.ndarray    # (S, nt) road elevation under the wheel, m
     road_dr: np.ndarray   # (S, nt) road slope
     passive: np.ndarray   # (S, 3) passive RMS of RATIO_KEYS
+    road_inputs: np.ndarray  # (nt, 2, S) the same roads in the time loop's layout
     lqr: LQR              # template: reading, design, schedule, r, force_limit, grid
     seeds: tuple
     lower: float
@@ -74,7 +75,8 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
     c = s.controller
     lqr = LQR(weights=c.weights, reading=reading or c.reading, design=design or c.design,
               schedule=schedule or c.schedule, r=c.r, force_limit=c.force_limit, n_min=s.road.n_min)
-    return TuningProblem(plan=plan, road_r=r, road_dr=dr, passive=passive, lqr=lqr, seeds=seeds,
+    return TuningProblem(plan=plan, road_r=r, road_dr=dr, passive=passive, road_inputs=road_inputs(plan, (r, dr)),
+                         lqr=lqr, seeds=seeds,
                          lower=s.pso.lower, upper=s.pso.upper)
 
 
@@ -91,9 +93,8 @@ def evaluate(problem: TuningProblem, theta) -> dict:
     if S > 1:
         fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
                       force_limit=fb.force_limit)
-    r = np.tile(problem.road_r, (P, 1))
-    dr = np.tile(problem.road_dr, (P, 1))
-    res = simulate(problem.plan, (r, dr), fb, store=False, outputs=RATIO_KEYS)
+    E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: particle p on road s
+    res = simulate(problem.plan, E, fb, store=False, outputs=RATIO_KEYS)
     rms = res.rms()
     M = np.stack([rms[k] for k in RATIO_KEYS], axis=1).reshape(P, S, 3)
     per_seed = M / problem.passive[None, :, :]
