@@ -80,11 +80,12 @@ class Plan:
     x_c: np.ndarray
     on_bridge: np.ndarray
     outputs: OutputMap
-    T_unique: np.ndarray = field(repr=False)
-    Gr_unique: np.ndarray = field(repr=False)
-    Fs_unique: np.ndarray = field(repr=False)
-    w_unique: np.ndarray = field(repr=False)
-    step_row: np.ndarray = field(repr=False)
+    # velocity rows of the distinct step matrices (the position rows follow: see _full_rows)
+    T_unique: np.ndarray = field(repr=False)   # (m, n, nz)
+    Gr_unique: np.ndarray = field(repr=False)  # (m, n, 4)
+    Fs_unique: np.ndarray = field(repr=False)  # (m, n)
+    w_unique: np.ndarray = field(repr=False)   # (m, n)
+    step_row: np.ndarray = field(repr=False)   # (nt - 1,) which distinct step serves step k
     x_start: float = 0.0
     t_after: float = 1.0
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
@@ -100,28 +101,42 @@ class Plan:
 
     @property
     def steps(self):
-        """``(T, Gr, Fs, w, step_row)``: the distinct step matrices and, per time step, which serves it."""
-        return self.T_unique, self.Gr_unique, self.Fs_unique, self.w_unique, self.step_row
+        """``(T2, Gr2, Fs2, w2, step_row, h/2)``: velocity rows of the distinct step matrices, the row serving each step."""
+        return self.T_unique, self.Gr_unique, self.Fs_unique, self.w_unique, self.step_row, 0.5 * self.dt
+
+    def _full_rows(self):
+        """Full step matrices of the distinct steps: the position rows are the trapezoid of the velocities,
+        ``x_{k+1} = x_k + h/2 (v_k + v_{k+1})``, so they follow from the velocity rows."""
+        h2 = 0.5 * self.dt
+        T2 = self.T_unique
+        n = T2.shape[1]
+        top = h2 * T2
+        top[:, :, :n] += np.eye(n)
+        top[:, :, n:] += h2 * np.eye(n)
+        return (np.concatenate([top, T2], axis=1),
+                np.concatenate([h2 * self.Gr_unique, self.Gr_unique], axis=1),
+                np.concatenate([h2 * self.Fs_unique, self.Fs_unique], axis=1),
+                np.concatenate([h2 * self.w_unique, self.w_unique], axis=1))
 
     @property
     def T(self) -> np.ndarray:
         """Step matrices ``T_k = (I - h/2 A_{k+1})^-1 (I + h/2 A_k)``, (nt - 1, nz, nz)."""
-        return self.T_unique[self.step_row]
+        return self._full_rows()[0][self.step_row]
 
     @property
     def Gr(self) -> np.ndarray:
         """Road input columns of each step (coefficients of r_k, r'_k, r_{k+1}, r'_{k+1}), (nt - 1, nz, 4)."""
-        return self.Gr_unique[self.step_row]
+        return self._full_rows()[1][self.step_row]
 
     @property
     def Fs(self) -> np.ndarray:
         """Static-load (W or P) contribution of each step, (nt - 1, nz)."""
-        return self.Fs_unique[self.step_row]
+        return self._full_rows()[2][self.step_row]
 
     @property
     def w(self) -> np.ndarray:
         """Actuator column of each step, ``(I - h/2 A_{k+1})^-1 h/2 b``, (nt - 1, nz)."""
-        return self.w_unique[self.step_row]
+        return self._full_rows()[3][self.step_row]
 
     @property
     def nt(self) -> int:
@@ -227,16 +242,15 @@ def prepare(
     R2[:, :, nz + 2:nz + 4] = h2 * ss.B_r[steps + 1, n:]
     R2[:, :, nz + 4] = h2 * (ss.f[steps, n:] + ss.f[steps + 1, n:])
     R2[:, :, nz + 5] = h2 * ss.b[n:]
-    X2 = np.linalg.solve(Seff, R2)                          # (m, n, nz + 6)
-    X1 = h2 * X2
-    X1[:, :, :n] += eye_n
-    X1[:, :, n:nz] += h2 * eye_n
+    X2 = np.linalg.solve(Seff, R2)                          # (m, n, nz + 6): the velocity rows
+    # (the position rows X1 = R1 + h/2 X2 are not stored: the kernels apply them as the trapezoid
+    # of the velocities)
     # which solved step serves each step (the off-span steps share the last one)
     rows = np.where(same, m - 1, np.cumsum(~same) - 1) if same.any() else np.arange(nt - 1)
-    T = np.concatenate([X1[:, :, :nz], X2[:, :, :nz]], axis=1)
-    Gr = np.concatenate([X1[:, :, nz:nz + 4], X2[:, :, nz:nz + 4]], axis=1)
-    Fs = np.concatenate([X1[:, :, nz + 4], X2[:, :, nz + 4]], axis=1)
-    w = np.concatenate([X1[:, :, nz + 5], X2[:, :, nz + 5]], axis=1)
+    T = np.ascontiguousarray(X2[:, :, :nz])
+    Gr = np.ascontiguousarray(X2[:, :, nz:nz + 4])
+    Fs = np.ascontiguousarray(X2[:, :, nz + 4])
+    w = np.ascontiguousarray(X2[:, :, nz + 5])
     return Plan(
         system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
         T_unique=T, Gr_unique=Gr, Fs_unique=Fs, w_unique=w, step_row=rows.astype(np.int64),
@@ -322,11 +336,12 @@ def _window(window: str) -> int:
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
-def _kernel(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
+def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
             store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat):  # pragma: no cover - compiled
     nt = E.shape[0]
     B = E.shape[2]
-    nz = T.shape[1]
+    n = T.shape[1]
+    nz = T.shape[2]
     ny = Cy.shape[1]
     z = np.zeros((nz, B))
     P = np.zeros((nz, B))
@@ -390,23 +405,28 @@ def _kernel(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, w
                     s_pow[wdw, 1, b] += abs(p)
         if k == nt - 1:
             break
-        # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k   (row r of the step matrices serves step k)
+        # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k   (row r of the step matrices serves step k):
+        # velocity rows from the stored matrices, position rows as the trapezoid of the velocities
         r = srow[k]
-        for i in range(nz):
+        for i in range(n):
             g0 = Gr[r, i, 0]
             g1 = Gr[r, i, 1]
             g2 = Gr[r, i, 2]
             g3 = Gr[r, i, 3]
             fs = Fs[r, i]
             wi = w[r, i]
+            iv = n + i
             for b in range(B):
-                P[i, b] = (fs + wi * F[b] + g0 * E[k, 0, b] + g1 * E[k, 1, b]
-                           + g2 * E[k + 1, 0, b] + g3 * E[k + 1, 1, b])
+                P[iv, b] = (fs + wi * F[b] + g0 * E[k, 0, b] + g1 * E[k, 1, b]
+                            + g2 * E[k + 1, 0, b] + g3 * E[k + 1, 1, b])
             for j in range(nz):
                 tij = T[r, i, j]
                 if tij != 0.0:
                     for b in range(B):
-                        P[i, b] += tij * z[j, b]
+                        P[iv, b] += tij * z[j, b]
+        for i in range(n):
+            for b in range(B):
+                P[i, b] = z[i, b] + h2 * (z[n + i, b] + P[n + i, b])
         if has_fb:
             for b in range(B):
                 num[b] = 0.0
@@ -417,7 +437,7 @@ def _kernel(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, w
                     continue
                 im = kidx[k + 1, m]
                 for j in range(nz):
-                    wj = w[r, j]
+                    wj = h2 * w[r, j] if j < n else w[r, j - n]
                     for b in range(B):
                         gj = am * Kg[im, j, b]
                         num[b] += gj * P[j, b]
@@ -435,13 +455,13 @@ def _kernel(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, w
                         sat[b] += 1
                 F[b] = Fb
         for i in range(nz):
-            wi = w[r, i]
+            wi = h2 * w[r, i] if i < n else w[r, i - n]
             for b in range(B):
                 z[i, b] = P[i, b] + wi * F[b]
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
-def _kernel_cases(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, hist, sat):  # pragma: no cover
+def _kernel_cases(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, hist, sat):  # pragma: no cover
     """The same step as :func:`_kernel`, looping over cases outside the time loop.
 
     Faster for a handful of cases (no inner loops of length one); it writes
@@ -451,10 +471,12 @@ def _kernel_cases(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, f
     """
     nt = E.shape[0]
     B = E.shape[2]
-    nz = T.shape[1]
+    n = T.shape[1]
+    nz = T.shape[2]
     ny = Cy.shape[1]
     z = np.zeros(nz)
     P = np.zeros(nz)
+    wf = np.zeros(nz)
     for b in range(B):
         for i in range(nz):
             z[i] = 0.0
@@ -480,12 +502,16 @@ def _kernel_cases(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, f
             n0 = E[k + 1, 0, b]
             n1 = E[k + 1, 1, b]
             r = srow[k]
-            for i in range(nz):
+            for i in range(n):  # velocity rows, then the position rows as their trapezoid
                 acc = (Fs[r, i] + w[r, i] * F + Gr[r, i, 0] * e0 + Gr[r, i, 1] * e1
                        + Gr[r, i, 2] * n0 + Gr[r, i, 3] * n1)
                 for j in range(nz):
                     acc += T[r, i, j] * z[j]
-                P[i] = acc
+                P[n + i] = acc
+            for i in range(n):
+                P[i] = z[i] + h2 * (z[n + i] + P[n + i])
+                wf[i] = h2 * w[r, i]
+                wf[n + i] = w[r, i]
             Fn = 0.0
             if has_fb:
                 num = 0.0
@@ -498,7 +524,7 @@ def _kernel_cases(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, f
                     for j in range(nz):
                         gj = am * Kg[im, j, b]
                         num += gj * P[j]
-                        den += gj * w[r, j]
+                        den += gj * wf[j]
                     num += am * Kg[im, nz, b] * n0
                 Fn = -num / den
                 if flim > 0.0 and abs(Fn) > flim:
@@ -506,7 +532,7 @@ def _kernel_cases(T, Gr, Fs, w, srow, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, f
                     sat[b] += 1
             F = Fn
             for i in range(nz):
-                z[i] = P[i] + w[r, i] * F
+                z[i] = P[i] + wf[i] * F
 
 
 @numba.njit(cache=True, nogil=True)
@@ -557,6 +583,7 @@ def _simulate_callable(plan: Plan, E: np.ndarray, fn, store, outputs) -> Results
                                  f"{F.shape}{'' if np.all(np.isfinite(F)) else ' with NaN or inf'}")
         return F
 
+    Tfull, Grfull, Fsfull, wfull = plan._full_rows()
     Y = np.zeros((len(names), B, nt))
     z = np.zeros((nz, B))
     F = force(z, 0)
@@ -565,8 +592,8 @@ def _simulate_callable(plan: Plan, E: np.ndarray, fn, store, outputs) -> Results
         if k == nt - 1:
             break
         r = plan.step_row[k]
-        wk = plan.w_unique[r][:, None]
-        P = plan.T_unique[r] @ z + plan.Gr_unique[r] @ np.concatenate([E[k], E[k + 1]]) + plan.Fs_unique[r][:, None]
+        wk = wfull[r][:, None]
+        P = Tfull[r] @ z + Grfull[r] @ np.concatenate([E[k], E[k + 1]]) + Fsfull[r][:, None]
         P += wk * F
         Fn = force(P + wk * F, k + 1)
         Fn = force(P + wk * Fn, k + 1)
@@ -796,7 +823,7 @@ def simulate(
         res = [np.ascontiguousarray(a[..., sl]) for a in (s_sum, s_sq, s_min, s_max, s_neg, s_pow)]
         hc = np.zeros((len(stored), hi - lo, nt))
         satc = np.zeros(hi - lo, dtype=np.int64)
-        Ec = E_all if (lo, hi) == (0, B) else E_all[:, :, sl]  # a strided view, no copy
+        Ec = E_all if (lo, hi) == (0, B) else np.ascontiguousarray(E_all[:, :, sl])
         if hi - lo < SMALL_BATCH:
             Y = np.zeros((ny, hi - lo, nt))
             _kernel_cases(*plan.steps, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, Y, satc)
