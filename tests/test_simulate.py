@@ -257,8 +257,9 @@ def test_bridge_energy_never_grows_in_free_vibration(veh):
     res = simulate.simulate(p)
     N, n = s.n_modes, s.n_dof
     Z = np.zeros((p.nt, s.n_state))
+    T, Fs = p.T, p.Fs
     for k in range(p.nt - 1):
-        Z[k + 1] = p.T[k] @ Z[k] + p.Fs[k]
+        Z[k + 1] = T[k] @ Z[k] + Fs[k]
     out = p.outputs
     for name in p.names:
         i = out.index(name)

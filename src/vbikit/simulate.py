@@ -107,36 +107,46 @@ class Plan:
     def _full_rows(self):
         """Full step matrices of the distinct steps: the position rows are the trapezoid of the velocities,
         ``x_{k+1} = x_k + h/2 (v_k + v_{k+1})``, so they follow from the velocity rows."""
+        if "full_rows" in self._cache:
+            return self._cache["full_rows"]
         h2 = 0.5 * self.dt
         T2 = self.T_unique
         n = T2.shape[1]
         top = h2 * T2
         top[:, :, :n] += np.eye(n)
         top[:, :, n:] += h2 * np.eye(n)
-        return (np.concatenate([top, T2], axis=1),
+        full = (np.concatenate([top, T2], axis=1),
                 np.concatenate([h2 * self.Gr_unique, self.Gr_unique], axis=1),
                 np.concatenate([h2 * self.Fs_unique, self.Fs_unique], axis=1),
                 np.concatenate([h2 * self.w_unique, self.w_unique], axis=1))
+        self._cache["full_rows"] = full
+        return full
+
+    def _per_step(self, i: int) -> np.ndarray:
+        key = ("per_step", i)
+        if key not in self._cache:
+            self._cache[key] = self._full_rows()[i][self.step_row]
+        return self._cache[key]
 
     @property
     def T(self) -> np.ndarray:
         """Step matrices ``T_k = (I - h/2 A_{k+1})^-1 (I + h/2 A_k)``, (nt - 1, nz, nz)."""
-        return self._full_rows()[0][self.step_row]
+        return self._per_step(0)
 
     @property
     def Gr(self) -> np.ndarray:
         """Road input columns of each step (coefficients of r_k, r'_k, r_{k+1}, r'_{k+1}), (nt - 1, nz, 4)."""
-        return self._full_rows()[1][self.step_row]
+        return self._per_step(1)
 
     @property
     def Fs(self) -> np.ndarray:
         """Static-load (W or P) contribution of each step, (nt - 1, nz)."""
-        return self._full_rows()[2][self.step_row]
+        return self._per_step(2)
 
     @property
     def w(self) -> np.ndarray:
         """Actuator column of each step, ``(I - h/2 A_{k+1})^-1 h/2 b``, (nt - 1, nz)."""
-        return self._full_rows()[3][self.step_row]
+        return self._per_step(3)
 
     @property
     def nt(self) -> int:
