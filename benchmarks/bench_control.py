@@ -2,21 +2,11 @@
 and one LQR crossing. Run: python benchmarks/bench_control.py
 """
 
-import time
 
 import numpy as np
+from _timing import best
 
 from vbikit import config, control, simulate
-
-
-def best(f, n=5):
-    f()
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t0)
-    return min(ts)
 
 
 def main():

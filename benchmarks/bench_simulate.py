@@ -8,18 +8,9 @@ grows with the number of modes (5, 10, 20, 40) and the batch size
 import time
 
 import numpy as np
+from _timing import best
 
 from vbikit import config, simulate
-
-
-def best(f, n=5):
-    f()
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t0)
-    return min(ts)
 
 
 def main():
