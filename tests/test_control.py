@@ -536,3 +536,31 @@ def test_riccati_rejects_bad_data():
         control.care(A, b, np.eye(2), 0.0)
     with pytest.raises(RiccatiError, match="NaN"):
         control.care(np.diag([np.nan, -2.0]), b, np.eye(2), 1.0)
+
+
+@pytest.mark.parametrize("preset", ["simply-supported", "clamped"])
+def test_ideal_supports_drop_undamped_decoupled_modes(preset):
+    """Ideal supports (no dashpots): at the span ends every mode shape vanishes, at midspan the even
+    modes of a symmetric beam do; those undamped modes are uncontrollable there and the design drops
+    them (without that the Riccati equation has no stabilising solution)."""
+    beam = bridge.Beam.rectangular(45.0, 9.8, 1.8, 2500.0, 7e9, *bridge.support_preset(preset))
+    sysm = system.coupled_system(beam, vehicle.QuarterCar(), speed=20.0, n_modes=5)
+    drop = control.decoupled_modes(sysm, [0.0, 22.5, 45.0, 10.0])
+    assert drop[0].all() and drop[2].all()
+    np.testing.assert_array_equal(drop[1], [False, True, False, True, False])
+    assert not drop[3].any()
+    for sched in ("frozen", "constant"):
+        K, h, x, info = control.LQR(weights=WEIGHTS, schedule=sched).gains(simulate.prepare(sysm))
+        assert np.all(info["residual"] < 1e-8) and np.all(info["max_real"] < 0)
+    # at the span ends the design is the rigid-road (vehicle) design, gains on bridge states zero
+    K, h, _ = control.design_gains(sysm, WEIGHTS, [0.0, -1.0])
+    np.testing.assert_array_equal(K[0, 0], K[0, 1])
+    assert not K[0, 0, :5].any()
+    # and the paper's damped supports drop nothing
+    assert not control.decoupled_modes(config_system(), [0.0, 22.5, 45.0]).any()
+
+
+def config_system():
+    from vbikit import config
+
+    return config.build_system(config.load())

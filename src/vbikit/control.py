@@ -47,6 +47,7 @@ __all__ = [
     "CareSolution",
     "design_model",
     "design_gains",
+    "decoupled_modes",
     "DesignModel",
     "READINGS",
     "DESIGNS",
@@ -284,9 +285,33 @@ class DesignModel:
     x_c: np.ndarray
 
 
+def decoupled_modes(system: CoupledSystem, x_c) -> np.ndarray:
+    """Bridge modes the vehicle cannot act on at ``x_c`` and that nothing damps, (G, N) bool.
+
+    With ``phi_i(x_c) = 0`` (a support of an ideal bridge, or a node of the mode)
+    every coupling of mode ``i`` to the vehicle vanishes; if the mode has no
+    damping (zero row of ``C^b``) it is an undamped uncontrollable mode, for
+    which the Riccati equation has no stabilising solution. The design drops
+    such modes at such positions (zero gain on them): the wheel sees a rigid
+    deck as far as they are concerned.
+    """
+    from .system import mode_shapes_at
+
+    x_c = np.atleast_1d(np.asarray(x_c, dtype=float))
+    L = system.length
+    phi, _ = mode_shapes_at(system, x_c)
+    scale = np.abs(system.modes.phi(np.linspace(0.0, L, 401))).max(axis=1)  # (N,)
+    undamped = ~np.any(system.C_b != 0.0, axis=1)
+    return (np.abs(phi) <= 1e-10 * scale[None, :]) & undamped[None, :]
+
+
 def design_model(system: CoupledSystem, x_c, reading: str = "road-aware", design: str = "coupled",
-                 n_min: float = 0.011) -> DesignModel:
-    """The LQR design model at contact positions ``x_c`` (m) (MODEL.md controller section)."""
+                 n_min: float = 0.011, keep=None) -> DesignModel:
+    """The LQR design model at contact positions ``x_c`` (m) (MODEL.md controller section).
+
+    ``keep`` (N,) bool selects the bridge modes of a coupled design (default
+    all); the vehicle design keeps none.
+    """
     if reading not in READINGS:
         raise ParameterError(f"controller.reading = {reading!r} must be one of {', '.join(READINGS)}")
     if design not in DESIGNS:
@@ -301,9 +326,10 @@ def design_model(system: CoupledSystem, x_c, reading: str = "road-aware", design
     rows = [om.index(k) for k in _COST_OUTPUTS]
     N, n = system.n_modes, system.n_dof
     if design == "vehicle":
-        idx = np.r_[np.arange(N, n), np.arange(n + N, 2 * n)]
-    else:
-        idx = np.arange(2 * n)
+        keep = np.zeros(N, dtype=bool)
+    keep = np.ones(N, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    q = np.r_[np.flatnonzero(keep), np.arange(N, n)]
+    idx = np.r_[q, n + q]
     A = ss.A[:, idx][:, :, idx]
     E = om.C[:, rows][:, :, idx]
     b = ss.b[idx]
@@ -374,13 +400,20 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
     # position; the vehicle design is position-independent, so it serves every position.
     if design == "vehicle":
         off = np.ones_like(off)
-    jobs = []  # (columns of x_c, design model, whether one design serves all of them)
+    jobs = []  # (columns of x_c, design model, kept bridge modes, whether one design serves all of them)
     if np.any(~off):
-        jobs.append((np.flatnonzero(~off), design, False))
+        on = np.flatnonzero(~off)
+        drop = decoupled_modes(system, x_c[on])
+        for pattern in np.unique(drop, axis=0):  # positions sharing the same set of kept modes
+            sel = on[np.all(drop == pattern, axis=1)]
+            if pattern.all():  # nothing of the bridge couples here: the rigid-road design
+                jobs.append((sel, "vehicle", None, True))
+            else:
+                jobs.append((sel, design, ~pattern, False))
     if np.any(off):
-        jobs.append((np.flatnonzero(off), "vehicle", True))
-    for cols, dsg, shared in jobs:
-        dm = design_model(system, x_c[cols[:1]] if shared else x_c[cols], reading, dsg, n_min)
+        jobs.append((np.flatnonzero(off), "vehicle", None, True))
+    for cols, dsg, keep, shared in jobs:
+        dm = design_model(system, x_c[cols[:1]] if shared else x_c[cols], reading, dsg, n_min, keep=keep)
         Gg, m = dm.A.shape[0], dm.A.shape[1]
         # Q = E^T Q0 E, N = E^T Q0 f, R = f^T Q0 f + r for every (weight vector, position) pair
         EQ = dm.E[None, :, :, :] * Wn[:, None, :, None]  # (B, Gg, 3, m)
