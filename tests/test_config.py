@@ -133,3 +133,17 @@ def test_example_files_load():
             if s.road.file is not None:
                 plan = config.build_plan(s)
                 assert config.build_road(s, plan).covers(plan.x_c[0], plan.x_c[-1])
+
+
+def test_written_scenario_keeps_finding_a_relative_road_file(tmp_path):
+    d = tmp_path / "a"
+    d.mkdir()
+    (d / "road.csv").write_text("x_m,elevation_m\n" + "\n".join(f"{x},0.0" for x in range(-5, 80)) + "\n")
+    (d / "s.toml").write_text('[road]\nfile = "road.csv"\n')
+    s = config.load(d / "s.toml")
+    other = tmp_path / "b"
+    other.mkdir()
+    (other / "best.toml").write_text(config.to_toml(s))
+    s2 = config.load(other / "best.toml")
+    plan = config.build_plan(s2)
+    assert config.build_road(s2, plan).x_max == 79.0

@@ -401,6 +401,8 @@ def to_dict(s: Scenario) -> dict:
     bridge["right"] = dict(s.bridge.right)
     road = {k: v for k, v in asdict(s.road).items() if v is not None}
     road["class"] = road.pop("road_class")
+    if "file" in road and s.base_dir and not Path(road["file"]).is_absolute():
+        road["file"] = str((Path(s.base_dir) / road["file"]).resolve())  # so a written scenario still finds it
     vehicle = {"model": s.vehicle.model, **dict(s.vehicle.params)}
     sim = {k: v for k, v in asdict(s.simulation).items() if v is not None}
     sim["positions"] = list(sim["positions"])
