@@ -476,3 +476,14 @@ def test_callable_controller_bad_output(paper_plan):
         simulate.simulate(paper_plan, None, lambda z, x, r: np.full(z.shape[0], np.nan))
     with pytest.raises(ParameterError, match="finite actuator forces"):
         simulate.simulate(paper_plan, None, lambda z, x, r: np.zeros(3))
+
+
+def test_exact_and_fem_modes_give_the_same_crossing(road_c):
+    """Two independent mode computations (frequency equation vs Hermite FEM) drive the same crossing:
+    every on-bridge RMS output agrees to 1e-6 (measured: 1.2e-8; the frequencies agree to 1.6e-7)."""
+    out = {}
+    for method in ("exact", "fem"):
+        sysm = system.coupled_system(bridge.paper_beam(), vehicle.QuarterCar(), speed=20.0, n_modes=5, method=method)
+        out[method] = simulate.simulate(simulate.prepare(sysm), road_c).rms()
+    for k, v in out["exact"].items():
+        assert out["fem"][k][0] == pytest.approx(v[0], rel=1e-6), k
