@@ -82,6 +82,9 @@ def test_unknown_key_names_it_and_nearest(text, fragment):
     ("[simulation]\ndt = -1e-3\n", "dt"),
     ("[controller]\nweights = [1, 0, 1]\n", "weights"),
     ("[controller]\nreading = 'psychic'\n", "reading"),
+    ("[pso]\nelite = 500\n", "pso.elite"),
+    ("[pso]\nc1 = -1.0\n", "pso.c1"),
+    ("[pso]\nw_start = 0.9\n", "w_start"),
     ("[bridge]\nlength = 'long'\n", "length"),
     ("not toml = = =", "TOML"),
 ])

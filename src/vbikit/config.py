@@ -36,7 +36,7 @@ from . import bridge as _bridge
 from . import road as _road
 from .errors import ConfigError, ParameterError, VbikitError
 from .simulate import DEFAULT_DT, DEFAULT_DT_CONTROLLED
-from .vehicle import VEHICLE_MODELS
+from .vehicle import VEHICLE_MODELS, vehicle_keys
 
 __all__ = [
     "BridgeConfig",
@@ -225,21 +225,14 @@ class ControllerConfig:
     def __post_init__(self):
         if self.kind not in ("passive", "lqr"):
             raise ParameterError(f"controller.kind = {self.kind!r} must be 'passive' or 'lqr'")
-        if len(self.weights) != 3:
-            raise ParameterError(f"controller.weights = {list(self.weights)!r} must be three numbers [theta_1, theta_2, theta_3]")
-        for i, w in enumerate(self.weights):
-            if not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
-                raise ParameterError(f"controller.weights[{i}] = {w!r} must be a finite number > 0")
-        if self.reading not in ("road-aware", "road-blind"):
-            raise ParameterError(f"controller.reading = {self.reading!r} must be 'road-aware' or 'road-blind'")
-        if self.design not in ("coupled", "vehicle"):
-            raise ParameterError(f"controller.design = {self.design!r} must be 'coupled' or 'vehicle'")
-        if self.schedule not in ("frozen", "constant"):
-            raise ParameterError(f"controller.schedule = {self.schedule!r} must be 'frozen' or 'constant'")
-        if not (math.isfinite(self.r) and self.r >= 0):
-            raise ParameterError(f"controller.r = {self.r!r} must be a finite number >= 0")
-        if self.force_limit is not None and not (math.isfinite(self.force_limit) and self.force_limit > 0):
-            raise ParameterError(f"controller.force_limit = {self.force_limit!r} must be a finite number > 0 (N)")
+        self.lqr()  # control.LQR validates every other key
+
+    def lqr(self, weights=None, n_min: float = 0.011):
+        """The :class:`control.LQR` these settings describe (``weights`` overrides)."""
+        from .control import LQR
+
+        return LQR(weights=self.weights if weights is None else weights, reading=self.reading, design=self.design,
+                   schedule=self.schedule, r=self.r, force_limit=self.force_limit, n_min=n_min)
 
 
 @dataclass(frozen=True)
@@ -260,12 +253,21 @@ class PSOConfig:
     road_seeds: tuple = ()  # robust tuning: average fitness over these road seeds
 
     def __post_init__(self):
-        if self.particles < 1:
-            raise ParameterError(f"pso.particles = {self.particles!r} must be >= 1")
-        if self.iterations < 1:
-            raise ParameterError(f"pso.iterations = {self.iterations!r} must be >= 1")
+        self.options()  # pso.PSOOptions validates the optimiser settings
         if not (0 < self.lower < self.upper and math.isfinite(self.upper)):
             raise ParameterError(f"pso.lower = {self.lower!r}, pso.upper = {self.upper!r} must satisfy 0 < lower < upper < inf")
+
+    def options(self, particles: int | None = None, iterations: int | None = None):
+        """The :class:`pso.PSOOptions` of these settings (``particles``/``iterations`` override)."""
+        from . import pso
+
+        try:
+            return pso.PSOOptions(particles=self.particles if particles is None else particles,
+                                  iterations=self.iterations if iterations is None else iterations,
+                                  inertia=self.inertia, w_start=self.w_start, w_end=self.w_end, c1=self.c1,
+                                  c2=self.c2, elite=self.elite)
+        except pso.PSOError as e:
+            raise ParameterError(f"pso.{e}") from None
 
 
 @dataclass(frozen=True)
@@ -355,9 +357,7 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
         # vehicle: keys depend on model
         vsec = dict(data.get("vehicle", {}))
         model = vsec.pop("model", "quarter-car")
-        if model not in VEHICLE_MODELS:
-            raise ConfigError(f"[vehicle] model = {model!r} is unknown; choose one of {', '.join(VEHICLE_MODELS)}")
-        vkeys = [f.name for f in fields(VEHICLE_MODELS[model])]
+        vkeys = list(vehicle_keys(model))
         for k in vsec:
             if k not in vkeys:
                 allk = sorted({f.name for c in VEHICLE_MODELS.values() for f in fields(c)} | {"model"})
@@ -373,13 +373,17 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
     return Scenario(**kw, base_dir=base_dir)
 
 
-def loads(text: str, base_dir: str | None = None) -> Scenario:
-    """Parse a TOML string into a :class:`Scenario`."""
+def parse_toml(text: str) -> dict:
+    """TOML text -> mapping, or :class:`ConfigError` saying where it is not valid TOML."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"not valid TOML: {e}") from None
-    return from_dict(data, base_dir=base_dir)
+
+
+def loads(text: str, base_dir: str | None = None) -> Scenario:
+    """Parse a TOML string into a :class:`Scenario`."""
+    return from_dict(parse_toml(text), base_dir=base_dir)
 
 
 def load(path=None) -> Scenario:
@@ -547,8 +551,6 @@ def build_controller(s: Scenario, weights=None):
     """The controller of a scenario (``control.Passive`` or ``control.LQR``); ``weights`` overrides."""
     from . import control
 
-    c = s.controller
-    if c.kind == "passive" and weights is None:
+    if s.controller.kind == "passive" and weights is None:
         return control.Passive()
-    return control.LQR(weights=c.weights if weights is None else weights, reading=c.reading, design=c.design,
-                       schedule=c.schedule, r=c.r, force_limit=c.force_limit, n_min=s.road.n_min)
+    return s.controller.lqr(weights, n_min=s.road.n_min)

@@ -223,7 +223,8 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
         nneg = np.sum(lam.real < 0, axis=1)
         return Pt, lam_s, nneg
 
-    chunks = [slice(i, min(i + max(1, math.ceil(Bn / workers)), Bn)) for i in range(0, Bn, max(1, math.ceil(Bn / workers)))]
+    step = max(1, math.ceil(Bn / max(1, workers)))
+    chunks = [slice(i, min(i + step, Bn)) for i in range(0, Bn, step)]
     if len(chunks) > 1 and workers > 1:
         with ThreadPoolExecutor(max_workers=workers) as ex:
             parts = list(ex.map(solve_chunk, chunks))

@@ -17,7 +17,6 @@ __all__ = [
     "check_finite",
     "check_positive",
     "check_nonnegative",
-    "check_range",
 ]
 
 
@@ -72,12 +71,4 @@ def check_nonnegative(name: str, value: float, unit: str = "", allow_inf: bool =
     if v < 0.0:
         allowed = "[0, inf]" if allow_inf else "[0, inf)"
         raise ParameterError(f"{name} = {value!r} must be >= 0 (allowed range {allowed}{(' ' + unit) if unit else ''})")
-    return v
-
-
-def check_range(name: str, value: float, lo: float, hi: float, unit: str = "") -> float:
-    """Return ``value`` if finite and ``lo <= value <= hi``, else raise."""
-    v = check_finite(name, value)
-    if not (lo <= v <= hi):
-        raise ParameterError(f"{name} = {value!r} must be in [{lo:g}, {hi:g}]{(' ' + unit) if unit else ''}")
     return v

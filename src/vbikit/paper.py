@@ -159,7 +159,7 @@ def run_paper(s: config.Scenario | None = None, out="results/paper", quick: bool
 
     # --- PSO (Fig. 8 is a flowchart: show the run)
     log(f"PSO: {P} particles x {I} iterations ...")
-    prob = tuning.tuning_problem(s, reading="road-aware")
+    prob = tuning.tuning_problem(s, reading="road-aware", plan=plan)
     opts = replace(tuning.pso_options(s), particles=P, iterations=I)
     tr = tuning.tune(prob, opts, seed=s.pso.seed)
     best = tr.as_dict()
@@ -195,7 +195,7 @@ def run_paper(s: config.Scenario | None = None, out="results/paper", quick: bool
         res_e, summ_e = _case(s, plan, prof, ctl)
         extra[name] = summ_e
         settings[name] = _ctl_settings(ctl)
-    prob_blind = tuning.tuning_problem(s, reading="road-blind")
+    prob_blind = tuning.tuning_problem(s, reading="road-blind", plan=plan)
     tr_blind = tuning.tune(prob_blind, opts, seed=s.pso.seed)
     ctl_bb = mk(tuple(float(x) for x in tr_blind.theta), "road-blind")
     res_e, summ_e = _case(s, plan, prof, ctl_bb)

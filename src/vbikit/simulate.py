@@ -43,7 +43,7 @@ import numpy as np
 from .errors import ParameterError, check_finite, check_nonnegative, check_positive
 from .system import CoupledSystem, Feedback, OutputMap, output_map, state_space
 
-__all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "time_grid", "road_inputs", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
+__all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "check_dt", "time_grid", "road_inputs", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
 
 #: Default time step of passive crossings, s (see module docstring).
 DEFAULT_DT = 5e-4
@@ -170,6 +170,17 @@ def steps_per_period(system: CoupledSystem, dt: float, n_max_road: float = 0.0) 
     return 1.0 / (dt * highest_frequency(system, n_max_road))
 
 
+def check_dt(system: CoupledSystem, dt: float, n_max_road: float = 0.0) -> None:
+    """Raise :class:`ParameterError` unless ``dt`` (s) resolves the model's highest frequency
+    (road content ``v n_max_road`` included) with ``MIN_STEPS_PER_PERIOD`` steps."""
+    f_max = highest_frequency(system, n_max_road)
+    if dt * f_max * MIN_STEPS_PER_PERIOD > 1.0:
+        raise ParameterError(
+            f"simulation.dt = {dt!r} s is too coarse for the highest frequency in the model "
+            f"({f_max:.1f} Hz): use dt <= {1.0 / (MIN_STEPS_PER_PERIOD * f_max):.3g} s"
+        )
+
+
 def time_grid(length: float, speed: float, dt: float, x_start: float = 0.0, t_after: float = 1.0):
     """Time grid ``t`` (s) and contact positions ``x_c = x_start + v t`` (m) of a crossing.
 
@@ -216,12 +227,7 @@ def prepare(
     L, v = system.length, system.speed
     if x_start >= L:
         raise ParameterError(f"simulation.x_start = {x_start!r} m must be < the span length {L:g} m")
-    f_max = highest_frequency(system, n_max_road)
-    if dt * f_max * MIN_STEPS_PER_PERIOD > 1.0:
-        raise ParameterError(
-            f"simulation.dt = {dt!r} s is too coarse for the highest frequency in the model "
-            f"({f_max:.1f} Hz): use dt <= {1.0 / (MIN_STEPS_PER_PERIOD * f_max):.3g} s"
-        )
+    check_dt(system, dt, n_max_road)
     t, x_c = time_grid(L, v, dt, x_start, t_after)
     nt = t.size
     on_bridge = (x_c >= 0.0) & (x_c <= L + 1e-9 * L)

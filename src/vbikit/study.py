@@ -81,7 +81,6 @@ import json
 import math
 import os
 import time
-import tomllib
 import uuid
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -94,7 +93,7 @@ from . import config as _config
 from .errors import ConfigError, ParameterError, VbikitError
 from .metrics import weighted_body_rms
 from .files import atomic_write_text
-from .simulate import MIN_STEPS_PER_PERIOD, simulate, steps_per_period, time_grid
+from .simulate import check_dt, simulate, time_grid
 
 __all__ = [
     "FORMAT",
@@ -379,11 +378,7 @@ def study_from_dict(data: dict, base_dir: str | None = None) -> Study:
 
 def loads_study(text: str, base_dir: str | None = None) -> Study:
     """Parse a study file's text."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"not valid TOML: {e}") from None
-    return study_from_dict(data, base_dir=base_dir)
+    return study_from_dict(_config.parse_toml(text), base_dir=base_dir)
 
 
 def load_study(path) -> Study:
@@ -421,13 +416,7 @@ def preflight(study: Study, modes_cache: dict | None = None) -> None:
                 raise ParameterError(f"simulation.x_start = {s.simulation.x_start!r} m must be < the span "
                                      f"length {L:g} m")
             n_max = 0.0 if (s.road.smooth or s.road.file is not None) else s.road.n_max
-            dt = _config.resolve_dt(s)
-            spp = steps_per_period(system, dt, n_max)
-            if spp < MIN_STEPS_PER_PERIOD:
-                f_max = 1.0 / (dt * spp)
-                raise ParameterError(
-                    f"simulation.dt = {dt!r} s is too coarse for the highest frequency in the model "
-                    f"({f_max:.1f} Hz): use dt <= {1.0 / (MIN_STEPS_PER_PERIOD * f_max):.3g} s")
+            check_dt(system, _config.resolve_dt(s), n_max)
             if s.road.file is not None:
                 prof = _config.build_road(s)
                 x1 = L + s.simulation.speed * s.simulation.t_after

@@ -302,7 +302,8 @@ def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None =
     phi, dphi = mode_shapes_at(system, x_c)
     rows: list[tuple[str, str, np.ndarray, np.ndarray, float, np.ndarray]] = []
 
-    def add(name, unit, c, dr=None, da=0.0, d0=None):
+    def add(name, c, dr=None, da=0.0, d0=None):
+        unit = OUTPUTS.get(name, "m")  # requested bridge displacements are in m
         c = np.broadcast_to(c, (Gn, nz))
         dr = np.zeros((Gn, 2)) if dr is None else np.broadcast_to(dr, (Gn, 2))
         d0 = np.zeros(Gn) if d0 is None else np.broadcast_to(d0, (Gn,))
@@ -310,41 +311,41 @@ def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None =
 
     if vm.body is not None:
         i = n + N + vm.body
-        add("body_acceleration", "m/s^2", ss.A[:, i, :], ss.B_r[:, i, :], ss.b[i], ss.f[:, i])
+        add("body_acceleration", ss.A[:, i, :], ss.B_r[:, i, :], ss.b[i], ss.f[:, i])
     if vm.suspension is not None:
         c = np.zeros(nz)
         c[N:n] = vm.suspension
-        add("suspension_travel", "m", c)
+        add("suspension_travel", c)
         cv = np.zeros(nz)
         cv[n + N:] = vm.suspension
-        add("suspension_velocity", "m/s", cv)
+        add("suspension_velocity", cv)
     if vm.wheel is not None:
         w = N + vm.wheel
         c = np.zeros((Gn, nz))
         c[:, :N] = -phi
         c[:, w] = 1.0
-        add("tire_deflection", "m", c, np.array([-1.0, 0.0]))
+        add("tire_deflection", c, np.array([-1.0, 0.0]))
         cf = np.zeros((Gn, nz))
         cf[:, :N] = -vm.k_u * phi - vm.c_u * v * dphi
         cf[:, w] = vm.k_u
         cf[:, n:n + N] = -vm.c_u * phi
         cf[:, n + w] = vm.c_u
         drf = np.array([-vm.k_u, -vm.c_u * v])
-        add("tire_force", "N", cf, drf)
-        add("contact_force", "N", -cf, -drf, 0.0, np.full(Gn, vm.load))
+        add("tire_force", cf, drf)
+        add("contact_force", -cf, -drf, 0.0, np.full(Gn, vm.load))
     else:
-        add("contact_force", "N", np.zeros(nz), None, 0.0, np.full(Gn, vm.load))
+        add("contact_force", np.zeros(nz), None, 0.0, np.full(Gn, vm.load))
     if np.any(vm.actuator != 0.0):
-        add("actuator_force", "N", np.zeros(nz), None, 1.0)
+        add("actuator_force", np.zeros(nz), None, 1.0)
     c = np.zeros((Gn, nz))
     c[:, :N] = phi
-    add("bridge_contact_displacement", "m", c)
+    add("bridge_contact_displacement", c)
     for name, x in [("bridge_midspan_displacement", L / 2)] + [(displacement_name(p), p) for p in positions]:
         if not (0.0 <= x <= L):
             raise ParameterError(f"requested output position x = {x!r} m must be on the span [0, {L:g}] m")
         c = np.zeros(nz)
         c[:N] = system.modes.phi(np.array([x]))[:, 0]
-        add(name, "m", c)
+        add(name, c)
     return OutputMap(
         names=tuple(r[0] for r in rows),
         units=tuple(r[1] for r in rows),

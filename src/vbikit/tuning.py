@@ -40,8 +40,6 @@ class TuningProblem:
     """Everything the fitness needs, prepared once: plan, roads, passive RMS, LQR options."""
 
     plan: Plan
-    road_r: np.ndarray    # (S, nt) road elevation under the wheel, m
-    road_dr: np.ndarray   # (S, nt) road slope
     passive: np.ndarray   # (S, 3) passive RMS of RATIO_KEYS
     road_inputs: np.ndarray  # (nt, 2, S) the same roads in the time loop's layout
     lqr: LQR              # template: reading, design, schedule, r, force_limit, grid
@@ -51,32 +49,30 @@ class TuningProblem:
 
     @property
     def n_seeds(self) -> int:
-        return self.road_r.shape[0]
+        return self.road_inputs.shape[2]
 
 
-def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None) -> TuningProblem:
-    """Build the tuning problem of a scenario (its road seed, or ``road_seeds`` for robust tuning)."""
+def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None,
+                   plan: Plan | None = None) -> TuningProblem:
+    """Build the tuning problem of a scenario (its road seed, or ``road_seeds`` for robust tuning).
+
+    ``reading``, ``design`` and ``schedule`` override the scenario's controller
+    settings; ``plan`` reuses a discretised crossing of the scenario (built with
+    the controlled time step otherwise).
+    """
     seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
-    system = build_system(s)
-    plan = build_plan(s, system, controlled=True)
+    plan = build_plan(s, build_system(s), controlled=True) if plan is None else plan
     if s.road.file is not None or s.road.smooth:
         prof = build_road(s, plan)
         seeds = (s.road.seed,)
     else:
         prof = build_road(s, plan, seeds=list(seeds))
-    if prof is None:
-        r = np.zeros((1, plan.nt))
-        dr = np.zeros((1, plan.nt))
-    else:
-        r, dr = prof.on_grid(plan.x_c[0], plan.system.speed * plan.dt, plan.nt)
-    res = simulate(plan, (r, dr), None, store=False, outputs=RATIO_KEYS)
-    rms = res.rms()
+    E = road_inputs(plan, prof)
+    rms = simulate(plan, E, None, store=False, outputs=RATIO_KEYS).rms()
     passive = np.stack([rms[k] for k in RATIO_KEYS], axis=1)
-    c = s.controller
-    lqr = LQR(weights=c.weights, reading=reading or c.reading, design=design or c.design,
-              schedule=schedule or c.schedule, r=c.r, force_limit=c.force_limit, n_min=s.road.n_min)
-    return TuningProblem(plan=plan, road_r=r, road_dr=dr, passive=passive, road_inputs=road_inputs(plan, (r, dr)),
-                         lqr=lqr, seeds=seeds,
+    lqr = replace(s.controller.lqr(n_min=s.road.n_min), reading=reading or s.controller.reading,
+                  design=design or s.controller.design, schedule=schedule or s.controller.schedule)
+    return TuningProblem(plan=plan, passive=passive, road_inputs=E, lqr=lqr, seeds=seeds,
                          lower=s.pso.lower, upper=s.pso.upper)
 
 
@@ -138,9 +134,8 @@ class TuningResult:
 
 
 def pso_options(s: Scenario, particles=None, iterations=None) -> _pso.PSOOptions:
-    p = s.pso
-    return _pso.PSOOptions(particles=particles or p.particles, iterations=iterations or p.iterations,
-                           inertia=p.inertia, w_start=p.w_start, w_end=p.w_end, c1=p.c1, c2=p.c2, elite=p.elite)
+    """The optimiser settings of a scenario's ``[pso]`` section (``particles``/``iterations`` override)."""
+    return s.pso.options(particles, iterations)
 
 
 def tune(problem: TuningProblem, options: _pso.PSOOptions, seed: int = 0, callback=None, checkpoint=None,
