@@ -487,3 +487,18 @@ def test_exact_and_fem_modes_give_the_same_crossing(road_c):
         out[method] = simulate.simulate(simulate.prepare(sysm), road_c).rms()
     for k, v in out["exact"].items():
         assert out["fem"][k][0] == pytest.approx(v[0], rel=1e-6), k
+
+
+def test_plan_head_reproduces_the_on_bridge_window_bit_for_bit(paper_plan, road_c):
+    """A plan cut where the wheel leaves the span gives the same on-bridge statistics, exactly."""
+    nt_on = int(np.flatnonzero(paper_plan.on_bridge)[-1]) + 1
+    head = paper_plan.head(nt_on)
+    assert head.nt == nt_on < paper_plan.nt and head.on_bridge.all()
+    assert head.t_after == pytest.approx(0.0, abs=paper_plan.dt)
+    ctl = control.LQR(weights=LQR_WEIGHTS)
+    whole = simulate.simulate(paper_plan, road_c, ctl.feedback(paper_plan), store=False).rms()
+    cut = simulate.simulate(head, road_c, ctl.feedback(head), store=False).rms()
+    for k in whole:
+        assert np.array_equal(whole[k], cut[k]), k
+    with pytest.raises(ParameterError, match="plan head"):
+        paper_plan.head(paper_plan.nt + 1)

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
@@ -151,6 +151,22 @@ class Plan:
     @property
     def nt(self) -> int:
         return self.t.size
+
+    def head(self, nt: int) -> "Plan":
+        """The first ``nt`` time points of this crossing (same matrices; nothing is recomputed).
+
+        The steps kept are the same arithmetic as in the whole plan, so every
+        result on those points is bit-identical. Tuning uses it to stop at the
+        end of the on-bridge window, the only part its fitness reads.
+        """
+        nt = int(nt)
+        if not 2 <= nt <= self.nt:
+            raise ParameterError(f"a plan head needs 2..{self.nt} time points; got {nt}")
+        out = self.outputs
+        outputs = replace(out, C=out.C[:nt], D_r=out.D_r[:nt], d_0=out.d_0[:nt])
+        t_on = (self.system.length - self.x_start) / self.system.speed
+        return replace(self, t=self.t[:nt], x_c=self.x_c[:nt], on_bridge=self.on_bridge[:nt], outputs=outputs,
+                       step_row=self.step_row[:nt - 1], t_after=max(0.0, float(self.t[nt - 1]) - t_on), _cache={})
 
     @property
     def names(self) -> tuple[str, ...]:

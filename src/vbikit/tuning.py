@@ -62,6 +62,9 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
     """
     seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
     plan = build_plan(s, build_system(s), controlled=True) if plan is None else plan
+    # the fitness reads the on-bridge window only: stop the crossing where the wheel leaves the span
+    # (the steps kept are the same arithmetic, so every RMS is bit-identical to the whole crossing's)
+    plan = plan.head(int(np.flatnonzero(plan.on_bridge)[-1]) + 1)
     if s.road.file is not None or s.road.smooth:
         prof = build_road(s, plan)
         seeds = (s.road.seed,)
