@@ -564,3 +564,76 @@ def config_system():
     from vbikit import config
 
     return config.build_system(config.load())
+
+
+# ---------------------------------------------------------------------------- the fast coupled designs
+
+def _family(sysm, x, reading):
+    dm = control.design_model(sysm, x, reading, "coupled")
+    mz = dm.A.shape[1] - (1 if reading == "road-aware" else 0)
+    road_col = (dm.A[:, :mz, mz], dm.E[:, :, mz], -dm.A[0, mz, mz]) if reading == "road-aware" else None
+    vs = (dm.index[:mz] % sysm.n_dof) >= sysm.n_modes
+    fam = control.modal_family(dm.A[:, :mz, :mz], dm.b[:mz], dm.E[:, :, :mz], dm.f, road=road_col, vehicle_states=vs)
+    return dm, mz, fam
+
+
+@pytest.mark.parametrize("reading", ["road-aware", "road-blind"])
+@pytest.mark.parametrize("r", [0.0, 1e-3])
+def test_family_designs_equal_hamiltonian_designs(sysm, reading, r):
+    """The secular-equation / pole-placement designs (``care_family``, the default
+    for coupled designs) against the Hamiltonian route (``care``): 60 weight
+    vectors log-uniform in [1e5, 1e15]^3 at 17 positions plus the rigid road.
+
+    Measured: 1.2e-10 on K (normwise), 1.4e-10 on h (relative to its largest
+    value on the span; elementwise 9e-9 where h passes near zero); the
+    family path vouched for 88 % of these designs (the rest, all with
+    theta_2/theta_1 < 1e-4, whose slow body poles sit next to the origin of
+    tau = s^2, were re-solved by ``care``); in the paper's 100 x 100 PSO run it
+    vouches for 99.9 %.
+    """
+    rng = np.random.default_rng(11)
+    W = 10.0 ** rng.uniform(5.0, 15.0, (60, 3))
+    X = np.r_[np.linspace(0.0, sysm.length, 17), -1.0]
+    Ka, ha, ia = control.design_gains(sysm, W, X, reading, r=r)
+    Kh, hh, ih = control.design_gains(sysm, W, X, reading, r=r, method="hamiltonian")
+    assert ia["ok"].all() and ih["ok"].all()
+    eK = np.max(np.abs(Ka - Kh), axis=2) / np.max(np.abs(Kh), axis=2)
+    eh = np.abs(ha - hh) / np.maximum(np.abs(hh).max(axis=1, keepdims=True), 1e-300)  # vs its size on the span
+    print(f"\n[family vs hamiltonian {reading} r={r:g}] K {eK.max():.1e}, h {eh.max():.1e}")
+    assert eK.max() < 1e-8
+    if reading == "road-aware":
+        assert eh.max() < 1e-8
+    # the closed loop has the poles the family placed: its slowest pole is where the kernel says
+    dm, mz, fam = _family(sysm, X[:17], reading)
+    dv = control.design_model(sysm, [-1.0], reading, "vehicle")
+    Wn = W / W[:, :1]
+    starts = control._hamiltonian_designs(dv, Wn, r / W[:, 0], reading, None, 2, "flag")[4]
+    K, h, res, mr, ok = control.care_family(fam, Wn, r / W[:, 0], starts, reading == "road-aware")
+    assert 0.8 < ok.mean() < 1.0
+    A = dm.A[:, :mz, :mz]
+    b = dm.b[:mz]
+    for i, g in zip(*np.nonzero(ok)):
+        lam = np.linalg.eigvals(A[g] - np.outer(b, K[i, g]))
+        assert abs(lam.real.max() - mr[i, g]) <= 1e-9 * np.abs(lam).max()
+    assert res[ok].max() < control.FAMILY_RESIDUAL_TOL
+
+
+def test_family_falls_back_to_the_hamiltonian_route(sysm):
+    """A design the family path cannot vouch for (theta_2/theta_1 = 6e-10: a pair
+    of slow body poles next to tau = 0, where the secular function loses
+    relative accuracy) is solved by ``care``: the result is bit-identical to the
+    Hamiltonian route's. (Before the checks, this design came out with a
+    vehicle gain 8e-7 off a 40-digit reference.)"""
+    w = (317212374688027.2, 201985.74282848535, 458250.11828123545)
+    x = sysm.length * 10 / 16
+    dm, mz, fam = _family(sysm, [x], "road-aware")
+    dv = control.design_model(sysm, [-1.0], "road-aware", "vehicle")
+    Wn = np.asarray(w)[None] / w[0]
+    starts = control._hamiltonian_designs(dv, Wn, np.zeros(1), "road-aware", None, 2, "flag")[4]
+    assert not control.care_family(fam, Wn, np.zeros(1), starts, True)[4][0, 0]
+    Ka, ha, _ = control.design_gains(sysm, w, [x])
+    Kh, hh, _ = control.design_gains(sysm, w, [x], method="hamiltonian")
+    np.testing.assert_array_equal(Ka, Kh)
+    np.testing.assert_array_equal(ha, hh)
+    with pytest.raises(ParameterError, match="method"):
+        control.design_gains(sysm, w, [x], method="schur")

@@ -34,6 +34,7 @@ import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.linalg as sla
 
@@ -84,6 +85,10 @@ class CareSolution:
         Relative residual ``||A^T P + P A - (P b + N) R^-1 (b^T P + N^T) + Q|| / scale``.
     max_real : ndarray (B,)
         Largest real part of the closed-loop eigenvalues ``eig(A - b K)``, 1/s (< 0).
+    ok : ndarray (B,) of bool
+        False where no acceptable solution was found (``on_failure="flag"``).
+    poles : ndarray (B, n) complex
+        Closed-loop eigenvalues ``eig(A - b K)``, 1/s.
     """
 
     P: np.ndarray
@@ -91,6 +96,7 @@ class CareSolution:
     residual: np.ndarray
     max_real: np.ndarray
     ok: np.ndarray | None = None
+    poles: np.ndarray | None = None
 
 
 def _residual(A, b, Q, R, N, P):
@@ -249,7 +255,8 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
             Pi = 0.5 * (Pi + Pi.T)
             Ki = (Pi @ b[i] + N[i]) / R[i]
             ri = _residual(A[i:i + 1], b[i:i + 1], Q[i:i + 1], R[i:i + 1], N[i:i + 1], Pi[None])[0]
-            mi = np.linalg.eigvals(A[i] - np.outer(b[i], Ki)).real.max()
+            pi_ = np.linalg.eigvals(A[i] - np.outer(b[i], Ki))
+            mi = pi_.real.max()
             msg = (f"Riccati equation for {what} has no acceptable stabilising solution "
                    f"(relative residual {ri:.1e}, largest closed-loop real part {mi:.3g} 1/s)")
             good = bool(ri < RESIDUAL_TOL and mi < 0)
@@ -261,8 +268,433 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
             ok[i] = False
             P[i], K[i] = 0.0, 0.0
             continue
-        P[i], K[i], res[i], max_real[i] = Pi, Ki, ri, mi
-    return CareSolution(P=P, K=K, residual=res, max_real=max_real, ok=ok)
+        P[i], K[i], res[i], max_real[i], lam_cl[i] = Pi, Ki, ri, mi, pi_
+    return CareSolution(P=P, K=K, residual=res, max_real=max_real, ok=ok, poles=lam_cl)
+
+
+# ---------------------------------------------------------------------------- the coupled designs of a swarm
+#
+# The frozen coupled design of a PSO swarm is ~1,700 Riccati equations per iteration that share, at each
+# grid position, A, b and the output map E, f: only the weights w = theta / theta_1 change. The Hamiltonian
+# eigendecomposition costs ~140 us per 28x28 equation (all of the 3 s budget of the paper's run); the
+# single-input structure gives the same solution for ~5 us:
+#
+#   R |1 + K^T (sI - A)^-1 b|^2 = r + G(-s)^T W G(s),   G(s) = E (sI - A)^-1 b + f        (return difference)
+#
+# In the eigenbasis of the passive A = V Lambda V^-1 the right-hand side is a rational function of
+# tau = s^2 with one pole per eigenvalue, d_i = lambda_i^2 (the secular function):
+#
+#   Psi(tau) = R + sum_i c_i / (tau - d_i),   c_i = 2 lambda_i sum_m w_m g_mi (f_m - sum_j g_mj / (lambda_i + lambda_j)),
+#   g_mi = (E V)_mi (V^-1 b)_i,
+#
+# linear in w, so c = sum_m w_m c^(m) with c^(m) computed once per position. Its n zeros tau_k give the
+# closed-loop poles mu_k = -sqrt(tau_k) (Re < 0), and the gain follows from the residues of
+# 1 + K^T (sI - A)^-1 b = prod_k (s - mu_k) / prod_l (s - lambda_l) (single-input pole placement in modal form):
+#
+#   (V^T K)_i (V^-1 b)_i = prod_k (lambda_i - mu_k) / prod_{l != i} (lambda_i - lambda_l).
+#
+# The bridge poles barely move (the bridge modes are nearly uncontrollable), so each zero is kept as an
+# offset delta = tau - d_p from its nearest pole p and found by Newton's method on Psi times the two nearest
+# pole factors (smooth across the nearly coincident pole pairs of the almost undamped modes); the factor
+# lambda_p - mu_k of a zero next to its own pole is -delta / (lambda_p + mu_k), free of cancellation. With
+# K known, P~ = V^T P V = (R K~ K~^T - Q~) / (lambda_i + lambda_j) in closed form, which gives the Riccati
+# residual (P~ b~ + N~ - R K~ = 0) and the road-state gain of the road-aware reading, both in O(n^2).
+# Every design is checked (converged, distinct zeros, stable, real gain, residual); one that fails any
+# check is solved again by :func:`care`.
+
+FAMILY_RESIDUAL_TOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class ModalFamily:
+    """Per-position data of a family of single-input LQR designs, in the eigenbasis of the passive ``A``.
+
+    Built by :func:`modal_family`; consumed by :func:`care_family`. Shapes: ``G`` positions, ``n`` states.
+    """
+
+    lam: np.ndarray      # (G, n) eigenvalues of A
+    Dm: np.ndarray       # (G, n, n) d_p - d_j, d = lam^2
+    cb: np.ndarray       # (G, 3, n) c^(m), the secular-function numerators per unit weight
+    bt: np.ndarray       # (G, n) V^-1 b
+    Vi: np.ndarray       # (G, n, n) V^-1 (K = Re(Vi^T K~))
+    den: np.ndarray      # (G, n) prod_{l != i} (lam_i - lam_l)
+    Cm: np.ndarray       # (G, n, n) 1 / (lam_i + lam_j)
+    beta: np.ndarray     # (G, 3, n) sum_j Cm_ij et_mj bt_j (residual)
+    at: np.ndarray       # (G, n) V^-1 a_r (road column)
+    u: np.ndarray        # (G, 3, n) sum_j Cm_ij et_mj at_j (road gain)
+    et: np.ndarray       # (G, 3, n) (E V)
+    er: np.ndarray       # (G, 3) road column of E
+    a: float             # road-state pole is -a
+    f: np.ndarray        # (3,)
+    vehicle: np.ndarray  # (G, n) bool: the poles whose zeros start from the rigid-road design's poles
+    partner: np.ndarray  # (G, n) index of the conjugate eigenvalue
+    usable: np.ndarray   # (G,) bool: eigenbasis well conditioned, poles distinct and stable
+
+
+def modal_family(A, b, E, f, road=None, vehicle_states=None) -> ModalFamily:
+    """Eigenbasis data of ``zeta' = A zeta + b F_a``, ``Y = E zeta + f F_a`` at ``G`` positions.
+
+    Parameters
+    ----------
+    A : ndarray (G, n, n)
+        Passive design dynamics (the z-block; the road state is separate).
+    b : ndarray (n,)
+    E : ndarray (G, 3, n)
+    f : ndarray (3,)
+    road : tuple (a_r, e_r, a), optional
+        The road state of the road-aware reading: its column ``a_r`` (G, n) of the dynamics, its
+        column ``e_r`` (G, 3) of the outputs and its pole ``-a`` (1/s).
+    vehicle_states : ndarray (n,) bool
+        Which design states are vehicle states (the zeros of the vehicle-dominated poles start
+        from the rigid-road design's closed-loop poles).
+    """
+    A = np.asarray(A, dtype=float)
+    Gn, n = A.shape[0], A.shape[1]
+    lam, V = np.linalg.eig(A)
+    lam, V = lam.astype(complex), V.astype(complex)  # (real when every eigenvalue is)
+    with np.errstate(all="ignore"):
+        Vi = np.linalg.inv(V)
+        cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
+        bt = np.einsum("gij,j->gi", Vi, b)
+        et = np.einsum("gmj,gji->gmi", E, V)
+        gm = et * bt[:, None, :]
+        Cm = 1.0 / (lam[:, :, None] + lam[:, None, :])
+        cb = 2.0 * lam[:, None, :] * gm * (np.asarray(f, dtype=float)[None, :, None] - np.einsum("gmj,gij->gmi", gm, Cm))
+        d = lam**2
+        Dm = d[:, :, None] - d[:, None, :]
+        dl = lam[:, :, None] - lam[:, None, :]
+        idx = np.arange(n)
+        dl[:, idx, idx] = 1.0
+        den = dl.prod(axis=2)
+        beta = np.einsum("gij,gmj->gmi", Cm, gm)
+        at = np.zeros((Gn, n), complex) if road is None else np.einsum("gij,gj->gi", Vi, road[0])
+        u = np.einsum("gij,gmj->gmi", Cm, et * at[:, None, :])
+        sep = np.abs(dl).min(axis=2)  # distance to the nearest other eigenvalue
+    scale = np.abs(lam).max(axis=1)
+    usable = (np.all(np.isfinite(cb), axis=(1, 2)) & (cond < 1e8) & (lam.real.max(axis=1) < 0)
+              & (sep.min(axis=1) > 1e-10 * scale) & np.all(np.abs(bt) > 0, axis=1))
+    veh = np.zeros((Gn, n), dtype=bool)
+    if vehicle_states is not None and np.any(vehicle_states):
+        part = np.abs(V * np.swapaxes(Vi, 1, 2))  # participation of state j in mode i: |V_ji Vi_ij|
+        share = part[:, np.asarray(vehicle_states, dtype=bool), :].sum(axis=1)
+        order = np.argsort(-share, axis=1, kind="stable")[:, : int(np.sum(vehicle_states))]
+        np.put_along_axis(veh, order, True, axis=1)
+    # the conjugate partner of each eigenvalue (eig returns exact conjugate pairs for a real matrix)
+    partner = np.argmin(np.abs(lam[:, :, None] - np.conj(lam)[:, None, :]), axis=2)
+    usable &= np.all(np.conj(lam) == np.take_along_axis(lam, partner, axis=1), axis=1)
+    er = np.zeros((Gn, 3)) if road is None else np.ascontiguousarray(road[1], dtype=float)
+    a = 0.0 if road is None else float(road[2])
+    c = np.ascontiguousarray  # one compiled kernel for every call: C-contiguous arrays throughout
+    return ModalFamily(lam=c(lam), Dm=c(Dm), cb=c(cb), bt=c(bt), Vi=c(Vi), den=c(den), Cm=c(Cm), beta=c(beta),
+                       at=c(at, dtype=complex), u=c(u, dtype=complex), et=c(et), er=er, a=a,
+                       f=c(f, dtype=float), vehicle=veh, partner=c(partner, dtype=np.int64), usable=usable)
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_other(Dm, g, p, dk, n):  # pragma: no cover - compiled
+    """The pole q != p nearest to tau = d_p + dk, and |tau - d_q|^2."""
+    q = -1
+    dq = np.inf
+    for j in range(n):
+        if j != p:
+            z = Dm[g, p, j] + dk
+            dj = z.real * z.real + z.imag * z.imag
+            if dj < dq:
+                q, dq = j, dj
+    return q, dq
+
+
+@numba.njit(cache=True, nogil=True)
+def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road, veh, partner, usable,
+                   Wn, rn, starts, K, h, res, maxre, ok):  # pragma: no cover - compiled
+    """Designs of :func:`care_family`, one weight vector ``b`` and position ``g`` at a time (see the notes above)."""
+    B = Wn.shape[0]
+    G = lam.shape[0]
+    n = lam.shape[1]
+    nv = starts.shape[1]
+    c = np.empty(n, np.complex128)
+    delta = np.empty(n, np.complex128)
+    assoc = np.empty(n, np.int64)
+    mirror = np.empty(n, np.bool_)
+    mu = np.empty(n, np.complex128)
+    Kt = np.empty(n, np.complex128)
+    for b in range(B):
+        w0, w1, w2 = Wn[b, 0], Wn[b, 1], Wn[b, 2]
+        R = w0 * f[0] * f[0] + w1 * f[1] * f[1] + w2 * f[2] * f[2] + rn[b]
+        for g in range(G):
+            ok[b, g] = False
+            res[b, g] = np.inf
+            maxre[b, g] = np.nan
+            if not usable[g]:
+                continue
+            for i in range(n):
+                c[i] = w0 * cb[g, 0, i] + w1 * cb[g, 1, i] + w2 * cb[g, 2, i]
+            # starting guesses, each followed by its conjugate (mirror = True): the zero next to each
+            # bridge pole from the quadratic model of Psi with the two nearest poles, the vehicle zeros
+            # from the rigid-road design's poles
+            m = 0
+            for i in range(n):
+                if veh[g, i] or lam[g, i].imag < 0.0:
+                    continue
+                q, dq = _nearest_other(Dm, g, i, 0j, n)
+                S2 = R + 0j
+                for j in range(n):
+                    if j != i and j != q:
+                        S2 += c[j] / Dm[g, i, j]
+                # S2 x^2 + (S2 D + c_i + c_q) x + c_i D = 0 (x = tau - d_i, D = d_i - d_q): the root nearer d_i
+                D = Dm[g, i, q]
+                Bq = S2 * D + c[i] + c[q]
+                sq = np.sqrt(Bq * Bq - 4.0 * S2 * c[i] * D)
+                if Bq.real * sq.real + Bq.imag * sq.imag < 0.0:
+                    sq = -sq
+                x1 = -(Bq + sq) / (2.0 * S2)
+                x2 = c[i] * D / (S2 * x1) if x1 != 0.0 else 0j
+                if m >= n:
+                    m = n + 1
+                    break
+                assoc[m] = i
+                delta[m] = x1 if abs(x1) < abs(x2) else x2
+                mirror[m] = False
+                m += 1
+                if lam[g, i].imag > 0.0 and m < n:
+                    assoc[m] = partner[g, i]
+                    mirror[m] = True
+                    m += 1
+            for k in range(nv):
+                t = starts[b, k]
+                if t.imag < 0.0 or m >= n:
+                    continue
+                tau = t * t
+                q = 0
+                dq = np.inf
+                for j in range(n):
+                    z = tau - lam[g, j] * lam[g, j]
+                    dj = z.real * z.real + z.imag * z.imag
+                    if dj < dq:
+                        q, dq = j, dj
+                assoc[m] = q
+                delta[m] = tau - lam[g, q] * lam[g, q]
+                mirror[m] = False
+                m += 1
+                if t.imag > 0.0 and m < n:
+                    assoc[m] = partner[g, q]
+                    mirror[m] = True
+                    m += 1
+            if m != n:
+                continue
+            # Newton on G(x) = Psi(tau) (tau - d_p)(tau - d_q) = c_p e + c_q x + x e S2, x = tau - d_p, e = tau - d_q
+            good = True
+            for k in range(n):
+                if mirror[k]:
+                    assoc[k] = partner[g, assoc[k - 1]] if assoc[k - 1] >= 0 else -1
+                    delta[k] = np.conj(delta[k - 1])
+                    continue
+                p = assoc[k]
+                dk = delta[k]
+                done = False
+                for it in range(40):
+                    q, dq = _nearest_other(Dm, g, p, dk, n)
+                    e = Dm[g, p, q] + dk
+                    if dq < dk.real * dk.real + dk.imag * dk.imag:  # nearer to q: the roles swap
+                        p, q = q, p
+                        dk, e = e, dk
+                    S2 = R + 0j
+                    Sp = 0j
+                    for j in range(n):
+                        if j != p and j != q:
+                            inv = 1.0 / (Dm[g, p, j] + dk)
+                            t = c[j] * inv
+                            S2 += t
+                            Sp -= t * inv
+                    step = (c[p] * e + c[q] * dk + dk * e * S2) / (c[p] + c[q] + (e + dk) * S2 + dk * e * Sp)
+                    dk -= step
+                    if done:
+                        break
+                    if abs(step) <= 1e-9 * abs(dk):
+                        done = True  # quadratic convergence: one more step reaches round-off
+                good = good and done and np.isfinite(dk.real) and np.isfinite(dk.imag)
+                tau = lam[g, p] * lam[g, p] + dk
+                if good and tau.real * tau.real + tau.imag * tau.imag < dk.real * dk.real + dk.imag * dk.imag:
+                    # a slow closed-loop pole: a zero nearer the origin than any pole is polished in tau
+                    # itself (relative accuracy of a small tau, hence of mu = -sqrt(tau)), Newton on
+                    # Psi (tau - d_q) with q the nearest pole
+                    done = False
+                    for it in range(20):
+                        q = 0
+                        dq = np.inf
+                        for j in range(n):
+                            z = tau - lam[g, j] * lam[g, j]
+                            dj = z.real * z.real + z.imag * z.imag
+                            if dj < dq:
+                                q, dq = j, dj
+                        e = tau - lam[g, q] * lam[g, q]
+                        S = R + 0j
+                        Sp = 0j
+                        for j in range(n):
+                            if j != q:
+                                inv = 1.0 / (tau - lam[g, j] * lam[g, j])
+                                t = c[j] * inv
+                                S += t
+                                Sp -= t * inv
+                        step = (c[q] + e * S) / (S + e * Sp)
+                        tau -= step
+                        if done:
+                            break
+                        if abs(step) <= 1e-9 * abs(tau):
+                            done = True
+                    good = done and np.isfinite(tau.real) and np.isfinite(tau.imag)
+                    p = -1
+                    dk = tau
+                assoc[k] = p
+                delta[k] = dk
+            if not good:
+                continue
+            mr = -np.inf
+            for k in range(n):
+                if assoc[k] >= 0:
+                    mu[k] = -np.sqrt(lam[g, assoc[k]] * lam[g, assoc[k]] + delta[k])
+                else:
+                    mu[k] = -np.sqrt(delta[k])
+                mr = max(mr, mu[k].real)
+            maxre[b, g] = mr
+            if not mr < 0.0:
+                continue
+            # the zeros must be distinct (a conjugate pair that collapsed onto the real axis is not)
+            for k in range(n):
+                for l in range(k + 1, n):
+                    if assoc[k] == assoc[l]:
+                        z = delta[k] - delta[l]
+                    elif assoc[k] >= 0 and assoc[l] >= 0:
+                        z = Dm[g, assoc[k], assoc[l]] + delta[k] - delta[l]
+                    else:
+                        z = mu[k] * mu[k] - mu[l] * mu[l]
+                    ak = mu[k].real * mu[k].real + mu[k].imag * mu[k].imag
+                    al = mu[l].real * mu[l].real + mu[l].imag * mu[l].imag
+                    if z.real * z.real + z.imag * z.imag <= 1e-16 * (ak * ak + al * al):
+                        good = False
+            if not good:
+                continue
+            # residues: (V^T K)_i bt_i = prod_k (lam_i - mu_k) / prod_{l != i} (lam_i - lam_l)
+            for i in range(n):
+                if lam[g, i].imag < 0.0:
+                    continue
+                li = lam[g, i]
+                pr = 1.0 + 0j
+                for k in range(n):
+                    if assoc[k] == i:
+                        pr *= -delta[k] / (li + mu[k])
+                    else:
+                        pr *= li - mu[k]
+                Kt[i] = pr / (den[g, i] * bt[g, i])
+            for i in range(n):
+                if lam[g, i].imag < 0.0:
+                    Kt[i] = np.conj(Kt[partner[g, i]])
+            for j in range(n):
+                s = 0j
+                for i in range(n):
+                    s += Vi[g, i, j] * Kt[i]
+                K[b, g, j] = s.real
+            # Riccati residual in the eigenbasis: P~ bt + N~ - R K~ with P~_ij = (R K~_i K~_j - Q~_ij) Cm_ij
+            rr = 0.0
+            sc = 0.0
+            for i in range(n):
+                v = 0j
+                for j in range(n):
+                    v += Cm[g, i, j] * Kt[j] * bt[g, j]
+                t1 = R * Kt[i] * v
+                t2 = w0 * et[g, 0, i] * beta[g, 0, i] + w1 * et[g, 1, i] * beta[g, 1, i] + w2 * et[g, 2, i] * beta[g, 2, i]
+                t3 = (w0 * f[0]) * et[g, 0, i] + (w1 * f[1]) * et[g, 1, i] + (w2 * f[2]) * et[g, 2, i]
+                t4 = R * Kt[i]
+                ri = t1 - t2 + t3 - t4
+                rr += ri.real * ri.real + ri.imag * ri.imag
+                sc += (abs(t1) + abs(t2) + abs(t3) + abs(t4)) ** 2
+            res[b, g] = np.sqrt(rr / sc) if sc > 0.0 else np.inf
+            if not res[b, g] < FAMILY_RESIDUAL_TOL:
+                continue
+            ok[b, g] = True
+            if road:
+                # (A_cl^T - a I) p_zr = -(P a_r + q_zr - K n_r) in the eigenbasis, by Sherman-Morrison;
+                # h = (p_zr . b + n_r) / R
+                nr = (w0 * f[0]) * er[g, 0] + (w1 * f[1]) * er[g, 1] + (w2 * f[2]) * er[g, 2]
+                s1 = 0j
+                s2 = 0j
+                for i in range(n):
+                    v = 0j
+                    for j in range(n):
+                        v += Cm[g, i, j] * Kt[j] * at[g, j]
+                    pa = R * Kt[i] * v - (w0 * et[g, 0, i] * u[g, 0, i] + w1 * et[g, 1, i] * u[g, 1, i]
+                                          + w2 * et[g, 2, i] * u[g, 2, i])
+                    yi = -(pa + (w0 * er[g, 0]) * et[g, 0, i] + (w1 * er[g, 1]) * et[g, 1, i]
+                           + (w2 * er[g, 2]) * et[g, 2, i] - Kt[i] * nr)
+                    dg = lam[g, i] - a
+                    s1 += bt[g, i] * yi / dg
+                    s2 += bt[g, i] * Kt[i] / dg
+                h[b, g] = ((s1 / (1.0 - s2)).real + nr) / R
+
+
+def care_family(fam: ModalFamily, W, r, starts, road: bool, workers: int = 2):
+    """Riccati designs of a family at every position of ``fam``, one per weight vector.
+
+    Solves the same equation as :func:`care` for ``Q = E^T diag(W_b) E``,
+    ``N = E^T diag(W_b) f``, ``R = f^T diag(W_b) f + r_b`` by the secular
+    equation of the return difference and single-input pole placement in the
+    eigenbasis of ``A`` (see the notes above :class:`ModalFamily`): about
+    5 us per design instead of ~140 us for the Hamiltonian eigendecomposition.
+    Each element depends on its own data only (bit for bit, whatever the batch).
+
+    Parameters
+    ----------
+    fam : ModalFamily
+        From :func:`modal_family` (``G`` positions, ``n`` states).
+    W : ndarray (B, 3)
+        Output weights (normalised, ``W[:, 0] = 1`` in vbikit's designs).
+    r : ndarray (B,)
+        Actuator-force penalties in the same units.
+    starts : ndarray (B, nv) complex
+        Closed-loop poles of the rigid-road design with the same weights, 1/s
+        (the starting points of the vehicle-dominated zeros; ``nv`` = number of
+        vehicle states).
+    road : bool
+        Compute the road-state gain ``h`` (road-aware reading).
+
+    Returns
+    -------
+    K : ndarray (B, G, n)
+    h : ndarray (B, G)
+    residual : ndarray (B, G)
+        Relative Riccati residual in the eigenbasis.
+    max_real : ndarray (B, G)
+        Largest real part of the closed-loop poles, 1/s.
+    ok : ndarray (B, G) of bool
+        False where a check failed: solve those with :func:`care`.
+    """
+    W = np.ascontiguousarray(W, dtype=float)
+    r = np.ascontiguousarray(np.broadcast_to(r, (W.shape[0],)), dtype=float)
+    starts = np.ascontiguousarray(starts, dtype=complex)
+    Bn, (Gn, n) = W.shape[0], fam.lam.shape
+    K = np.zeros((Bn, Gn, n))
+    h = np.zeros((Bn, Gn))
+    res = np.zeros((Bn, Gn))
+    mr = np.zeros((Bn, Gn))
+    ok = np.zeros((Bn, Gn), dtype=bool)
+    data = (fam.lam, fam.Dm, fam.cb, fam.bt, fam.Vi, fam.den, fam.Cm, fam.beta, fam.at, fam.u, fam.et, fam.er,
+            fam.a, fam.f, bool(road), fam.vehicle, fam.partner, fam.usable)
+
+    def run(sl):
+        out = [np.zeros((sl.stop - sl.start,) + a.shape[1:], dtype=a.dtype) for a in (K, h, res, mr, ok)]
+        _family_kernel(*data, W[sl], r[sl], starts[sl], *out)
+        for a, o in zip((K, h, res, mr, ok), out):
+            a[sl] = o
+
+    step = max(1, math.ceil(Bn / max(1, workers)))
+    chunks = [slice(i, min(i + step, Bn)) for i in range(0, Bn, step)]
+    if len(chunks) > 1 and workers > 1:
+        with ThreadPoolExecutor(max_workers=workers) as ex:
+            list(ex.map(run, chunks))
+    else:
+        for c in chunks:
+            run(c)
+    return K, h, res, mr, ok
 
 
 # ---------------------------------------------------------------------------- design model
@@ -362,8 +794,74 @@ def _check_weights(weights) -> np.ndarray:
     return W
 
 
+def _care_pairs(A, b, E, f, Wn, rn, road: bool, labels, workers, on_failure):
+    """Designs of ``P`` (dynamics, weights) pairs by :func:`care` (the Hamiltonian route).
+
+    ``A`` (P, m, m), ``E`` (P, 3, m), ``Wn`` (P, 3), ``rn`` (P,); with ``Q = E^T W E``,
+    ``N = E^T W f``, ``R = f^T W f + r``. Returns ``(K, residual, max_real, ok, poles)``, ``K``
+    (P, m) with the road-state gain in its last column for the road-aware reading.
+    """
+    m = A.shape[1]
+    EQ = E * Wn[:, :, None]  # (P, 3, m)
+    Q = np.einsum("pkm,pkn->pmn", E, EQ)
+    Nc = np.einsum("pkm,k->pm", EQ, f)
+    R = np.einsum("pk,k->p", Wn, f**2) + rn
+    # The road state r_c of the road-aware reading is exogenous (no input, no feedback into it):
+    # the z-block of P solves the Riccati equation of z alone, and the r_c column follows from
+    # the linear equation (A_cl^T - a I) p_zr = -(P_zz a_r + q_zr - K_z n_r), A_cl = A_z - b_z K_z.
+    mz = m - 1 if road else m
+    Az = A[:, :mz, :mz]
+    sol = care(Az, b[:mz], Q[:, :mz, :mz], R, Nc[:, :mz], labels=labels, workers=workers, on_failure=on_failure)
+    Kfull = sol.K
+    if road:
+        a_r = A[:, :mz, mz]
+        a = -A[0, mz, mz]
+        Kz = sol.K
+        Acl = Az - b[None, :mz, None] * Kz[:, None, :]
+        # (stacked matmul: one BLAS call per element, so an element does not depend on its batch)
+        rhs = -((sol.P @ a_r[:, :, None])[:, :, 0] + Q[:, :mz, mz] - Kz * Nc[:, mz, None])
+        with np.errstate(all="ignore"):
+            p_zr = np.linalg.solve(np.swapaxes(Acl, 1, 2) - a * np.eye(mz), rhs[:, :, None])[:, :, 0]
+        h_r = ((p_zr[:, None, :] @ b[:mz, None])[:, 0, 0] + Nc[:, mz]) / R
+        Kfull = np.concatenate([Kz, h_r[:, None]], axis=1)
+    return Kfull, sol.residual, sol.max_real, sol.ok, sol.poles
+
+
+def _hamiltonian_designs(dm: DesignModel, Wn, rn, reading, labels, workers, on_failure):
+    """Every (weight vector, position) pair of ``dm`` by :func:`care`, flattened as ``b * G + g``."""
+    Bn, Gg, m = Wn.shape[0], dm.A.shape[0], dm.A.shape[1]
+    A = np.broadcast_to(dm.A[None], (Bn, Gg, m, m)).reshape(-1, m, m)
+    E = np.broadcast_to(dm.E[None], (Bn, Gg, 3, m)).reshape(-1, 3, m)
+    return _care_pairs(A, dm.b, E, dm.f, np.repeat(Wn, Gg, axis=0), np.repeat(rn, Gg), reading == "road-aware",
+                       labels, workers, on_failure)
+
+
+def _family_designs(system: CoupledSystem, dm: DesignModel, Wn, rn, reading, starts, labels, workers, on_failure):
+    """Coupled designs by :func:`care_family`; every pair it cannot vouch for is solved by :func:`care`.
+
+    Same returns as :func:`_hamiltonian_designs` (``poles`` None).
+    """
+    Bn, Gg, m = Wn.shape[0], dm.A.shape[0], dm.A.shape[1]
+    road = reading == "road-aware"
+    mz = m - 1 if road else m
+    vehicle_states = (dm.index[:mz] % system.n_dof) >= system.n_modes
+    fam = modal_family(dm.A[:, :mz, :mz], dm.b[:mz], dm.E[:, :, :mz], dm.f,
+                       road=(dm.A[:, :mz, mz], dm.E[:, :, mz], -dm.A[0, mz, mz]) if road else None,
+                       vehicle_states=vehicle_states)
+    Kz, hz, res, mr, okf = care_family(fam, Wn, rn, starts, road, workers=workers)
+    Kfull = (np.concatenate([Kz, hz[:, :, None]], axis=2) if road else Kz).reshape(Bn * Gg, m)
+    res, mr = res.reshape(-1), mr.reshape(-1)
+    ok = np.ones(Bn * Gg, dtype=bool)
+    redo = np.flatnonzero(~okf.reshape(-1))
+    if redo.size:
+        bi, gi = np.divmod(redo, Gg)
+        Kfull[redo], res[redo], mr[redo], ok[redo], _ = _care_pairs(
+            dm.A[gi], dm.b, dm.E[gi], dm.f, Wn[bi], rn[bi], road, lambda k: labels(int(redo[k])), workers,
+            on_failure)
+    return Kfull, res, mr, ok, None
+
 def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", design="coupled", r=0.0,
-                 n_min=0.011, workers=2, on_failure="raise"):
+                 n_min=0.011, workers=2, on_failure="raise", method="auto"):
     """LQR gains for a batch of weight vectors at contact positions ``x_c``.
 
     Parameters
@@ -374,6 +872,10 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
         Design positions, m (off the span the wheel is on the rigid road).
     r : float
         Actuator-force penalty added to ``R`` (1/N^2 in units of ``theta_1``-scaled cost).
+    method : {"auto", "hamiltonian"}
+        ``"auto"``: coupled designs by :func:`care_family` (pole placement from the
+        secular equation, ~30x faster), each checked and re-solved by :func:`care`
+        if a check fails; ``"hamiltonian"``: every design by :func:`care`.
 
     Returns
     -------
@@ -385,6 +887,11 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
     W = _check_weights(weights)
     if not (math.isfinite(r) and r >= 0):
         raise ParameterError(f"controller.r = {r!r} must be a finite number >= 0")
+    if method not in ("auto", "hamiltonian"):
+        raise ParameterError(f"Riccati method = {method!r} must be 'auto' or 'hamiltonian'")
+    if on_failure not in ("raise", "flag"):
+        raise ParameterError(f"on_failure = {on_failure!r} must be 'raise' or 'flag'")
+    fast = method == "auto"
     x_c = np.atleast_1d(np.asarray(x_c, dtype=float))
     L = system.length
     off = (x_c < 0) | (x_c > L)
@@ -413,49 +920,36 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
                 jobs.append((sel, design, ~pattern, False))
     if np.any(off):
         jobs.append((np.flatnonzero(off), "vehicle", None, True))
+    # rigid-road jobs first: their closed-loop poles start the root finding of the coupled designs
+    jobs.sort(key=lambda j: j[1] != "vehicle")
+    starts = None
     for cols, dsg, keep, shared in jobs:
         dm = design_model(system, x_c[cols[:1]] if shared else x_c[cols], reading, dsg, n_min, keep=keep)
         Gg, m = dm.A.shape[0], dm.A.shape[1]
-        # Q = E^T Q0 E, N = E^T Q0 f, R = f^T Q0 f + r for every (weight vector, position) pair
-        EQ = dm.E[None, :, :, :] * Wn[:, None, :, None]  # (B, Gg, 3, m)
-        Q = np.einsum("gkm,bgkn->bgmn", dm.E, EQ)
-        Nc = np.einsum("bgkm,k->bgm", EQ, dm.f)
-        R = np.broadcast_to(np.einsum("bk,k->b", Wn, dm.f**2)[:, None] + rn[:, None], (Bn, Gg))
 
         def labels(k, dm=dm, Gg=Gg, dsg=dsg):
             i, j = divmod(k, Gg)
             return f"weights {tuple(float(x) for x in W[i])} at x_c = {dm.x_c[j]:g} m ({reading}, {dsg})"
 
-        # The road state r_c of the road-aware reading is exogenous (no input, no feedback into it):
-        # the z-block of P solves the Riccati equation of z alone, and the r_c column follows from
-        # the linear equation (A_cl^T - a I) p_zr = -(P_zz a_r + q_zr - K_z n_r), A_cl = A_z - b_z K_z.
-        mz = m - 1 if reading == "road-aware" else m
-        Az = np.broadcast_to(dm.A[None, :, :mz, :mz], (Bn, Gg, mz, mz)).reshape(-1, mz, mz)
-        sol = care(Az, dm.b[:mz], Q[:, :, :mz, :mz].reshape(-1, mz, mz), R.reshape(-1),
-                   Nc[:, :, :mz].reshape(-1, mz), labels=labels, workers=workers, on_failure=on_failure)
-        ok &= sol.ok.reshape(Bn, Gg).all(axis=1)
-        Kfull = sol.K
-        if mz < m:
-            a_r = np.broadcast_to(dm.A[None, :, :mz, mz], (Bn, Gg, mz)).reshape(-1, mz)
-            a = -dm.A[0, mz, mz]
-            q_zr = Q[:, :, :mz, mz].reshape(-1, mz)
-            n_r = Nc[:, :, mz].reshape(-1)
-            Kz = sol.K
-            Acl = Az - dm.b[None, :mz, None] * Kz[:, None, :]
-            # (stacked matmul: one BLAS call per element, so an element does not depend on its batch)
-            rhs = -((sol.P @ a_r[:, :, None])[:, :, 0] + q_zr - Kz * n_r[:, None])
-            with np.errstate(all="ignore"):
-                p_zr = np.linalg.solve(np.swapaxes(Acl, 1, 2) - a * np.eye(mz), rhs[:, :, None])[:, :, 0]
-            h_r = ((p_zr[:, None, :] @ dm.b[:mz, None])[:, 0, 0] + n_r) / R.reshape(-1)
-            Kfull = np.concatenate([Kz, h_r[:, None]], axis=1)
+        if dsg == "coupled" and fast:
+            if starts is None:  # no rigid-road job in this call: design one for the starting poles
+                dv = design_model(system, [-1.0], reading, "vehicle", n_min)
+                starts = _hamiltonian_designs(dv, Wn, rn, reading, labels, workers, "flag")[4]
+            Kfull, res, mr, okd, _ = _family_designs(system, dm, Wn, rn, reading, starts, labels, workers,
+                                                     on_failure)
+        else:
+            Kfull, res, mr, okd, poles = _hamiltonian_designs(dm, Wn, rn, reading, labels, workers, on_failure)
+            if dsg == "vehicle" and starts is None:
+                starts = poles.reshape(Bn, Gg, -1)[:, 0]
+        ok &= okd.reshape(Bn, Gg).all(axis=1)
         src = np.zeros(cols.size, dtype=int) if shared else np.arange(cols.size)  # design serving each column
         Kd = Kfull.reshape(Bn, Gg, m)[:, src]
         zi = dm.index >= 0
         K[np.ix_(np.arange(Bn), cols, dm.index[zi])] = Kd[:, :, zi]
         if reading == "road-aware":
             h[:, cols] = Kd[:, :, -1]
-        residual[:, cols] = sol.residual.reshape(Bn, Gg)[:, src]
-        max_real[:, cols] = sol.max_real.reshape(Bn, Gg)[:, src]
+        residual[:, cols] = res.reshape(Bn, Gg)[:, src]
+        max_real[:, cols] = mr.reshape(Bn, Gg)[:, src]
     K[~ok] = 0.0
     h[~ok] = 0.0
     return K, h, {"residual": residual, "max_real": max_real, "ok": ok}
