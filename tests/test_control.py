@@ -571,10 +571,7 @@ def config_system():
 def _family(sysm, x, reading):
     dm = control.design_model(sysm, x, reading, "coupled")
     mz = dm.A.shape[1] - (1 if reading == "road-aware" else 0)
-    road_col = (dm.A[:, :mz, mz], dm.E[:, :, mz], -dm.A[0, mz, mz]) if reading == "road-aware" else None
-    vs = (dm.index[:mz] % sysm.n_dof) >= sysm.n_modes
-    fam = control.modal_family(dm.A[:, :mz, :mz], dm.b[:mz], dm.E[:, :, :mz], dm.f, road=road_col, vehicle_states=vs)
-    return dm, mz, fam
+    return dm, mz, control._modal_family_of(sysm, dm, reading)
 
 
 @pytest.mark.parametrize("reading", ["road-aware", "road-blind"])

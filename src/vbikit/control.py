@@ -836,18 +836,23 @@ def _hamiltonian_designs(dm: DesignModel, Wn, rn, reading, labels, workers, on_f
                        labels, workers, on_failure)
 
 
-def _family_designs(system: CoupledSystem, dm: DesignModel, Wn, rn, reading, starts, labels, workers, on_failure):
+def _modal_family_of(system: CoupledSystem, dm: DesignModel, reading: str) -> ModalFamily:
+    """The :class:`ModalFamily` of a coupled design model (the road state kept apart)."""
+    road = reading == "road-aware"
+    mz = dm.A.shape[1] - 1 if road else dm.A.shape[1]
+    vehicle_states = (dm.index[:mz] % system.n_dof) >= system.n_modes
+    return modal_family(dm.A[:, :mz, :mz], dm.b[:mz], dm.E[:, :, :mz], dm.f,
+                        road=(dm.A[:, :mz, mz], dm.E[:, :, mz], -dm.A[0, mz, mz]) if road else None,
+                        vehicle_states=vehicle_states)
+
+
+def _family_designs(dm: DesignModel, fam: ModalFamily, Wn, rn, reading, starts, labels, workers, on_failure):
     """Coupled designs by :func:`care_family`; every pair it cannot vouch for is solved by :func:`care`.
 
     Same returns as :func:`_hamiltonian_designs` (``poles`` None).
     """
     Bn, Gg, m = Wn.shape[0], dm.A.shape[0], dm.A.shape[1]
     road = reading == "road-aware"
-    mz = m - 1 if road else m
-    vehicle_states = (dm.index[:mz] % system.n_dof) >= system.n_modes
-    fam = modal_family(dm.A[:, :mz, :mz], dm.b[:mz], dm.E[:, :, :mz], dm.f,
-                       road=(dm.A[:, :mz, mz], dm.E[:, :, mz], -dm.A[0, mz, mz]) if road else None,
-                       vehicle_states=vehicle_states)
     Kz, hz, res, mr, okf = care_family(fam, Wn, rn, starts, road, workers=workers)
     Kfull = (np.concatenate([Kz, hz[:, :, None]], axis=2) if road else Kz).reshape(Bn * Gg, m)
     res, mr = res.reshape(-1), mr.reshape(-1)
@@ -861,7 +866,7 @@ def _family_designs(system: CoupledSystem, dm: DesignModel, Wn, rn, reading, sta
     return Kfull, res, mr, ok, None
 
 def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", design="coupled", r=0.0,
-                 n_min=0.011, workers=2, on_failure="raise", method="auto"):
+                 n_min=0.011, workers=2, on_failure="raise", method="auto", cache: dict | None = None):
     """LQR gains for a batch of weight vectors at contact positions ``x_c``.
 
     Parameters
@@ -876,6 +881,9 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
         ``"auto"``: coupled designs by :func:`care_family` (pole placement from the
         secular equation, ~30x faster), each checked and re-solved by :func:`care`
         if a check fails; ``"hamiltonian"``: every design by :func:`care`.
+    cache : dict, optional
+        Keeps the weight-independent design data (design models, eigenbases) between
+        calls for the same ``system`` (a swarm's iterations); ``LQR.gains`` passes the plan's.
 
     Returns
     -------
@@ -923,8 +931,18 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
     # rigid-road jobs first: their closed-loop poles start the root finding of the coupled designs
     jobs.sort(key=lambda j: j[1] != "vehicle")
     starts = None
+    cache = {} if cache is None else cache
+
+    def cached(kind, make, *key):
+        k = ("design_gains", kind, reading, n_min) + key
+        if k not in cache:
+            cache[k] = make()
+        return cache[k]
+
     for cols, dsg, keep, shared in jobs:
-        dm = design_model(system, x_c[cols[:1]] if shared else x_c[cols], reading, dsg, n_min, keep=keep)
+        xs = x_c[cols[:1]] if shared else x_c[cols]
+        key = (dsg, xs.tobytes(), None if keep is None else keep.tobytes())
+        dm = cached("model", lambda: design_model(system, xs, reading, dsg, n_min, keep=keep), *key)
         Gg, m = dm.A.shape[0], dm.A.shape[1]
 
         def labels(k, dm=dm, Gg=Gg, dsg=dsg):
@@ -933,10 +951,10 @@ def design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", desi
 
         if dsg == "coupled" and fast:
             if starts is None:  # no rigid-road job in this call: design one for the starting poles
-                dv = design_model(system, [-1.0], reading, "vehicle", n_min)
+                dv = cached("model", lambda: design_model(system, [-1.0], reading, "vehicle", n_min), "vehicle")
                 starts = _hamiltonian_designs(dv, Wn, rn, reading, labels, workers, "flag")[4]
-            Kfull, res, mr, okd, _ = _family_designs(system, dm, Wn, rn, reading, starts, labels, workers,
-                                                     on_failure)
+            fam = cached("family", lambda: _modal_family_of(system, dm, reading), *key)
+            Kfull, res, mr, okd, _ = _family_designs(dm, fam, Wn, rn, reading, starts, labels, workers, on_failure)
         else:
             Kfull, res, mr, okd, poles = _hamiltonian_designs(dm, Wn, rn, reading, labels, workers, on_failure)
             if dsg == "vehicle" and starts is None:
@@ -1043,7 +1061,7 @@ class LQR:
         if self.position is not None and not (0.0 <= self.position <= L):
             raise ParameterError(f"controller position = {self.position!r} m must be on the span [0, {L:g}] m")
         K, h, info = design_gains(plan.system, self.weights, np.r_[x, -1.0], self.reading, self.design, self.r,
-                                  self.n_min, on_failure=on_failure)
+                                  self.n_min, on_failure=on_failure, cache=plan._cache)
         return K, h, x, info
 
     def feedback(self, plan, on_failure="raise") -> Feedback:
