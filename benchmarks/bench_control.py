@@ -1,5 +1,6 @@
 """Benchmark: LQR designs (LQR issue): frozen gains for one weight vector and for a batch of 100,
-and one LQR crossing. Run: python benchmarks/bench_control.py
+and one LQR crossing; the coupled designs by the secular equation (``care_family``, the default)
+against the Hamiltonian route (``care``). Run: python benchmarks/bench_control.py
 """
 
 
@@ -25,6 +26,13 @@ def main():
         print(f"{design:8s} {schedule:8s} ({len(one.positions(plan)) + 1} designs per weight vector): "
               f"design 1 {t1 * 1e3:.1f} ms, design 100 {t100 * 1e3:.0f} ms, one LQR crossing {ts * 1e3:.2f} ms "
               f"(dt {plan.dt:g} s)")
+    # one swarm's frozen coupled designs: 100 weight vectors x 17 positions, plus the rigid road
+    x = np.r_[control.LQR().positions(plan), -1.0]
+    cache = {}
+    for method in ("auto", "hamiltonian"):
+        t = best(lambda: control.design_gains(plan.system, W, x, on_failure="flag", method=method, cache=cache), n=3)
+        print(f"100 x {x.size} designs, method {method:11s}: {t * 1e3:.1f} ms ({t / (100 * x.size) * 1e6:.1f} us "
+              f"per design, 2 threads)")
 
 
 if __name__ == "__main__":

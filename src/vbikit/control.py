@@ -26,6 +26,11 @@ midspan by default).
 Only ``theta_2/theta_1`` and ``theta_3/theta_1`` matter (``R`` scales with
 ``theta_1``): designs are computed with ``theta / theta_1``, so scaling all
 weights together gives bit-identical gains.
+
+Riccati equations: :func:`care` (Hamiltonian eigendecomposition, any single-input
+problem) is the general routine and the fallback; the coupled designs of
+:func:`design_gains` first go through :func:`care_family` (secular equation of
+the return difference and modal pole placement, ~30x faster, each design checked).
 """
 
 from __future__ import annotations
