@@ -28,6 +28,7 @@ unless stated; measured on the code as of writing, 5 bridge modes):
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -323,6 +324,51 @@ def test_batch_of_lqr_weights_equals_one_by_one(paper_plan, road_c):
     # different weights give different responses (the batch is not one case repeated)
     a = rms_b["body_acceleration"]
     assert np.ptp(a) > 0.05 * a.max()
+
+
+@pytest.fixture(scope="module")
+def blocked_cases(paper_system):
+    """100 LQR cases on 5 roads, half of them saturating, on three plans: a start on the approach road
+    (off, on, off the span: both windows accumulate on the span), a start on the span (window 1
+    continues alone past the span) and its on-bridge head (one window), each with every case
+    run alone (the case-by-case kernel)."""
+    W = 10 ** np.random.default_rng(3).uniform(6, 14, (100, 3))
+    spec = road.RoadSpec(road_class="C", seed=0, n_harmonics=100)
+    out = []
+    for x_start in (-2.0, 0.0, "head"):
+        p = simulate.prepare(paper_system, dt=simulate.DEFAULT_DT, x_start=0.0 if x_start == "head" else x_start,
+                             t_after=0.3)
+        if x_start == "head":
+            p = p.head(int(np.flatnonzero(p.on_bridge)[-1]) + 1)
+        fb = control.LQR(weights=W, schedule="constant", force_limit=2.5e5).feedback(p)
+        r, dr = road.harmonic_profiles(spec, seeds=range(5)).on_grid(p.x_c[0], V_PAPER * p.dt, p.nt)
+        r, dr = np.tile(r, (20, 1)), np.tile(dr, (20, 1))
+        singles = [simulate.simulate(p, (r[i:i + 1], dr[i:i + 1]), _case_feedback(fb, slice(i, i + 1)))
+                   for i in range(100)]
+        out.append((p, fb, (r, dr), singles))
+    return out
+
+
+def _case_feedback(fb, sl):
+    return replace(fb, K=fb.K[sl], h=fb.h[sl], K_off=fb.K_off[sl], h_off=fb.h_off[sl])
+
+
+@pytest.mark.parametrize("B, chunk, workers", [(1, 256, 1), (7, 256, 2), (8, 256, 1), (9, 256, 1), (50, 256, 2),
+                                               (50, 16, 2), (100, 256, 1), (100, 256, 2)])
+def test_blocked_batch_is_bit_identical_to_case_by_case(blocked_cases, B, chunk, workers):
+    """The batch kernel's SIMD blocks (8, 16 or 32 lanes, the last padded, in groups that fit L1) give
+    every case exactly the numbers of the case-by-case kernel, whatever the batch size and chunking:
+    histories, every statistic of both windows, saturation counts."""
+    for p, fb, (r, dr), singles in blocked_cases:
+        res = simulate.simulate(p, (r[:B], dr[:B]), _case_feedback(fb, slice(0, B)), chunk=chunk, workers=workers)
+        assert 0 < np.count_nonzero(res.saturated) < B or B < 9
+        for i in range(B):
+            one = singles[i]
+            assert res.saturated[i] == one.saturated[0], i
+            for name in p.names:
+                np.testing.assert_array_equal(res.histories[name][i], one.histories[name][0], err_msg=name)
+            for key in ("sum", "sumsq", "min", "max", "neg", "power"):
+                np.testing.assert_array_equal(res.stats[key][..., i], one.stats[key][..., 0], err_msg=key)
 
 
 # --------------------------------------------------------------------------- statistics, saturation

@@ -33,12 +33,18 @@ dt^2: 1.7e-3 at 5e-4, 4e-4 at 2.5e-4).
 from __future__ import annotations
 
 import math
+import operator
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
+from llvmlite import ir as llvm_ir
+from numba.core import cgutils
+from numba.core.errors import TypingError
+from numba.core.datamodel import models
+from numba.extending import intrinsic, overload, register_model
 
 from .errors import ParameterError, check_finite, check_nonnegative, check_positive
 from .system import CoupledSystem, Feedback, OutputMap, output_map, state_space
@@ -50,8 +56,18 @@ DEFAULT_DT = 5e-4
 #: Default time step when a controller acts, s (see module docstring).
 DEFAULT_DT_CONTROLLED = 2.5e-4
 
-#: Below this many cases per chunk the case-by-case kernel is used (measured crossover).
-SMALL_BATCH = 8
+#: Below this many cases per chunk the case-by-case kernel is used (measured crossover: one LQR
+#: crossing of 9001 steps takes 1.9 ms case by case, 2.5 ms in an 8-lane block; two cases 3.1 and 2.7 ms).
+SMALL_BATCH = 2
+
+#: SIMD block widths of the batch kernel: per case and step of the tuning swarm (64 cases, 9001 steps),
+#: 25 ns in blocks of 8, 18 in blocks of 16, 17 in blocks of 32 (a value of 32 lanes is four AVX-512
+#: registers, enough independent sums to hide the latency of the feedback's 57-term dot products).
+LANE_WIDTHS = (8, 16, 32)
+#: Bytes of a group of the batch kernel's blocks, whose state and statistics stay in L1 (48 KB here)
+#: from step to step: 1,000 passive crossings with 9 outputs, 26 ns per case and step in one group of
+#: 256 cases (L2), 17 ns in groups of 32.
+L1_BYTES = 32 * 1024
 
 #: Minimum number of steps per period of the highest frequency in the model.
 MIN_STEPS_PER_PERIOD = 8
@@ -367,139 +383,374 @@ def _window(window: str) -> int:
     raise ParameterError(f"window = {window!r} must be 'bridge' or 'record'")
 
 
+# --------------------------------------------------------------------------- SIMD lanes
+#
+# The batch kernel steps a block of cases at once, one case per SIMD lane, each
+# value of the block one LLVM vector (``_Lanes``): a row of the step is summed
+# over j in registers, and every lane sees the operations of one case alone, in
+# the same order, so a case's numbers do not depend on its batch. numba does
+# not get there by itself: its SLP vectoriser is off, and its loop vectoriser
+# only vectorises the innermost loop, which must then run over the cases with
+# the row sums in memory, a load and a store per term (the kernel before this
+# one: 41 ns per case and step for a 50-case chunk of the tuning swarm; this
+# one 21 ns, 17 ns per lane of the 64 the chunk is padded to). The block width
+# is the length of a tuple of zeros, ``lanes``, so it is a compile-time
+# constant; +, *, / and unary - act lane by lane on lanes and floats (a float
+# acts in every lane).
+
+
+class _Lanes(numba.types.Type):
+    """``width`` float64 values in one LLVM vector: one value per case of a block."""
+
+    def __init__(self, width: int):
+        self.width = width
+        super().__init__(name=f"Lanes({width})")
+
+
+@register_model(_Lanes)
+class _LanesModel(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, llvm_ir.VectorType(llvm_ir.DoubleType(), fe_type.width))
+
+
+def _width(lanes) -> int:
+    """The block width a ``lanes`` argument (a tuple of float zeros) stands for."""
+    if not (isinstance(lanes, numba.types.UniTuple) and lanes.dtype == numba.types.float64):
+        raise TypingError(f"lanes must be a tuple of float zeros, got {lanes}")
+    return lanes.count
+
+
+def _splat_ir(builder, x, width):
+    """The LLVM value ``x`` in every element of a vector of ``width``."""
+    vty = llvm_ir.VectorType(x.type, width)
+    v = builder.insert_element(llvm_ir.Constant(vty, llvm_ir.Undefined), x, llvm_ir.Constant(llvm_ir.IntType(32), 0))
+    return builder.shuffle_vector(v, llvm_ir.Constant(vty, llvm_ir.Undefined),
+                                  llvm_ir.Constant(llvm_ir.VectorType(llvm_ir.IntType(32), width), [0] * width))
+
+
+def _vector(context, builder, ty, val, width):
+    """An operand as an LLVM vector: lanes as they are, a number in every lane."""
+    if isinstance(ty, _Lanes):
+        return val
+    return _splat_ir(builder, context.cast(builder, val, ty, numba.types.float64), width)
+
+
+def _lane_pointer(context, builder, aryty, ary, idxty, idx, width):
+    """Address of ``a[idx]`` (idx a full index, the lanes along the last axis) as a pointer to a vector."""
+    _check_lane_array(aryty, idxty)
+    arr = context.make_array(aryty)(context, builder, ary)
+    inds = [context.cast(builder, v, t, numba.types.intp) for v, t in zip(cgutils.unpack_tuple(builder, idx), idxty)]
+    ptr = cgutils.get_item_pointer(context, builder, aryty, arr, inds)
+    return builder.bitcast(ptr, llvm_ir.VectorType(llvm_ir.DoubleType(), width).as_pointer())
+
+
+def _check_lane_array(a, idx):
+    if not (isinstance(a, numba.types.Array) and a.dtype == numba.types.float64 and a.layout == "C"
+            and isinstance(idx, numba.types.BaseTuple) and len(idx) == a.ndim):
+        raise TypingError(f"lanes are read from and written to C-contiguous float64 arrays with a full index; "
+                          f"got {a} and {idx}")
+
+
+@intrinsic
+def _load(typingctx, a, idx, lanes):
+    """``a[idx[:-1]][idx[-1]:idx[-1] + width]`` as lanes."""
+    width = _width(lanes)
+
+    def codegen(context, builder, signature, args):
+        return builder.load(_lane_pointer(context, builder, a, args[0], idx, args[1], width), align=8)
+
+    return _Lanes(width)(a, idx, lanes), codegen
+
+
+@intrinsic
+def _load_first(typingctx, a, idx, count, lanes):
+    """Like :func:`_load`, but only the first ``count`` lanes are read, the others are 0: the last,
+    partly filled block of a batch reads nothing beyond the batch (a masked load)."""
+    width = _width(lanes)
+
+    def codegen(context, builder, signature, args):
+        vty = llvm_ir.VectorType(llvm_ir.DoubleType(), width)
+        ity = llvm_ir.VectorType(llvm_ir.IntType(64), width)
+        cnt = _splat_ir(builder, context.cast(builder, args[2], count, numba.types.int64), width)
+        mask = builder.icmp_signed("<", llvm_ir.Constant(ity, list(range(width))), cnt)
+        ptr = _lane_pointer(context, builder, a, args[0], idx, args[1], width)
+        fnty = llvm_ir.FunctionType(vty, [ptr.type, llvm_ir.IntType(32), mask.type, vty])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, f"llvm.masked.load.v{width}f64.p0v{width}f64")
+        return builder.call(fn, [ptr, llvm_ir.Constant(llvm_ir.IntType(32), 8), mask,
+                                 llvm_ir.Constant(vty, [0.0] * width)])
+
+    return _Lanes(width)(a, idx, count, lanes), codegen
+
+
+@intrinsic
+def _store(typingctx, a, idx, v):
+    """``a[idx[:-1]][idx[-1]:idx[-1] + width] = v``."""
+    if not isinstance(v, _Lanes):
+        return None
+
+    def codegen(context, builder, signature, args):
+        builder.store(args[2], _lane_pointer(context, builder, a, args[0], idx, args[1], v.width), align=8)
+        return context.get_dummy_value()
+
+    return numba.types.void(a, idx, v), codegen
+
+
+@intrinsic
+def _splat(typingctx, x, lanes):
+    """``x`` in every lane."""
+    width = _width(lanes)
+
+    def codegen(context, builder, signature, args):
+        return _vector(context, builder, x, args[0], width)
+
+    return _Lanes(width)(x, lanes), codegen
+
+
+def _operands(*tys):
+    """The block width if the operands are lanes of one width and floats, at least one lanes; else None."""
+    widths = {t.width for t in tys if isinstance(t, _Lanes)}
+    if len(widths) != 1 or not all(isinstance(t, (_Lanes, numba.types.Float)) for t in tys):
+        return None
+    return widths.pop()
+
+
+@intrinsic
+def _where_lt(typingctx, a, b, x, y):
+    """Lane by lane ``x if a < b else y``; ``<`` is false for NaN, as numba's ``<``, ``min`` and ``max``."""
+    width = _operands(a, b, x, y)
+    if width is None:
+        return None
+
+    def codegen(context, builder, signature, args):
+        va, vb, vx, vy = (_vector(context, builder, t, v, width) for t, v in zip(signature.args, args))
+        return builder.select(builder.fcmp_ordered("<", va, vb), vx, vy)
+
+    return _Lanes(width)(a, b, x, y), codegen
+
+
+def _lanewise(ops, method):
+    """Make the operator functions ``ops`` act lane by lane as the IR builder's ``method``."""
+
+    @intrinsic
+    def apply(typingctx, u, v):
+        width = _operands(u, v)
+        if width is None:
+            return None
+
+        def codegen(context, builder, signature, args):
+            return getattr(builder, method)(*(_vector(context, builder, t, x, width)
+                                              for t, x in zip(signature.args, args)))
+
+        return _Lanes(width)(u, v), codegen
+
+    for op in ops:
+        @overload(op)
+        def lanes_op(u, v):
+            if _operands(u, v) is not None:
+                return lambda u, v: apply(u, v)
+
+
+_lanewise((operator.add, operator.iadd), "fadd")
+_lanewise((operator.mul,), "fmul")
+_lanewise((operator.truediv,), "fdiv")
+
+
+@intrinsic
+def _negate(typingctx, u):
+    if not isinstance(u, _Lanes):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.fneg(args[0])
+
+    return u(u), codegen
+
+
+@overload(operator.neg)
+def _lanes_neg(u):
+    if isinstance(u, _Lanes):
+        return lambda u: _negate(u)
+
+
+def _lanes(b: int) -> tuple:
+    """The batch kernel's ``lanes`` for a chunk of ``b`` cases: the narrowest width of ``LANE_WIDTHS``
+    that holds the chunk, else the widest."""
+    return (0.0,) * next((w for w in LANE_WIDTHS if w >= b), LANE_WIDTHS[-1])
+
+
 @numba.njit(cache=True, nogil=True, fastmath=False)
-def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, win,
-            store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat):  # pragma: no cover - compiled
+def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb, flim, win,
+            store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat, lanes):  # pragma: no cover - compiled
+    """Step the cases ``lo .. lo + B - 1`` of ``E`` and ``Kg`` (B = ``sat.size``) through all time steps.
+
+    The cases go in blocks of ``W = len(lanes)`` (a tuple of zeros: its
+    length is a compile-time constant), one case per SIMD lane, the last block
+    padded with zero cases that are dropped; each case sees the operations of
+    :func:`_kernel_cases` in the same order. The blocks go in groups whose
+    state and statistics fit in L1 (``L1_BYTES``), each group through all time
+    steps, time outermost within a group: a step's matrices are read once per
+    group, and the group's working set is not evicted between steps.
+    """
     nt = E.shape[0]
-    B = E.shape[2]
+    B = sat.shape[0]
     n = T.shape[1]
     nz = T.shape[2]
     ny = Cy.shape[1]
-    z = np.zeros((nz, B))
-    P = np.zeros((nz, B))
-    F = np.zeros(B)
-    y = np.zeros(B)
-    ya = np.zeros(B)
-    yv = np.zeros(B)
-    num = np.zeros(B)
-    den = np.zeros(B)
-    # initial actuator force at z = 0: F_0 = -h(x_0) r_0
-    if has_fb:
-        for b in range(B):
-            hb = 0.0
-            for m in range(4):
-                hb += kw[0, m] * Kg[kidx[0, m], nz, b]
-            F[b] = -hb * E[0, 0, b]
-            if flim > 0.0:
-                if F[b] > flim:
-                    F[b] = flim
-                    sat[b] += 1
-                elif F[b] < -flim:
-                    F[b] = -flim
-                    sat[b] += 1
+    W = len(lanes)
+    # lanes per group: a lane holds z, P, F, a saturation count and one window's 5 statistics per output
+    G = max(W, L1_BYTES // (8 * (2 * nz + 5 * ny + 2)) // W * W)
+    Gp = min(G, (B + W - 1) // W * W)
+    # window 1 (the record) equals window 0 (on the bridge) up to the first step off the bridge, k_off:
+    # window 0 alone is accumulated before it and copied to window 1 there (or at the end)
+    k_off = nt
     for k in range(nt):
-        # outputs at step k
-        for i in range(ny):
-            for b in range(B):
-                y[b] = d0[k, i] + Dr[k, i, 0] * E[k, 0, b] + Dr[k, i, 1] * E[k, 1, b] + da[i] * F[b]
-            for j in range(nz):
-                c = Cy[k, i, j]
-                if c != 0.0:
-                    for b in range(B):
-                        y[b] += c * z[j, b]
-            for wdw in range(2):
-                if wdw == 0 and not win[k]:
-                    continue
-                for b in range(B):
-                    yb = y[b]
-                    s_sum[wdw, i, b] += yb
-                    s_sq[wdw, i, b] += yb * yb
-                    s_min[wdw, i, b] = min(s_min[wdw, i, b], yb)
-                    s_max[wdw, i, b] = max(s_max[wdw, i, b], yb)
-                    s_neg[wdw, i, b] += yb < 0.0
-            si = store[i]
-            if si >= 0:
-                for b in range(B):
-                    hist[si, b, k] = y[b]
-            if i == i_act:
-                for b in range(B):
-                    ya[b] = y[b]
-            if i == i_vel:
-                for b in range(B):
-                    yv[b] = y[b]
-        if i_act >= 0 and i_vel >= 0:
-            for b in range(B):
-                p = ya[b] * yv[b]
-                for wdw in range(2):
-                    if wdw == 0 and not win[k]:
-                        continue
-                    s_pow[wdw, 0, b] += p
-                    s_pow[wdw, 1, b] += abs(p)
-        if k == nt - 1:
+        if not win[k]:
+            k_off = k
             break
-        # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k   (row r of the step matrices serves step k):
-        # velocity rows from the stored matrices, position rows as the trapezoid of the velocities
-        r = srow[k]
-        for i in range(n):
-            g0 = Gr[r, i, 0]
-            g1 = Gr[r, i, 1]
-            g2 = Gr[r, i, 2]
-            g3 = Gr[r, i, 3]
-            fs = Fs[r, i]
-            wi = w[r, i]
-            iv = n + i
-            for b in range(B):
-                P[iv, b] = (fs + wi * F[b] + g0 * E[k, 0, b] + g1 * E[k, 1, b]
-                            + g2 * E[k + 1, 0, b] + g3 * E[k + 1, 1, b])
-            for j in range(nz):
-                tij = T[r, i, j]
-                if tij != 0.0:
-                    for b in range(B):
-                        P[iv, b] += tij * z[j, b]
-        for i in range(n):
-            for b in range(B):
-                P[i, b] = z[i, b] + h2 * (z[n + i, b] + P[n + i, b])
+    z = np.zeros((nz, Gp))
+    P = np.zeros((nz, Gp))
+    F = np.zeros(Gp)
+    y = np.zeros((ny, W))
+    wf = np.zeros(nz)
+    q_sum = np.zeros((2, ny, Gp))
+    q_sq = np.zeros((2, ny, Gp))
+    q_min = np.zeros((2, ny, Gp))
+    q_max = np.zeros((2, ny, Gp))
+    q_neg = np.zeros((2, ny, Gp))  # counts, exact in float64
+    q_sat = np.zeros(Gp)
+    zero = _splat(0.0, lanes)
+    for g0 in range(0, B, G):
+        ng = min(G, B - g0)  # cases in this group
+        z[:] = 0.0
+        F[:] = 0.0
+        q_sum[:] = 0.0
+        q_sq[:] = 0.0
+        q_min[:] = np.inf
+        q_max[:] = -np.inf
+        q_neg[:] = 0.0
+        q_sat[:] = 0.0
+        # initial actuator force at z = 0: F_0 = -h(x_0) r_0
         if has_fb:
-            for b in range(B):
-                num[b] = 0.0
-                den[b] = 1.0
-            for m in range(4):
-                am = kw[k + 1, m]
-                if am == 0.0:
-                    continue
-                im = kidx[k + 1, m]
-                for j in range(nz):
-                    wj = h2 * w[r, j] if j < n else w[r, j - n]
-                    for b in range(B):
-                        gj = am * Kg[im, j, b]
-                        num[b] += gj * P[j, b]
-                        den[b] += gj * wj
-                for b in range(B):
-                    num[b] += am * Kg[im, nz, b] * E[k + 1, 0, b]
-            for b in range(B):
-                Fb = -num[b] / den[b]
+            for b in range(ng):
+                hb = 0.0
+                for m in range(4):
+                    hb += kw[0, m] * Kg[kidx[0, m], nz, lo + g0 + b]
+                Fb = -hb * E[0, 0, lo + g0 + b]
                 if flim > 0.0:
                     if Fb > flim:
                         Fb = flim
-                        sat[b] += 1
+                        sat[g0 + b] += 1
                     elif Fb < -flim:
                         Fb = -flim
-                        sat[b] += 1
+                        sat[g0 + b] += 1
                 F[b] = Fb
-        for i in range(nz):
-            wi = h2 * w[r, i] if i < n else w[r, i - n]
-            for b in range(B):
-                z[i, b] = P[i, b] + wi * F[b]
+        r = 0
+        for k in range(nt):
+            last = k == nt - 1
+            if not last:
+                r = srow[k]
+                for i in range(n):
+                    wf[i] = h2 * w[r, i]
+                    wf[n + i] = w[r, i]
+            if k == k_off:
+                q_sum[1], q_sq[1], q_min[1], q_max[1], q_neg[1] = q_sum[0], q_sq[0], q_min[0], q_max[0], q_neg[0]
+                s_pow[1, :, g0:g0 + ng] = s_pow[0, :, g0:g0 + ng]
+            w_lo = 0 if win[k] else 1  # the windows step k counts in: w_lo .. w_hi
+            w_hi = 1 if k >= k_off else 0
+            for c0 in range(0, ng, W):
+                nc = ng - c0  # cases in this block (>= W: all lanes)
+                ec = lo + g0 + c0  # its first case in E and Kg
+                e0 = _load_first(E, (k, 0, ec), nc, lanes)
+                e1 = _load_first(E, (k, 1, ec), nc, lanes)
+                Fk = _load(F, (c0,), lanes)
+                # outputs at step k and their window statistics
+                for i in range(ny):
+                    yi = d0[k, i] + Dr[k, i, 0] * e0 + Dr[k, i, 1] * e1 + da[i] * Fk
+                    for j in range(nz):
+                        c = Cy[k, i, j]
+                        if c != 0.0:
+                            yi += c * _load(z, (j, c0), lanes)
+                    _store(y, (i, 0), yi)
+                    for wdw in range(w_lo, w_hi + 1):
+                        q = (wdw, i, c0)
+                        _store(q_sum, q, _load(q_sum, q, lanes) + yi)
+                        _store(q_sq, q, _load(q_sq, q, lanes) + yi * yi)
+                        mn = _load(q_min, q, lanes)
+                        _store(q_min, q, _where_lt(yi, mn, yi, mn))
+                        mx = _load(q_max, q, lanes)
+                        _store(q_max, q, _where_lt(mx, yi, yi, mx))
+                        _store(q_neg, q, _load(q_neg, q, lanes) + _where_lt(yi, 0.0, 1.0, 0.0))
+                    si = store[i]
+                    if si >= 0:
+                        for l in range(min(W, nc)):
+                            hist[si, g0 + c0 + l, k] = y[i, l]
+                if i_act >= 0 and i_vel >= 0:
+                    for l in range(min(W, nc)):
+                        p = y[i_act, l] * y[i_vel, l]
+                        for wdw in range(w_lo, w_hi + 1):
+                            s_pow[wdw, 0, g0 + c0 + l] += p
+                            s_pow[wdw, 1, g0 + c0 + l] += abs(p)
+                if last:
+                    continue
+                # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k (row r of the step matrices serves step k):
+                # velocity rows from the stored matrices, position rows as the trapezoid of the velocities
+                n0 = _load_first(E, (k + 1, 0, ec), nc, lanes)
+                n1 = _load_first(E, (k + 1, 1, ec), nc, lanes)
+                for i in range(n):
+                    acc = (Fs[r, i] + w[r, i] * Fk + Gr[r, i, 0] * e0 + Gr[r, i, 1] * e1
+                           + Gr[r, i, 2] * n0 + Gr[r, i, 3] * n1)
+                    for j in range(nz):
+                        tij = T[r, i, j]
+                        if tij != 0.0:
+                            acc += tij * _load(z, (j, c0), lanes)
+                    _store(P, (n + i, c0), acc)
+                for i in range(n):
+                    _store(P, (i, c0), _load(z, (i, c0), lanes)
+                           + h2 * (_load(z, (n + i, c0), lanes) + _load(P, (n + i, c0), lanes)))
+                Fn = zero
+                if has_fb:
+                    # F_{k+1} = -(g . P + h r_{k+1}) / (1 + g . w_k), gains interpolated on the 4-point stencil
+                    num = zero
+                    den = _splat(1.0, lanes)
+                    for m in range(4):
+                        am = kw[k + 1, m]
+                        if am == 0.0:
+                            continue
+                        im = kidx[k + 1, m]
+                        for j in range(nz):
+                            g = am * _load_first(Kg, (im, j, ec), nc, lanes)
+                            num += g * _load(P, (j, c0), lanes)
+                            den += g * wf[j]
+                        num += am * _load_first(Kg, (im, nz, ec), nc, lanes) * n0
+                    Fn = -num / den
+                    if flim > 0.0:
+                        _store(q_sat, (c0,), _load(q_sat, (c0,), lanes)
+                               + _where_lt(flim, Fn, 1.0, 0.0) + _where_lt(Fn, -flim, 1.0, 0.0))
+                        Fn = _where_lt(flim, Fn, flim, _where_lt(Fn, -flim, -flim, Fn))
+                _store(F, (c0,), Fn)
+                for i in range(nz):
+                    _store(z, (i, c0), _load(P, (i, c0), lanes) + wf[i] * Fn)
+        if k_off == nt:
+            q_sum[1], q_sq[1], q_min[1], q_max[1], q_neg[1] = q_sum[0], q_sq[0], q_min[0], q_max[0], q_neg[0]
+            s_pow[1, :, g0:g0 + ng] = s_pow[0, :, g0:g0 + ng]
+        for b in range(ng):
+            for wdw in range(2):
+                for i in range(ny):
+                    s_sum[wdw, i, g0 + b] = q_sum[wdw, i, b]
+                    s_sq[wdw, i, g0 + b] = q_sq[wdw, i, b]
+                    s_min[wdw, i, g0 + b] = q_min[wdw, i, b]
+                    s_max[wdw, i, g0 + b] = q_max[wdw, i, b]
+                    s_neg[wdw, i, g0 + b] = int(q_neg[wdw, i, b])
+            sat[g0 + b] += int(q_sat[b])
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
 def _kernel_cases(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, kidx, kw, has_fb, flim, hist, sat):  # pragma: no cover
     """The same step as :func:`_kernel`, looping over cases outside the time loop.
 
-    Faster for a handful of cases (no inner loops of length one); it writes
-    every output's history to ``hist`` (ny, B, nt) and leaves the statistics
-    to :func:`_stats`. The batch kernel vectorises over cases and wins from
-    about eight cases on.
+    Faster for a single case (no block of lanes to fill); it writes every
+    output's history to ``hist`` (ny, B, nt) and leaves the statistics to
+    :func:`_stats`. The batch kernel wins from two cases on (``SMALL_BATCH``).
     """
     nt = E.shape[0]
     B = E.shape[2]
@@ -851,20 +1102,20 @@ def simulate(
 
     def run(lo, hi):
         sl = slice(lo, hi)
-        Kc = np.ascontiguousarray(Kg[:, :, sl]) if has_fb else Kg
         res = [np.ascontiguousarray(a[..., sl]) for a in (s_sum, s_sq, s_min, s_max, s_neg, s_pow)]
         hc = np.zeros((len(stored), hi - lo, nt))
         satc = np.zeros(hi - lo, dtype=np.int64)
-        Ec = E_all if (lo, hi) == (0, B) else np.ascontiguousarray(E_all[:, :, sl])
         if hi - lo < SMALL_BATCH:
+            Kc = np.ascontiguousarray(Kg[:, :, sl]) if has_fb else Kg
+            Ec = np.ascontiguousarray(E_all[:, :, sl])
             Y = np.zeros((ny, hi - lo, nt))
             _kernel_cases(*plan.steps, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, Y, satc)
             _stats(Y, win, i_act, i_vel, *res)
             for j, s_ in enumerate(stored):
                 hc[j] = Y[names.index(s_)]
-        else:
-            _kernel(*plan.steps, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, win,
-                    store_idx, hc, *res[:5], i_act, i_vel, res[5], satc)
+        else:  # reads its cases of E_all and Kg in place
+            _kernel(*plan.steps, Cy, Dr, da, d0, E_all, Kg, lo, kidx, kw, has_fb, flim, win,
+                    store_idx, hc, *res[:5], i_act, i_vel, res[5], satc, _lanes(hi - lo))
         for a, r in zip((s_sum, s_sq, s_min, s_max, s_neg, s_pow), res):
             a[..., sl] = r
         hist[:, sl, :] = hc
