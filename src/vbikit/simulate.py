@@ -1002,10 +1002,17 @@ def _gain_table(plan: Plan, fb: Feedback | None, B: int):
         off = tab[:, :1, :]
     tab = np.concatenate([tab, off], axis=1)
     tab = np.broadcast_to(tab, (B,) + tab.shape[1:])
-    idx, wts = interpolation_stencil(grid, plan.x_c, L)
-    if K_off is None:  # off the span: nearest end of the grid
-        after = plan.x_c > L
-        idx[after, 0] = grid.size - 1
+    # the stencil depends on the plan and the grid only: a swarm's evaluations share it (0.7 ms for 9001 steps)
+    key = (grid.tobytes(), K_off is None)
+    cached = plan._cache.get("stencil")
+    if cached is not None and cached[0] == key:
+        idx, wts = cached[1]
+    else:
+        idx, wts = interpolation_stencil(grid, plan.x_c, L)
+        if K_off is None:  # off the span: nearest end of the grid
+            after = plan.x_c > L
+            idx[after, 0] = grid.size - 1
+        plan._cache["stencil"] = (key, (idx, wts))
     flim = -1.0 if fb.force_limit is None else float(fb.force_limit)
     return np.ascontiguousarray(tab.transpose(1, 2, 0)), idx, wts, True, flim
 
