@@ -66,11 +66,12 @@ def kernels(s, plan, road):
     X = 10 ** np.random.default_rng(1).uniform(5, 15, (100, 3))
     fb = replace(prob.lqr, weights=X).feedback(prob.plan, on_failure="flag")
     E = np.ascontiguousarray(np.tile(prob.road_inputs, (1, 1, 100)))
+    E_pass = simulate.road_inputs(plan, road)  # the kernels' layout, built once: the comparison is of the kernels
     cases = [
         (f"swarm evaluation (100 LQR weight vectors, {prob.plan.nt} steps)", 100 * prob.plan.nt,
          lambda nw: simulate.simulate(prob.plan, E, fb, store=False, outputs=tuning.RATIO_KEYS, workers=nw)),
         (f"1,000 passive crossings ({plan.nt} steps, statistics only)", 1000 * plan.nt,
-         lambda nw: simulate.simulate(plan, road, store=False, workers=nw)),
+         lambda nw: simulate.simulate(plan, E_pass, store=False, workers=nw)),
     ]
     print("batch kernel before (old) and now (new); thread time = wall x workers, minimum of 7 calls:")
     for title, case_steps, run in cases:
