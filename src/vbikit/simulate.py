@@ -60,14 +60,11 @@ DEFAULT_DT_CONTROLLED = 2.5e-4
 #: crossing of 9001 steps takes 1.9 ms case by case, 2.5 ms in an 8-lane block; two cases 3.1 and 2.7 ms).
 SMALL_BATCH = 2
 
-#: SIMD block widths of the batch kernel: per case and step of the tuning swarm (64 cases, 9001 steps),
-#: 25 ns in blocks of 8, 18 in blocks of 16, 17 in blocks of 32 (a value of 32 lanes is four AVX-512
-#: registers, enough independent sums to hide the latency of the feedback's 57-term dot products).
+#: SIMD block widths of the batch kernel (a chunk runs in blocks of the narrowest that holds it, else
+#: of the widest). Wider blocks have more independent sums to hide the latency of an addition: per
+#: case and step, the tuning swarm (64 cases) 25 / 18 / 18 ns in blocks of 8 / 16 / 32, passive
+#: crossings of a 20-mode bridge (44 states) 91 ns in blocks of 16, 65 ns in blocks of 32.
 LANE_WIDTHS = (8, 16, 32)
-#: Bytes of a group of the batch kernel's blocks, whose state and statistics stay in L1 (48 KB here)
-#: from step to step: 1,000 passive crossings with 9 outputs, 26 ns per case and step in one group of
-#: 256 cases (L2), 17 ns in groups of 32.
-L1_BYTES = 32 * 1024
 
 #: Minimum number of steps per period of the highest frequency in the model.
 MIN_STEPS_PER_PERIOD = 8
@@ -586,10 +583,14 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
     The cases go in blocks of ``W = len(lanes)`` (a tuple of zeros: its
     length is a compile-time constant), one case per SIMD lane, the last block
     padded with zero cases that are dropped; each case sees the operations of
-    :func:`_kernel_cases` in the same order. The blocks go in groups whose
-    state and statistics fit in L1 (``L1_BYTES``), each group through all time
-    steps, time outermost within a group: a step's matrices are read once per
-    group, and the group's working set is not evicted between steps.
+    :func:`_kernel_cases` in the same order. Each block runs through all
+    steps in turn, so that its state, statistics and gain rows (about 30 KB
+    for 32 lanes of the tuning swarm) stay in L1 from step to step, while the
+    step matrices (about 1.6 KB a step) stream from L2/L3 once per block:
+    1,000 passive crossings with 9 outputs took 26 ns per case and step with
+    the time loop outside all the blocks of a 256-case chunk (their state in
+    L2), 18 ns with one block at a time; the tuning swarm's 64-lane chunks
+    run as fast either way.
     """
     nt = E.shape[0]
     B = sat.shape[0]
@@ -597,9 +598,6 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
     nz = T.shape[2]
     ny = Cy.shape[1]
     W = len(lanes)
-    # lanes per group: a lane holds z, P, F, a saturation count and one window's 5 statistics per output
-    G = max(W, L1_BYTES // (8 * (2 * nz + 5 * ny + 2)) // W * W)
-    Gp = min(G, (B + W - 1) // W * W)
     # window 1 (the record) equals window 0 (on the bridge) up to the first step off the bridge, k_off:
     # window 0 alone is accumulated before it and copied to window 1 there (or at the end)
     k_off = nt
@@ -607,20 +605,21 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
         if not win[k]:
             k_off = k
             break
-    z = np.zeros((nz, Gp))
-    P = np.zeros((nz, Gp))
-    F = np.zeros(Gp)
+    z = np.zeros((nz, W))
+    P = np.zeros((nz, W))
+    F = np.zeros(W)
     y = np.zeros((ny, W))
     wf = np.zeros(nz)
-    q_sum = np.zeros((2, ny, Gp))
-    q_sq = np.zeros((2, ny, Gp))
-    q_min = np.zeros((2, ny, Gp))
-    q_max = np.zeros((2, ny, Gp))
-    q_neg = np.zeros((2, ny, Gp))  # counts, exact in float64
-    q_sat = np.zeros(Gp)
+    q_sum = np.zeros((2, ny, W))
+    q_sq = np.zeros((2, ny, W))
+    q_min = np.zeros((2, ny, W))
+    q_max = np.zeros((2, ny, W))
+    q_neg = np.zeros((2, ny, W))  # counts, exact in float64
+    q_sat = np.zeros(W)
     zero = _splat(0.0, lanes)
-    for g0 in range(0, B, G):
-        ng = min(G, B - g0)  # cases in this group
+    for c0 in range(0, B, W):
+        nc = B - c0  # cases in this block (>= W: all lanes)
+        ec = lo + c0  # its first case in E and Kg
         z[:] = 0.0
         F[:] = 0.0
         q_sum[:] = 0.0
@@ -631,117 +630,112 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
         q_sat[:] = 0.0
         # initial actuator force at z = 0: F_0 = -h(x_0) r_0
         if has_fb:
-            for b in range(ng):
+            for b in range(min(W, nc)):
                 hb = 0.0
                 for m in range(4):
-                    hb += kw[0, m] * Kg[kidx[0, m], nz, lo + g0 + b]
-                Fb = -hb * E[0, 0, lo + g0 + b]
+                    hb += kw[0, m] * Kg[kidx[0, m], nz, ec + b]
+                Fb = -hb * E[0, 0, ec + b]
                 if flim > 0.0:
                     if Fb > flim:
                         Fb = flim
-                        sat[g0 + b] += 1
+                        sat[c0 + b] += 1
                     elif Fb < -flim:
                         Fb = -flim
-                        sat[g0 + b] += 1
+                        sat[c0 + b] += 1
                 F[b] = Fb
-        r = 0
+        Fk = _load(F, (0,), lanes)
+        e0 = _load_first(E, (0, 0, ec), nc, lanes)
+        e1 = _load_first(E, (0, 1, ec), nc, lanes)
         for k in range(nt):
-            last = k == nt - 1
-            if not last:
-                r = srow[k]
-                for i in range(n):
-                    wf[i] = h2 * w[r, i]
-                    wf[n + i] = w[r, i]
             if k == k_off:
                 q_sum[1], q_sq[1], q_min[1], q_max[1], q_neg[1] = q_sum[0], q_sq[0], q_min[0], q_max[0], q_neg[0]
-                s_pow[1, :, g0:g0 + ng] = s_pow[0, :, g0:g0 + ng]
+                s_pow[1, :, c0:c0 + W] = s_pow[0, :, c0:c0 + W]
             w_lo = 0 if win[k] else 1  # the windows step k counts in: w_lo .. w_hi
             w_hi = 1 if k >= k_off else 0
-            for c0 in range(0, ng, W):
-                nc = ng - c0  # cases in this block (>= W: all lanes)
-                ec = lo + g0 + c0  # its first case in E and Kg
-                e0 = _load_first(E, (k, 0, ec), nc, lanes)
-                e1 = _load_first(E, (k, 1, ec), nc, lanes)
-                Fk = _load(F, (c0,), lanes)
-                # outputs at step k and their window statistics
-                for i in range(ny):
-                    yi = d0[k, i] + Dr[k, i, 0] * e0 + Dr[k, i, 1] * e1 + da[i] * Fk
-                    for j in range(nz):
-                        c = Cy[k, i, j]
-                        if c != 0.0:
-                            yi += c * _load(z, (j, c0), lanes)
-                    _store(y, (i, 0), yi)
-                    for wdw in range(w_lo, w_hi + 1):
-                        q = (wdw, i, c0)
-                        _store(q_sum, q, _load(q_sum, q, lanes) + yi)
-                        _store(q_sq, q, _load(q_sq, q, lanes) + yi * yi)
-                        mn = _load(q_min, q, lanes)
-                        _store(q_min, q, _where_lt(yi, mn, yi, mn))
-                        mx = _load(q_max, q, lanes)
-                        _store(q_max, q, _where_lt(mx, yi, yi, mx))
-                        _store(q_neg, q, _load(q_neg, q, lanes) + _where_lt(yi, 0.0, 1.0, 0.0))
-                    si = store[i]
-                    if si >= 0:
-                        for l in range(min(W, nc)):
-                            hist[si, g0 + c0 + l, k] = y[i, l]
-                if i_act >= 0 and i_vel >= 0:
+            # outputs at step k and their window statistics
+            for i in range(ny):
+                yi = d0[k, i] + Dr[k, i, 0] * e0 + Dr[k, i, 1] * e1 + da[i] * Fk
+                for j in range(nz):
+                    c = Cy[k, i, j]
+                    if c != 0.0:
+                        yi += c * _load(z, (j, 0), lanes)
+                _store(y, (i, 0), yi)
+                for wdw in range(w_lo, w_hi + 1):
+                    q = (wdw, i, 0)
+                    _store(q_sum, q, _load(q_sum, q, lanes) + yi)
+                    _store(q_sq, q, _load(q_sq, q, lanes) + yi * yi)
+                    mn = _load(q_min, q, lanes)
+                    _store(q_min, q, _where_lt(yi, mn, yi, mn))
+                    mx = _load(q_max, q, lanes)
+                    _store(q_max, q, _where_lt(mx, yi, yi, mx))
+                    _store(q_neg, q, _load(q_neg, q, lanes) + _where_lt(yi, 0.0, 1.0, 0.0))
+                si = store[i]
+                if si >= 0:
                     for l in range(min(W, nc)):
-                        p = y[i_act, l] * y[i_vel, l]
-                        for wdw in range(w_lo, w_hi + 1):
-                            s_pow[wdw, 0, g0 + c0 + l] += p
-                            s_pow[wdw, 1, g0 + c0 + l] += abs(p)
-                if last:
-                    continue
-                # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k (row r of the step matrices serves step k):
-                # velocity rows from the stored matrices, position rows as the trapezoid of the velocities
-                n0 = _load_first(E, (k + 1, 0, ec), nc, lanes)
-                n1 = _load_first(E, (k + 1, 1, ec), nc, lanes)
-                for i in range(n):
-                    acc = (Fs[r, i] + w[r, i] * Fk + Gr[r, i, 0] * e0 + Gr[r, i, 1] * e1
-                           + Gr[r, i, 2] * n0 + Gr[r, i, 3] * n1)
+                        hist[si, c0 + l, k] = y[i, l]
+            if i_act >= 0 and i_vel >= 0:
+                for l in range(min(W, nc)):
+                    p = y[i_act, l] * y[i_vel, l]
+                    for wdw in range(w_lo, w_hi + 1):
+                        s_pow[wdw, 0, c0 + l] += p
+                        s_pow[wdw, 1, c0 + l] += abs(p)
+            if k == nt - 1:
+                break
+            # P = T_k z_k + Gr_k [e_k; e_{k+1}] + Fs_k + w_k F_k (row r of the step matrices serves step k):
+            # velocity rows from the stored matrices, position rows as the trapezoid of the velocities
+            r = srow[k]
+            for i in range(n):
+                wf[i] = h2 * w[r, i]
+                wf[n + i] = w[r, i]
+            n0 = _load_first(E, (k + 1, 0, ec), nc, lanes)
+            n1 = _load_first(E, (k + 1, 1, ec), nc, lanes)
+            for i in range(n):
+                acc = (Fs[r, i] + w[r, i] * Fk + Gr[r, i, 0] * e0 + Gr[r, i, 1] * e1
+                       + Gr[r, i, 2] * n0 + Gr[r, i, 3] * n1)
+                for j in range(nz):
+                    tij = T[r, i, j]
+                    if tij != 0.0:
+                        acc += tij * _load(z, (j, 0), lanes)
+                _store(P, (n + i, 0), acc)
+            for i in range(n):
+                _store(P, (i, 0), _load(z, (i, 0), lanes)
+                       + h2 * (_load(z, (n + i, 0), lanes) + _load(P, (n + i, 0), lanes)))
+            Fk = zero
+            if has_fb:
+                # F_{k+1} = -(g . P + h r_{k+1}) / (1 + g . w_k), gains interpolated on the 4-point stencil
+                num = zero
+                den = _splat(1.0, lanes)
+                for m in range(4):
+                    am = kw[k + 1, m]
+                    if am == 0.0:
+                        continue
+                    im = kidx[k + 1, m]
                     for j in range(nz):
-                        tij = T[r, i, j]
-                        if tij != 0.0:
-                            acc += tij * _load(z, (j, c0), lanes)
-                    _store(P, (n + i, c0), acc)
-                for i in range(n):
-                    _store(P, (i, c0), _load(z, (i, c0), lanes)
-                           + h2 * (_load(z, (n + i, c0), lanes) + _load(P, (n + i, c0), lanes)))
-                Fn = zero
-                if has_fb:
-                    # F_{k+1} = -(g . P + h r_{k+1}) / (1 + g . w_k), gains interpolated on the 4-point stencil
-                    num = zero
-                    den = _splat(1.0, lanes)
-                    for m in range(4):
-                        am = kw[k + 1, m]
-                        if am == 0.0:
-                            continue
-                        im = kidx[k + 1, m]
-                        for j in range(nz):
-                            g = am * _load_first(Kg, (im, j, ec), nc, lanes)
-                            num += g * _load(P, (j, c0), lanes)
-                            den += g * wf[j]
-                        num += am * _load_first(Kg, (im, nz, ec), nc, lanes) * n0
-                    Fn = -num / den
-                    if flim > 0.0:
-                        _store(q_sat, (c0,), _load(q_sat, (c0,), lanes)
-                               + _where_lt(flim, Fn, 1.0, 0.0) + _where_lt(Fn, -flim, 1.0, 0.0))
-                        Fn = _where_lt(flim, Fn, flim, _where_lt(Fn, -flim, -flim, Fn))
-                _store(F, (c0,), Fn)
-                for i in range(nz):
-                    _store(z, (i, c0), _load(P, (i, c0), lanes) + wf[i] * Fn)
+                        g = am * _load_first(Kg, (im, j, ec), nc, lanes)
+                        num += g * _load(P, (j, 0), lanes)
+                        den += g * wf[j]
+                    num += am * _load_first(Kg, (im, nz, ec), nc, lanes) * n0
+                Fk = -num / den
+                if flim > 0.0:
+                    _store(q_sat, (0,), _load(q_sat, (0,), lanes)
+                           + _where_lt(flim, Fk, 1.0, 0.0) + _where_lt(Fk, -flim, 1.0, 0.0))
+                    Fk = _where_lt(flim, Fk, flim, _where_lt(Fk, -flim, -flim, Fk))
+            for i in range(nz):
+                _store(z, (i, 0), _load(P, (i, 0), lanes) + wf[i] * Fk)
+            e0 = n0
+            e1 = n1
         if k_off == nt:
             q_sum[1], q_sq[1], q_min[1], q_max[1], q_neg[1] = q_sum[0], q_sq[0], q_min[0], q_max[0], q_neg[0]
-            s_pow[1, :, g0:g0 + ng] = s_pow[0, :, g0:g0 + ng]
-        for b in range(ng):
+            s_pow[1, :, c0:c0 + W] = s_pow[0, :, c0:c0 + W]
+        for b in range(min(W, nc)):
             for wdw in range(2):
                 for i in range(ny):
-                    s_sum[wdw, i, g0 + b] = q_sum[wdw, i, b]
-                    s_sq[wdw, i, g0 + b] = q_sq[wdw, i, b]
-                    s_min[wdw, i, g0 + b] = q_min[wdw, i, b]
-                    s_max[wdw, i, g0 + b] = q_max[wdw, i, b]
-                    s_neg[wdw, i, g0 + b] = int(q_neg[wdw, i, b])
-            sat[g0 + b] += int(q_sat[b])
+                    s_sum[wdw, i, c0 + b] = q_sum[wdw, i, b]
+                    s_sq[wdw, i, c0 + b] = q_sq[wdw, i, b]
+                    s_min[wdw, i, c0 + b] = q_min[wdw, i, b]
+                    s_max[wdw, i, c0 + b] = q_max[wdw, i, b]
+                    s_neg[wdw, i, c0 + b] = int(q_neg[wdw, i, b])
+            sat[c0 + b] += int(q_sat[b])
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
