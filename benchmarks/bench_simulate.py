@@ -86,13 +86,15 @@ def kernels(s, plan, road):
 
 @contextlib.contextmanager
 def old_kernel():
-    """Run ``simulate`` on ``_old_kernel`` as the code before the SIMD lanes called it: each chunk's
-    road inputs and gains copied out, the gain stencil recomputed on every call."""
+    """Run ``simulate`` on ``_old_kernel`` as the code before the SIMD lanes called it: the road
+    inputs checked up front, each chunk's road inputs and gains copied out, the gain stencil
+    recomputed on every call."""
     new = simulate._kernel
     gain_table = simulate._gain_table
+    road_inputs = simulate._road_inputs
 
     def shim(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb, flim, win,
-             store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat, lanes):
+             store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat, road_ok, lanes):
         hi = lo + sat.size
         Ec = E if (lo, hi) == (0, E.shape[2]) else np.ascontiguousarray(E[:, :, lo:hi])
         Kc = np.ascontiguousarray(Kg[:, :, lo:hi]) if has_fb else Kg
@@ -103,11 +105,14 @@ def old_kernel():
         plan._cache.pop("stencil", None)
         return gain_table(plan, fb, B)
 
-    simulate._kernel, simulate._gain_table = shim, uncached_gain_table
+    def checked_road_inputs(plan, road, workers=1, check=True):
+        return road_inputs(plan, road, workers)
+
+    simulate._kernel, simulate._gain_table, simulate._road_inputs = shim, uncached_gain_table, checked_road_inputs
     try:
         yield
     finally:
-        simulate._kernel, simulate._gain_table = new, gain_table
+        simulate._kernel, simulate._gain_table, simulate._road_inputs = new, gain_table, road_inputs
 
 
 @numba.njit(nogil=True, fastmath=False)

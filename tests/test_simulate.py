@@ -482,6 +482,18 @@ def test_bad_simulate_arguments(paper_plan, road_c):
     nan_gain = system.Feedback(K=np.full((1, 1, nz), np.nan), h=np.zeros((1, 1)), grid=np.zeros(1))
     with pytest.raises(ParameterError, match="gain"):
         simulate.simulate(p, None, nan_gain)
+    # road inputs already in the kernels' layout: the batch kernel checks them as it reads them
+    E = np.zeros((p.nt, 2, 40))
+    for bad, (k, c, b) in zip((np.nan, np.inf, -np.inf), ((0, 0, 3), (p.nt - 1, 1, 39), (p.nt // 2, 1, 20))):
+        Eb = E.copy()
+        Eb[k, c, b] = bad
+        for batch in (slice(0, 40), slice(b, b + 1)):  # batch kernel (chunks of 20 on 2 threads), case by case
+            with pytest.raises(ParameterError, match="road elevation or slope"):
+                simulate.simulate(p, Eb[:, :, batch], store=False)
+    with pytest.raises(ParameterError, match="road elevation or slope"):
+        simulate.simulate(p, Eb, lambda z, x, r: np.zeros(z.shape[0]))
+    with pytest.raises(ParameterError, match="road elevation or slope"):
+        simulate.road_inputs(p, Eb)
     two = system.Feedback(K=np.zeros((2, 1, nz)), h=np.zeros((2, 1)), grid=np.zeros(1))
     three_roads = road.harmonic_profiles(road.RoadSpec(n_harmonics=20), seeds=[0, 1, 2])
     with pytest.raises(ParameterError, match="batch"):

@@ -577,8 +577,12 @@ def _lanes(b: int) -> tuple:
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
 def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb, flim, win,
-            store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat, lanes):  # pragma: no cover - compiled
+            store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat, road_ok, lanes):  # pragma: no cover
     """Step the cases ``lo .. lo + B - 1`` of ``E`` and ``Kg`` (B = ``sat.size``) through all time steps.
+
+    ``road_ok[b]`` is 0 if every road input of case b is finite, NaN if not
+    (the check costs a multiply and an add per value the kernel reads anyway,
+    where a separate pass over E took 0.7 ms of a 12 ms swarm evaluation).
 
     The cases go in blocks of ``W = len(lanes)`` (a tuple of zeros: its
     length is a compile-time constant), one case per SIMD lane, the last block
@@ -616,6 +620,7 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
     q_max = np.zeros((2, ny, W))
     q_neg = np.zeros((2, ny, W))  # counts, exact in float64
     q_sat = np.zeros(W)
+    ok = np.zeros(W)
     zero = _splat(0.0, lanes)
     for c0 in range(0, B, W):
         nc = B - c0  # cases in this block (>= W: all lanes)
@@ -646,7 +651,9 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
         Fk = _load(F, (0,), lanes)
         e0 = _load_first(E, (0, 0, ec), nc, lanes)
         e1 = _load_first(E, (0, 1, ec), nc, lanes)
+        finite = zero  # stays 0 while e_k is finite (x * 0 is NaN for x = inf or NaN)
         for k in range(nt):
+            finite += e0 * 0.0 + e1 * 0.0
             if k == k_off:
                 q_sum[1], q_sq[1], q_min[1], q_max[1], q_neg[1] = q_sum[0], q_sq[0], q_min[0], q_max[0], q_neg[0]
                 s_pow[1, :, c0:c0 + W] = s_pow[0, :, c0:c0 + W]
@@ -727,7 +734,9 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
         if k_off == nt:
             q_sum[1], q_sq[1], q_min[1], q_max[1], q_neg[1] = q_sum[0], q_sq[0], q_min[0], q_max[0], q_neg[0]
             s_pow[1, :, c0:c0 + W] = s_pow[0, :, c0:c0 + W]
+        _store(ok, (0,), finite)
         for b in range(min(W, nc)):
+            road_ok[c0 + b] = ok[b]
             for wdw in range(2):
                 for i in range(ny):
                     s_sum[wdw, i, c0 + b] = q_sum[wdw, i, b]
@@ -904,13 +913,22 @@ def road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
     return _road_inputs(plan, road, workers)
 
 
-def _road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
-    """Road elevation and slope under the wheel, layout (nt, 2, B)."""
+def _check_road(E):
+    if not np.all(np.isfinite(E)):
+        raise ParameterError("road elevation or slope has NaN or infinite values on the path")
+
+
+def _road_inputs(plan: Plan, road, workers: int = 1, check: bool = True) -> np.ndarray:
+    """Road elevation and slope under the wheel, layout (nt, 2, B).
+
+    ``check=False`` leaves the finiteness check of an array already in this
+    layout to the caller (``simulate``'s batch kernel checks what it reads).
+    """
     if isinstance(road, np.ndarray) and road.ndim == 3:  # already in the kernel's layout (road_inputs)
         if road.shape[:2] != (plan.nt, 2):
             raise ParameterError(f"road inputs must have shape ({plan.nt}, 2, B); got {road.shape}")
-        if not np.all(np.isfinite(road)):
-            raise ParameterError("road elevation or slope has NaN or infinite values on the path")
+        if check:
+            _check_road(road)
         return np.ascontiguousarray(road, dtype=float)
     if isinstance(road, np.ndarray) or isinstance(road, tuple):
         r, dr = road
@@ -923,8 +941,8 @@ def _road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
         dr = np.zeros((1, plan.nt))
     else:
         r, dr = road.on_grid(plan.x_c[0], plan.system.speed * plan.dt, plan.nt, workers=workers)
-    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(dr))):
-        raise ParameterError("road elevation or slope has NaN or infinite values on the path")
+    _check_road(r)
+    _check_road(dr)
     E = np.empty((r.shape[1], 2, r.shape[0]))  # written in place: half the time of a stack and a transposed copy
     E[:, 0] = r.T
     E[:, 1] = dr.T
@@ -1056,10 +1074,11 @@ def simulate(
     Results
     """
     nw = min(2, os.cpu_count() or 1) if workers is None else workers
-    E_all = _road_inputs(plan, road, nw)
+    E_all = _road_inputs(plan, road, nw, check=False)  # checked below, by the batch kernel as it reads it
     if feedback is not None and not isinstance(feedback, Feedback):
         if not callable(feedback):
             raise ParameterError("feedback must be a system.Feedback, a callable F_a = f(z, x_c, r_c), or None")
+        _check_road(E_all)
         return _simulate_callable(plan, E_all, feedback, store, outputs)
     Bc = 1 if feedback is None else feedback.batch
     Br = E_all.shape[2]
@@ -1102,6 +1121,7 @@ def simulate(
     s_neg = np.zeros((2, ny, B), dtype=np.int64)
     s_pow = np.zeros((2, 2, B))
     sat = np.zeros(B, dtype=np.int64)
+    road_ok = np.zeros(B)
     Cy, Dr, d0, da = plan.output_arrays(tuple(sel))
 
     def run(lo, hi):
@@ -1112,6 +1132,7 @@ def simulate(
         if hi - lo < SMALL_BATCH:
             Kc = np.ascontiguousarray(Kg[:, :, sl]) if has_fb else Kg
             Ec = np.ascontiguousarray(E_all[:, :, sl])
+            _check_road(Ec)
             Y = np.zeros((ny, hi - lo, nt))
             _kernel_cases(*plan.steps, Cy, Dr, da, d0, Ec, Kc, kidx, kw, has_fb, flim, Y, satc)
             _stats(Y, win, i_act, i_vel, *res)
@@ -1119,7 +1140,7 @@ def simulate(
                 hc[j] = Y[names.index(s_)]
         else:  # reads its cases of E_all and Kg in place
             _kernel(*plan.steps, Cy, Dr, da, d0, E_all, Kg, lo, kidx, kw, has_fb, flim, win,
-                    store_idx, hc, *res[:5], i_act, i_vel, res[5], satc, _lanes(hi - lo))
+                    store_idx, hc, *res[:5], i_act, i_vel, res[5], satc, road_ok[sl], _lanes(hi - lo))
         for a, r in zip((s_sum, s_sq, s_min, s_max, s_neg, s_pow), res):
             a[..., sl] = r
         hist[:, sl, :] = hc
@@ -1133,6 +1154,7 @@ def simulate(
     else:
         with ThreadPoolExecutor(max_workers=nw) as ex:
             list(ex.map(lambda b: run(*b), bounds))
+    _check_road(road_ok)
 
     count = np.array([win.sum(), nt], dtype=float)
     stats = {"sum": s_sum, "sumsq": s_sq, "min": s_min, "max": s_max, "neg": s_neg, "count": count, "power": s_pow}
