@@ -42,8 +42,8 @@ import numba
 import numpy as np
 from llvmlite import ir as llvm_ir
 from numba.core import cgutils
-from numba.core.errors import TypingError
 from numba.core.datamodel import models
+from numba.core.errors import TypingError
 from numba.extending import intrinsic, overload, register_model
 
 from .errors import ParameterError, check_finite, check_nonnegative, check_positive
@@ -434,7 +434,6 @@ def _vector(context, builder, ty, val, width):
 
 def _lane_pointer(context, builder, aryty, ary, idxty, idx, width):
     """Address of ``a[idx]`` (idx a full index, the lanes along the last axis) as a pointer to a vector."""
-    _check_lane_array(aryty, idxty)
     arr = context.make_array(aryty)(context, builder, ary)
     inds = [context.cast(builder, v, t, numba.types.intp) for v, t in zip(cgutils.unpack_tuple(builder, idx), idxty)]
     ptr = cgutils.get_item_pointer(context, builder, aryty, arr, inds)
@@ -451,6 +450,7 @@ def _check_lane_array(a, idx):
 @intrinsic
 def _load(typingctx, a, idx, lanes):
     """``a[idx[:-1]][idx[-1]:idx[-1] + width]`` as lanes."""
+    _check_lane_array(a, idx)
     width = _width(lanes)
 
     def codegen(context, builder, signature, args):
@@ -463,6 +463,7 @@ def _load(typingctx, a, idx, lanes):
 def _load_first(typingctx, a, idx, count, lanes):
     """Like :func:`_load`, but only the first ``count`` lanes are read, the others are 0: the last,
     partly filled block of a batch reads nothing beyond the batch (a masked load)."""
+    _check_lane_array(a, idx)
     width = _width(lanes)
 
     def codegen(context, builder, signature, args):
@@ -484,6 +485,7 @@ def _store(typingctx, a, idx, v):
     """``a[idx[:-1]][idx[-1]:idx[-1] + width] = v``."""
     if not isinstance(v, _Lanes):
         return None
+    _check_lane_array(a, idx)
 
     def codegen(context, builder, signature, args):
         builder.store(args[2], _lane_pointer(context, builder, a, args[0], idx, args[1], v.width), align=8)
@@ -580,10 +582,6 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
             store, hist, s_sum, s_sq, s_min, s_max, s_neg, i_act, i_vel, s_pow, sat, road_ok, lanes):  # pragma: no cover
     """Step the cases ``lo .. lo + B - 1`` of ``E`` and ``Kg`` (B = ``sat.size``) through all time steps.
 
-    ``road_ok[b]`` is 0 if every road input of case b is finite, NaN if not
-    (the check costs a multiply and an add per value the kernel reads anyway,
-    where a separate pass over E took 0.7 ms of a 12 ms swarm evaluation).
-
     The cases go in blocks of ``W = len(lanes)`` (a tuple of zeros: its
     length is a compile-time constant), one case per SIMD lane, the last block
     padded with zero cases that are dropped; each case sees the operations of
@@ -595,6 +593,10 @@ def _kernel(T, Gr, Fs, w, srow, h2, Cy, Dr, da, d0, E, Kg, lo, kidx, kw, has_fb,
     the time loop outside all the blocks of a 256-case chunk (their state in
     L2), 18 ns with one block at a time; the tuning swarm's 64-lane chunks
     run as fast either way.
+
+    ``road_ok[b]`` is 0 if every road input of case b is finite, NaN if not
+    (the check costs a multiply and an add per value the kernel reads anyway,
+    where a separate pass over E took 0.7 ms of a 12 ms swarm evaluation).
     """
     nt = E.shape[0]
     B = sat.shape[0]
