@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -166,3 +167,17 @@ def test_simulate_plot_writes_figures(tmp_path, capsys):
                  "bridge_midspan_displacement"):
         data = (tmp_path / f"{name}.png").read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+
+
+@pytest.mark.parametrize("command", [["simulate"], ["optimize", "--particles", "4", "--iterations", "1"],
+                                     ["paper", "--quick"],
+                                     ["study", str(Path(__file__).parents[1] / "examples" / "speed_study.toml")]])
+def test_out_that_is_a_file_is_one_line_exit_2(tmp_path, command, capsys):
+    """``--out`` naming an existing file (a common slip) is refused before any work, in one line."""
+    f = tmp_path / "results"
+    f.write_text("not a folder")
+    code, out, err = run(command + ["--out", str(f)], capsys)
+    assert code == 2
+    lines = [l for l in err.strip().splitlines() if l]
+    assert len(lines) == 1 and "is a file" in lines[0] and "Traceback" not in err
+    assert f.read_text() == "not a folder"

@@ -172,6 +172,7 @@ def cmd_simulate(args) -> int:
     from .report import plot_responses, write_json
 
     s = _scenario(args)
+    out = _out_dir(args.out) if args.out else None  # refused before any work if it is a file
     plan, res, ctl = run_case(s)
     summ = metrics.summary(res)
     summ["record"] = {"rms": metrics.summary(res, window="record")["rms"]}
@@ -183,12 +184,11 @@ def cmd_simulate(args) -> int:
     if np.any(plan.system.modes.rigid) and plan.system.vehicle.load > 0:
         print("vbikit: warning: the bridge has rigid-body modes (free supports) and carries a static load: it has "
               "no equilibrium, so its displacements grow without bound", file=sys.stderr)
-    if args.out:
-        out = Path(args.out)
+    if out is not None:
         write_json(out / "summary.json", summ)
         _write_histories(out / "histories.csv", res)
     if args.plot:
-        pdir = Path(args.out) if args.out else Path(".")
+        pdir = out if out is not None else Path(".")
         for name in ("tire_force", "body_acceleration", "suspension_travel", "bridge_contact_displacement",
                      "bridge_midspan_displacement"):
             if name in res.histories:
@@ -331,7 +331,9 @@ def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, readi
 def cmd_optimize(args) -> int:
     from .report import write_json
 
-    out = Path(args.resume or args.out)
+    if args.resume is None and args.out is None:
+        raise VbikitError("give --out DIR (or --resume DIR to continue an interrupted run)")
+    out = Path(args.resume) if args.resume else _out_dir(args.out)
     run_file = out / "run.json"
     if args.resume:
         if not run_file.is_file():
@@ -340,8 +342,6 @@ def cmd_optimize(args) -> int:
         for k, v in saved.items():
             if getattr(args, k, None) is None:
                 setattr(args, k, v)
-    elif args.out is None:
-        raise VbikitError("give --out DIR (or --resume DIR to continue an interrupted run)")
     if args.landscape is None:
         args.landscape = 25
     if args.landscape < 0:
@@ -400,7 +400,7 @@ def cmd_paper(args) -> int:
     from .paper import run_paper
 
     s = _scenario(args)
-    out = Path(args.out)
+    out = _out_dir(args.out)
     summ = run_paper(s, out, quick=args.quick, log=lambda m: print(m, file=sys.stderr, flush=True))
     print(f"report written to {out / 'report.html'} (and report.md, summary.json, figures/) in {summ['elapsed_s']:.0f} s")
     if args.readme:
@@ -506,7 +506,7 @@ def cmd_study(args) -> int:
     from . import study as st_mod
 
     st = st_mod.load_study(args.study)
-    out = Path(args.out)
+    out = _out_dir(args.out)
     if args.workers is not None and args.workers < 1:
         raise VbikitError(f"--workers {args.workers}: must be >= 1 (leave it out to run serially)")
     mode = (f"{args.workers} Dask workers" if args.workers else
@@ -595,6 +595,18 @@ def add_study_parser(sub) -> None:
 _EXTRA.append(add_study_parser)
 
 
+def _out_dir(path, flag: str = "--out") -> Path:
+    """An output folder, created if needed; a one-line error if it is a file or cannot be made."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise VbikitError(f"{flag} {path}: is a file; give a folder for the results")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise VbikitError(f"{flag} {path}: cannot create the folder ({e.strerror})") from None
+    return out
+
+
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -602,6 +614,10 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except VbikitError as e:
         _err(str(e))
+        return 2
+    except OSError as e:  # a file that cannot be read or written: one line, not a traceback
+        where = f"{e.filename}: " if e.filename else ""
+        _err(f"{where}{e.strerror or e}")
         return 2
     except KeyboardInterrupt:
         _err("interrupted")
