@@ -596,14 +596,11 @@ _EXTRA.append(add_study_parser)
 
 
 def _out_dir(path, flag: str = "--out") -> Path:
-    """An output folder, created if needed; a one-line error if it is a file or cannot be made."""
+    """An output folder to be: refused in one line if it is a file (created later, by the writers,
+    only once the input has been checked)."""
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise VbikitError(f"{flag} {path}: is a file; give a folder for the results")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise VbikitError(f"{flag} {path}: cannot create the folder ({e.strerror})") from None
     return out
 
 
