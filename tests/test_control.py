@@ -581,12 +581,11 @@ def test_family_designs_equal_hamiltonian_designs(sysm, reading, r):
     for coupled designs) against the Hamiltonian route (``care``): 60 weight
     vectors log-uniform in [1e5, 1e15]^3 at 17 positions plus the rigid road.
 
-    Measured: 1.2e-10 on K (normwise), 1.4e-10 on h (relative to its largest
-    value on the span; elementwise 9e-9 where h passes near zero); the
-    family path vouched for 88 % of these designs (the rest, all with
-    theta_2/theta_1 < 1e-4, whose slow body poles sit next to the origin of
-    tau = s^2, were re-solved by ``care``); in the paper's 100 x 100 PSO run it
-    vouches for 99.9 %.
+    Measured: 6.5e-13 on K (normwise), 1.4e-10 on h (relative to its largest
+    value on the span; 3.8e-9 with r = 1e-3, where h passes near zero). The
+    family path vouched for every one of these designs (and for all of 2,000 x
+    17 random ones: the zeros next to tau = 0 of the slow body poles at small
+    theta_2/theta_1 are polished on the Taylor series of Psi there).
     """
     rng = np.random.default_rng(11)
     W = 10.0 ** rng.uniform(5.0, 15.0, (60, 3))
@@ -606,7 +605,7 @@ def test_family_designs_equal_hamiltonian_designs(sysm, reading, r):
     Wn = W / W[:, :1]
     starts = control._hamiltonian_designs(dv, Wn, r / W[:, 0], reading, None, 2, "flag")[4]
     K, h, res, mr, ok = control.care_family(fam, Wn, r / W[:, 0], starts, reading == "road-aware")
-    assert 0.8 < ok.mean() < 1.0
+    assert ok.all()
     A = dm.A[:, :mz, :mz]
     b = dm.b[:mz]
     for i, g in zip(*np.nonzero(ok)):
@@ -616,24 +615,27 @@ def test_family_designs_equal_hamiltonian_designs(sysm, reading, r):
 
 
 def test_family_falls_back_to_the_hamiltonian_route(sysm):
-    """A design the family path cannot vouch for (theta_2/theta_1 = 6e-10: a pair
-    of slow body poles next to tau = 0, where the secular function loses
-    relative accuracy) is solved by ``care``: the result is bit-identical to the
-    Hamiltonian route's. (Before the checks, this design came out with a
-    vehicle gain 8e-7 off a 40-digit reference.)"""
-    w = (317212374688027.2, 201985.74282848535, 458250.11828123545)
-    x = sysm.length * 10 / 16
-    dm, mz, fam = _family(sysm, [x], "road-aware")
+    """A design the family path cannot vouch for (here: starting poles that are
+    NaN, so no zero converges) is solved by ``care``, bit-identical to the
+    Hamiltonian route; the good ones beside it keep the fast result."""
+    w = np.array([[1e8, 1e12, 1e14], [4.48e5, 7.93e11, 3.75e12]])
+    X = np.linspace(0.0, sysm.length, 5)
+    dm, mz, fam = _family(sysm, X, "road-aware")
     dv = control.design_model(sysm, [-1.0], "road-aware", "vehicle")
-    Wn = np.asarray(w)[None] / w[0]
-    starts = control._hamiltonian_designs(dv, Wn, np.zeros(1), "road-aware", None, 2, "flag")[4]
-    assert not control.care_family(fam, Wn, np.zeros(1), starts, True)[4][0, 0]
-    Ka, ha, _ = control.design_gains(sysm, w, [x])
-    Kh, hh, _ = control.design_gains(sysm, w, [x], method="hamiltonian")
-    np.testing.assert_array_equal(Ka, Kh)
-    np.testing.assert_array_equal(ha, hh)
+    Wn = w / w[:, :1]
+    rn = np.zeros(2)
+    starts = control._hamiltonian_designs(dv, Wn, rn, "road-aware", None, 2, "flag")[4]
+    starts[1] = np.nan
+    assert control.care_family(fam, Wn, rn, starts, True)[4].tolist() == [[True] * 5, [False] * 5]
+    labels = lambda k: str(k)  # noqa: E731
+    Kf, res, mr, ok, _ = control._family_designs(dm, fam, Wn, rn, "road-aware", starts, labels, 2, "raise")
+    Kh, rh, mh, okh, _ = control._hamiltonian_designs(dm, Wn, rn, "road-aware", labels, 2, "raise")
+    assert ok.all()
+    np.testing.assert_array_equal(Kf[5:], Kh[5:])      # re-solved by care: the same bits
+    assert np.max(np.abs(Kf[:5] - Kh[:5])) < 1e-9 * np.max(np.abs(Kh[:5]))  # fast, and equal to 1e-9
+    assert not np.array_equal(Kf[:5], Kh[:5])
     with pytest.raises(ParameterError, match="method"):
-        control.design_gains(sysm, w, [x], method="schur")
+        control.design_gains(sysm, w, X, method="schur")
 
 
 @pytest.mark.parametrize("supports,n_modes", [("paper", 10), ("simply-supported", 5), ("clamped", 5),
@@ -642,9 +644,9 @@ def test_family_designs_on_other_bridges(supports, n_modes):
     """The fast path on other boundary conditions and more modes (ideal supports
     drop modes at nodes; a cantilever; 10 modes = 24 states), 12 weight vectors
     at 9 positions: equal to the Hamiltonian route to 1e-8 normwise.
-    Measured: 7e-14 .. 9e-13 on K and h; the fast path vouched for 92 % (paper,
-    10 modes; simply supported), 87 % (clamped), 70 % (cantilever) of the designs,
-    the rest were re-solved by ``care``."""
+    Measured: 7e-14 .. 9e-13 on K and h; the fast path vouched for every design
+    (before the distinctness test was set to 1e-11 it rejected 7-30 % of them on
+    the ideal supports, whose barely damped modes have conjugate zeros ~1e-9 apart)."""
     beam = bridge.paper_beam(supports)
     sysm = system.coupled_system(beam, vehicle.QuarterCar(), speed=20.0, n_modes=n_modes)
     W = 10.0 ** np.random.default_rng(2).uniform(5.0, 15.0, (12, 3))

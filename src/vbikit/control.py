@@ -300,7 +300,8 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
 #
 # The bridge poles barely move (the bridge modes are nearly uncontrollable), so each zero is kept as an
 # offset delta = tau - d_p from its nearest pole p and found by Newton's method on Psi times the two nearest
-# pole factors (smooth across the nearly coincident pole pairs of the almost undamped modes); the factor
+# pole factors (smooth across the nearly coincident pole pairs of the almost undamped modes), and a zero
+# next to tau = 0 (a slow body pole) is polished on the Taylor series of Psi there; the factor
 # lambda_p - mu_k of a zero next to its own pole is -delta / (lambda_p + mu_k), free of cancellation. With
 # K known, P~ = V^T P V = (R K~ K~^T - Q~) / (lambda_i + lambda_j) in closed form, which gives the Riccati
 # residual (P~ b~ + N~ - R K~ = 0) and the road-state gain of the road-aware reading, both in O(n^2).
@@ -308,6 +309,10 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
 # check is solved again by :func:`care`.
 
 FAMILY_RESIDUAL_TOL = 1e-9
+#: Zeros with |tau| below this fraction of the smallest |d_i| are polished on the Taylor series of Psi
+#: at tau = 0 (its terms fall as 0.05^k: TAYLOR_TERMS = 13 reach round-off).
+TAYLOR_RADIUS = 0.05
+TAYLOR_TERMS = 13
 
 
 @dataclass(frozen=True, eq=False)
@@ -333,6 +338,8 @@ class ModalFamily:
     f: np.ndarray        # (3,)
     vehicle: np.ndarray  # (G, n) bool: the poles whose zeros start from the rigid-road design's poles
     partner: np.ndarray  # (G, n) index of the conjugate eigenvalue
+    tay: np.ndarray      # (G, TAYLOR_TERMS, 3) T_km: Psi = r + sum_km w_m T_km tau^k near tau = 0
+    rconv: np.ndarray    # (G,) min |d_i|, the radius of convergence of that series
     usable: np.ndarray   # (G,) bool: eigenbasis well conditioned, poles distinct and stable
 
 
@@ -389,10 +396,32 @@ def modal_family(A, b, E, f, road=None, vehicle_states=None) -> ModalFamily:
     usable &= np.all(np.conj(lam) == np.take_along_axis(lam, partner, axis=1), axis=1)
     er = np.zeros((Gn, 3)) if road is None else np.ascontiguousarray(road[1], dtype=float)
     a = 0.0 if road is None else float(road[2])
+    # Taylor series of Psi at tau = 0 from G_m(s) = sum_j G_jm s^j, G_0 = f - E A^-1 b, G_j = -E A^-(j+1) b:
+    # G_m(-s) G_m(s) = sum_k T_km s^2k, T_km = sum_{j+l=2k} (-1)^j G_jm G_lm
+    nj = 2 * TAYLOR_TERMS - 1
+    Gj = np.zeros((Gn, nj, 3))
+    with np.errstate(all="ignore"):
+        x = np.broadcast_to(np.asarray(b, dtype=float), (Gn, n))[:, :, None]
+        for j in range(nj):
+            try:
+                x = np.linalg.solve(A, x)
+            except np.linalg.LinAlgError:
+                usable[:] = False
+                break
+            Gj[:, j] = -np.einsum("gmi,gi->gm", E, x[:, :, 0])
+        Gj[:, 0] += np.asarray(f, dtype=float)
+        sign = (-1.0) ** np.arange(nj)
+        tay = np.zeros((Gn, TAYLOR_TERMS, 3))
+        for k in range(TAYLOR_TERMS):
+            for j in range(2 * k + 1):
+                tay[:, k] += sign[j] * Gj[:, j] * Gj[:, 2 * k - j]
+    rconv = np.abs(d).min(axis=1)
+    usable &= np.all(np.isfinite(tay), axis=(1, 2))
     c = np.ascontiguousarray  # one compiled kernel for every call: C-contiguous arrays throughout
     return ModalFamily(lam=c(lam), Dm=c(Dm), cb=c(cb), bt=c(bt), Vi=c(Vi), den=c(den), Cm=c(Cm), beta=c(beta),
                        at=c(at, dtype=complex), u=c(u, dtype=complex), et=c(et), er=er, a=a,
-                       f=c(f, dtype=float), vehicle=veh, partner=c(partner, dtype=np.int64), usable=usable)
+                       f=c(f, dtype=float), vehicle=veh, partner=c(partner, dtype=np.int64), usable=usable,
+                       tay=c(tay), rconv=c(rconv))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -410,7 +439,7 @@ def _nearest_other(Dm, g, p, dk, n):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road, veh, partner, usable,
+def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road, veh, partner, usable, tay, rconv,
                    Wn, rn, starts, K, h, res, maxre, ok):  # pragma: no cover - compiled
     """Designs of :func:`care_family`, one weight vector ``b`` and position ``g`` at a time (see the notes above)."""
     B = Wn.shape[0]
@@ -519,7 +548,31 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road
                         done = True  # quadratic convergence: one more step reaches round-off
                 good = good and done and np.isfinite(dk.real) and np.isfinite(dk.imag)
                 tau = lam[g, p] * lam[g, p] + dk
-                if good and tau.real * tau.real + tau.imag * tau.imag < dk.real * dk.real + dk.imag * dk.imag:
+                at2 = tau.real * tau.real + tau.imag * tau.imag
+                if good and at2 < (TAYLOR_RADIUS * rconv[g]) ** 2:
+                    # a slow closed-loop pole next to tau = 0, where the partial fractions cancel: Newton
+                    # on the Taylor series Psi = sum_k (r delta_k0 + sum_m w_m T_km) tau^k, whose
+                    # coefficients are accurate (T_0m = G_m(0)^2 >= 0)
+                    done = False
+                    for it in range(20):
+                        ps = 0j
+                        dp = 0j
+                        for kk in range(tay.shape[1] - 1, -1, -1):  # Horner, with the derivative
+                            ck = w0 * tay[g, kk, 0] + w1 * tay[g, kk, 1] + w2 * tay[g, kk, 2]
+                            if kk == 0:
+                                ck += rn[b]
+                            dp = dp * tau + ps
+                            ps = ps * tau + ck
+                        step = ps / dp
+                        tau -= step
+                        if done:
+                            break
+                        if abs(step) <= 1e-9 * abs(tau):
+                            done = True
+                    good = done and np.isfinite(tau.real) and np.isfinite(tau.imag)
+                    p = -1
+                    dk = tau
+                elif good and at2 < dk.real * dk.real + dk.imag * dk.imag:
                     # a slow closed-loop pole: a zero nearer the origin than any pole is polished in tau
                     # itself (relative accuracy of a small tau, hence of mu = -sqrt(tau)), Newton on
                     # Psi (tau - d_q) with q the nearest pole
@@ -575,7 +628,9 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road
                         z = mu[k] * mu[k] - mu[l] * mu[l]
                     ak = mu[k].real * mu[k].real + mu[k].imag * mu[k].imag
                     al = mu[l].real * mu[l].real + mu[l].imag * mu[l].imag
-                    if z.real * z.real + z.imag * z.imag <= 1e-16 * (ak * ak + al * al):
+                    # (each zero is converged to ~1e-15 relative: two runs that found the same zero agree to
+                    # far better than 1e-11, while the conjugate zeros of a barely damped mode are ~1e-9 apart)
+                    if z.real * z.real + z.imag * z.imag <= 1e-22 * max(ak * ak, al * al):
                         good = False
             if not good:
                 continue
@@ -683,7 +738,7 @@ def care_family(fam: ModalFamily, W, r, starts, road: bool, workers: int = 2):
     mr = np.zeros((Bn, Gn))
     ok = np.zeros((Bn, Gn), dtype=bool)
     data = (fam.lam, fam.Dm, fam.cb, fam.bt, fam.Vi, fam.den, fam.Cm, fam.beta, fam.at, fam.u, fam.et, fam.er,
-            fam.a, fam.f, bool(road), fam.vehicle, fam.partner, fam.usable)
+            fam.a, fam.f, bool(road), fam.vehicle, fam.partner, fam.usable, fam.tay, fam.rconv)
 
     def run(sl):
         out = [np.zeros((sl.stop - sl.start,) + a.shape[1:], dtype=a.dtype) for a in (K, h, res, mr, ok)]
