@@ -560,3 +560,19 @@ def test_plan_head_reproduces_the_on_bridge_window_bit_for_bit(paper_plan, road_
         assert np.array_equal(whole[k], cut[k]), k
     with pytest.raises(ParameterError, match="plan head"):
         paper_plan.head(paper_plan.nt + 1)
+
+
+@pytest.mark.parametrize("block", [1, 7, 500])
+def test_prepare_in_blocks_equals_one_block(paper_system, monkeypatch, block):
+    """``prepare`` works through the crossing in blocks of time points (memory: 40 modes at dt 6.25e-5
+    needed 2.9 GB per state array in one piece); every block size gives the same plan, bit for bit,
+    an approach road and extra displacement positions included."""
+    monkeypatch.setattr(simulate, "PREPARE_BLOCK", 10**9)
+    whole = simulate.prepare(paper_system, 5e-4, -5.0, 0.3, positions=(10.0,))
+    monkeypatch.setattr(simulate, "PREPARE_BLOCK", block)
+    part = simulate.prepare(paper_system, 5e-4, -5.0, 0.3, positions=(10.0,))
+    for f in ("T_unique", "Gr_unique", "Fs_unique", "w_unique", "step_row", "x_c", "on_bridge"):
+        assert np.array_equal(getattr(whole, f), getattr(part, f)), f
+    for f in ("C", "D_r", "d_a", "d_0"):
+        assert np.array_equal(getattr(whole.outputs, f), getattr(part.outputs, f)), f
+    assert whole.outputs.names == part.outputs.names

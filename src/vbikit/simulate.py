@@ -47,7 +47,7 @@ from numba.core.errors import TypingError
 from numba.extending import intrinsic, overload, register_model
 
 from .errors import ParameterError, check_finite, check_nonnegative, check_positive
-from .system import CoupledSystem, Feedback, OutputMap, output_map, state_space
+from .system import CoupledSystem, Feedback, OutputMap, StateSpace, output_map, state_space
 
 __all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "check_dt", "time_grid", "road_inputs", "Plan", "prepare", "Feedback", "Results", "simulate", "steps_per_period"]
 
@@ -65,6 +65,9 @@ SMALL_BATCH = 2
 #: case and step, the tuning swarm (64 cases) 25 / 18 / 18 ns in blocks of 8 / 16 / 32, passive
 #: crossings of a 20-mode bridge (44 states) 91 ns in blocks of 16, 65 ns in blocks of 32.
 LANE_WIDTHS = (8, 16, 32)
+
+#: Time points per block of :func:`prepare` (bounds its memory to about 3 x PREPARE_BLOCK x nz^2 doubles).
+PREPARE_BLOCK = 2048
 
 #: Minimum number of steps per period of the highest frequency in the model.
 MIN_STEPS_PER_PERIOD = 8
@@ -220,6 +223,32 @@ def time_grid(length: float, speed: float, dt: float, x_start: float = 0.0, t_af
     return t, x_start + speed * t
 
 
+def _step_rows(ss: StateSpace, k, h2: float) -> np.ndarray:
+    """Velocity rows ``(len(k), n, nz + 6)`` of the trapezoidal step matrices from point ``k`` to ``k + 1``.
+
+    With A = [[0, I], [A21, A22]] and input columns [0; .], the step matrix
+    (I - h/2 A_{k+1})^-1 [I + h/2 A_k | h/2 B_k | h/2 B_{k+1} | h/2 (f_k + f_{k+1}) | h/2 b]
+    follows from one solve of size n = nz / 2 per step: eliminating the velocity block,
+    S X = R  <=>  Seff X2 = R2 + h/2 A21 R1,  X1 = R1 + h/2 X2,  Seff = I - h/2 A22 - h^2/4 A21.
+    (The position rows X1 = R1 + h/2 X2 are not stored: the kernels apply them as the trapezoid
+    of the velocities.)
+    """
+    nz = ss.A.shape[1]
+    n = nz // 2
+    A21k, A22k = ss.A[k, n:, :n], ss.A[k, n:, n:]
+    A21n, A22n = ss.A[k + 1, n:, :n], ss.A[k + 1, n:, n:]
+    eye_n = np.eye(n)
+    Seff = eye_n - h2 * A22n - h2 * h2 * A21n
+    R2 = np.empty((k.size, n, nz + 6))
+    R2[:, :, :n] = h2 * (A21k + A21n)                      # R1 = [I, h/2 I | 0]: h/2 A21_{k+1} R1 added
+    R2[:, :, n:nz] = eye_n + h2 * A22k + h2 * h2 * A21n
+    R2[:, :, nz:nz + 2] = h2 * ss.B_r[k, n:]
+    R2[:, :, nz + 2:nz + 4] = h2 * ss.B_r[k + 1, n:]
+    R2[:, :, nz + 4] = h2 * (ss.f[k, n:] + ss.f[k + 1, n:])
+    R2[:, :, nz + 5] = h2 * ss.b[n:]
+    return np.linalg.solve(Seff, R2)
+
+
 def prepare(
     system: CoupledSystem,
     dt: float = DEFAULT_DT,
@@ -260,8 +289,6 @@ def prepare(
     t, x_c = time_grid(L, v, dt, x_start, t_after)
     nt = t.size
     on_bridge = (x_c >= 0.0) & (x_c <= L + 1e-9 * L)
-    ss = state_space(system, x_c)
-    out = output_map(system, x_c, positions, ss=ss)
     nz = system.n_state
     n = nz // 2
     h2 = 0.5 * dt
@@ -271,31 +298,28 @@ def prepare(
     steps = np.flatnonzero(~same)
     if same.any():
         steps = np.r_[steps, np.flatnonzero(same)[0]]
-    # With A = [[0, I], [A21, A22]] and input columns [0; .], the step matrix
-    # (I - h/2 A_{k+1})^-1 [I + h/2 A_k | h/2 B_k | h/2 B_{k+1} | h/2 (f_k + f_{k+1}) | h/2 b]
-    # follows from one solve of size n = nz / 2 per step: eliminating the velocity block,
-    # S X = R  <=>  Seff X2 = R2 + h/2 A21 R1,  X1 = R1 + h/2 X2,  Seff = I - h/2 A22 - h^2/4 A21.
-    A21k, A22k = ss.A[steps, n:, :n], ss.A[steps, n:, n:]
-    A21n, A22n = ss.A[steps + 1, n:, :n], ss.A[steps + 1, n:, n:]
-    eye_n = np.eye(n)
-    Seff = eye_n - h2 * A22n - h2 * h2 * A21n
     m = steps.size
-    R2 = np.empty((m, n, nz + 6))
-    R2[:, :, :n] = h2 * (A21k + A21n)                      # R1 = [I, h/2 I | 0]: h/2 A21_{k+1} R1 added
-    R2[:, :, n:nz] = eye_n + h2 * A22k + h2 * h2 * A21n
-    R2[:, :, nz:nz + 2] = h2 * ss.B_r[steps, n:]
-    R2[:, :, nz + 2:nz + 4] = h2 * ss.B_r[steps + 1, n:]
-    R2[:, :, nz + 4] = h2 * (ss.f[steps, n:] + ss.f[steps + 1, n:])
-    R2[:, :, nz + 5] = h2 * ss.b[n:]
-    X2 = np.linalg.solve(Seff, R2)                          # (m, n, nz + 6): the velocity rows
-    # (the position rows X1 = R1 + h/2 X2 are not stored: the kernels apply them as the trapezoid
-    # of the velocities)
+    T = np.empty((m, n, nz))
+    Gr = np.empty((m, n, 4))
+    Fs = np.empty((m, n))
+    w = np.empty((m, n))
+    outs = []
+    # in blocks of time points: the state matrices of the whole crossing would be nt x nz x nz
+    # (40 modes at dt 6.25e-5: 2.9 GB per array, 24 s); block by block the same numbers, bit for bit
+    for a in range(0, nt, PREPARE_BLOCK):
+        e = min(a + PREPARE_BLOCK, nt)
+        ss = state_space(system, x_c[a:min(e + 1, nt)])  # step e - 1 needs point e
+        k = e - a
+        outs.append(output_map(system, x_c[a:e], positions,
+                               ss=StateSpace(A=ss.A[:k], B_r=ss.B_r[:k], f=ss.f[:k], b=ss.b)))
+        sel = np.flatnonzero((steps >= a) & (steps < e))
+        if sel.size:
+            X2 = _step_rows(ss, steps[sel] - a, h2)
+            T[sel], Gr[sel], Fs[sel], w[sel] = X2[:, :, :nz], X2[:, :, nz:nz + 4], X2[:, :, nz + 4], X2[:, :, nz + 5]
+    out = replace(outs[0], C=np.concatenate([o.C for o in outs]), D_r=np.concatenate([o.D_r for o in outs]),
+                  d_0=np.concatenate([o.d_0 for o in outs]))
     # which solved step serves each step (the off-span steps share the last one)
     rows = np.where(same, m - 1, np.cumsum(~same) - 1) if same.any() else np.arange(nt - 1)
-    T = np.ascontiguousarray(X2[:, :, :nz])
-    Gr = np.ascontiguousarray(X2[:, :, nz:nz + 4])
-    Fs = np.ascontiguousarray(X2[:, :, nz + 4])
-    w = np.ascontiguousarray(X2[:, :, nz + 5])
     return Plan(
         system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
         T_unique=T, Gr_unique=Gr, Fs_unique=Fs, w_unique=w, step_row=rows.astype(np.int64),
