@@ -439,9 +439,123 @@ def _nearest_other(Dm, g, p, dk, n):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
+def _nearest_pole(lam, g, tau, n):  # pragma: no cover - compiled
+    """The pole d_q = lam_q^2 nearest to ``tau``."""
+    q = 0
+    dq = np.inf
+    for j in range(n):
+        z = tau - lam[g, j] * lam[g, j]
+        dj = z.real * z.real + z.imag * z.imag
+        if dj < dq:
+            q, dq = j, dj
+    return q
+
+
+@numba.njit(cache=True, nogil=True)
+def _start_near_pole(Dm, c, R, g, i, n):  # pragma: no cover - compiled
+    """Offset from d_i of the zero next to pole ``i``: the quadratic model of Psi with the two nearest
+    poles, S2 x^2 + (S2 D + c_i + c_q) x + c_i D = 0 (x = tau - d_i, D = d_i - d_q), its root nearer d_i."""
+    q, _ = _nearest_other(Dm, g, i, 0j, n)
+    S2 = R + 0j
+    for j in range(n):
+        if j != i and j != q:
+            S2 += c[j] / Dm[g, i, j]
+    D = Dm[g, i, q]
+    Bq = S2 * D + c[i] + c[q]
+    sq = np.sqrt(Bq * Bq - 4.0 * S2 * c[i] * D)
+    if Bq.real * sq.real + Bq.imag * sq.imag < 0.0:
+        sq = -sq
+    x1 = -(Bq + sq) / (2.0 * S2)
+    x2 = c[i] * D / (S2 * x1) if x1 != 0.0 else 0j
+    return x1 if abs(x1) < abs(x2) else x2
+
+
+@numba.njit(cache=True, nogil=True)
+def _newton_near_poles(Dm, c, R, g, p, dk, n):  # pragma: no cover - compiled
+    """Zero of Psi from tau = d_p + dk: Newton on G(x) = Psi (tau - d_p)(tau - d_q) = c_p e + c_q x + x e S2
+    (x = tau - d_p, e = tau - d_q, q the other pole nearest), smooth across the nearly coincident
+    pole pairs of barely damped modes. Returns (p, x, converged) with p the pole nearest the zero."""
+    done = False
+    for it in range(40):
+        q, dq = _nearest_other(Dm, g, p, dk, n)
+        e = Dm[g, p, q] + dk
+        if dq < dk.real * dk.real + dk.imag * dk.imag:  # nearer to q: the roles swap
+            p, q = q, p
+            dk, e = e, dk
+        S2 = R + 0j
+        Sp = 0j
+        for j in range(n):
+            if j != p and j != q:
+                inv = 1.0 / (Dm[g, p, j] + dk)
+                t = c[j] * inv
+                S2 += t
+                Sp -= t * inv
+        step = (c[p] * e + c[q] * dk + dk * e * S2) / (c[p] + c[q] + (e + dk) * S2 + dk * e * Sp)
+        dk -= step
+        if done:
+            break
+        if abs(step) <= 1e-9 * abs(dk):
+            done = True  # quadratic convergence: one more step reaches round-off
+    return p, dk, done and np.isfinite(dk.real) and np.isfinite(dk.imag)
+
+
+@numba.njit(cache=True, nogil=True)
+def _polish_taylor(tay, g, w0, w1, w2, r, tau):  # pragma: no cover - compiled
+    """A zero next to tau = 0 (a slow closed-loop pole, where the partial fractions cancel): Newton on the
+    Taylor series Psi = sum_k (r delta_k0 + sum_m w_m T_km) tau^k, whose coefficients are accurate
+    (T_0m = G_m(0)^2 >= 0). Returns (tau, converged)."""
+    done = False
+    for it in range(20):
+        ps = 0j
+        dp = 0j
+        for kk in range(tay.shape[1] - 1, -1, -1):  # Horner, with the derivative
+            ck = w0 * tay[g, kk, 0] + w1 * tay[g, kk, 1] + w2 * tay[g, kk, 2]
+            if kk == 0:
+                ck += r
+            dp = dp * tau + ps
+            ps = ps * tau + ck
+        step = ps / dp
+        tau -= step
+        if done:
+            break
+        if abs(step) <= 1e-9 * abs(tau):
+            done = True
+    return tau, done and np.isfinite(tau.real) and np.isfinite(tau.imag)
+
+
+@numba.njit(cache=True, nogil=True)
+def _polish_origin(lam, c, R, g, tau, n):  # pragma: no cover - compiled
+    """A zero nearer the origin than any pole, in tau itself (relative accuracy of a small tau, hence of
+    mu = -sqrt(tau)): Newton on Psi (tau - d_q), q the nearest pole. Returns (tau, converged)."""
+    done = False
+    for it in range(20):
+        q = _nearest_pole(lam, g, tau, n)
+        e = tau - lam[g, q] * lam[g, q]
+        S = R + 0j
+        Sp = 0j
+        for j in range(n):
+            if j != q:
+                inv = 1.0 / (tau - lam[g, j] * lam[g, j])
+                t = c[j] * inv
+                S += t
+                Sp -= t * inv
+        step = (c[q] + e * S) / (S + e * Sp)
+        tau -= step
+        if done:
+            break
+        if abs(step) <= 1e-9 * abs(tau):
+            done = True
+    return tau, done and np.isfinite(tau.real) and np.isfinite(tau.imag)
+
+
+@numba.njit(cache=True, nogil=True)
 def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road, veh, partner, usable, tay, rconv,
                    Wn, rn, starts, K, h, res, maxre, ok):  # pragma: no cover - compiled
-    """Designs of :func:`care_family`, one weight vector ``b`` and position ``g`` at a time (see the notes above)."""
+    """Designs of :func:`care_family`, one weight vector ``b`` and position ``g`` at a time (see the notes above).
+
+    Each zero k of Psi is kept as ``(assoc[k], delta[k])``: tau = d_assoc + delta, or tau = delta
+    when ``assoc[k] = -1`` (next to the origin).
+    """
     B = Wn.shape[0]
     G = lam.shape[0]
     n = lam.shape[1]
@@ -463,146 +577,46 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road
                 continue
             for i in range(n):
                 c[i] = w0 * cb[g, 0, i] + w1 * cb[g, 1, i] + w2 * cb[g, 2, i]
-            # starting guesses, each followed by its conjugate (mirror = True): the zero next to each
-            # bridge pole from the quadratic model of Psi with the two nearest poles, the vehicle zeros
-            # from the rigid-road design's poles
+            # starting points, each complex one followed by its conjugate (mirror = True): the zero next
+            # to each bridge pole, and the rigid-road design's poles for the vehicle zeros
             m = 0
             for i in range(n):
-                if veh[g, i] or lam[g, i].imag < 0.0:
+                if veh[g, i] or lam[g, i].imag < 0.0 or m >= n:
                     continue
-                q, dq = _nearest_other(Dm, g, i, 0j, n)
-                S2 = R + 0j
-                for j in range(n):
-                    if j != i and j != q:
-                        S2 += c[j] / Dm[g, i, j]
-                # S2 x^2 + (S2 D + c_i + c_q) x + c_i D = 0 (x = tau - d_i, D = d_i - d_q): the root nearer d_i
-                D = Dm[g, i, q]
-                Bq = S2 * D + c[i] + c[q]
-                sq = np.sqrt(Bq * Bq - 4.0 * S2 * c[i] * D)
-                if Bq.real * sq.real + Bq.imag * sq.imag < 0.0:
-                    sq = -sq
-                x1 = -(Bq + sq) / (2.0 * S2)
-                x2 = c[i] * D / (S2 * x1) if x1 != 0.0 else 0j
-                if m >= n:
-                    m = n + 1
-                    break
-                assoc[m] = i
-                delta[m] = x1 if abs(x1) < abs(x2) else x2
-                mirror[m] = False
+                assoc[m], delta[m], mirror[m] = i, _start_near_pole(Dm, c, R, g, i, n), False
                 m += 1
                 if lam[g, i].imag > 0.0 and m < n:
-                    assoc[m] = partner[g, i]
-                    mirror[m] = True
+                    assoc[m], mirror[m] = partner[g, i], True
                     m += 1
             for k in range(nv):
                 t = starts[b, k]
                 if t.imag < 0.0 or m >= n:
                     continue
                 tau = t * t
-                q = 0
-                dq = np.inf
-                for j in range(n):
-                    z = tau - lam[g, j] * lam[g, j]
-                    dj = z.real * z.real + z.imag * z.imag
-                    if dj < dq:
-                        q, dq = j, dj
-                assoc[m] = q
-                delta[m] = tau - lam[g, q] * lam[g, q]
-                mirror[m] = False
+                q = _nearest_pole(lam, g, tau, n)
+                assoc[m], delta[m], mirror[m] = q, tau - lam[g, q] * lam[g, q], False
                 m += 1
                 if t.imag > 0.0 and m < n:
-                    assoc[m] = partner[g, q]
-                    mirror[m] = True
+                    assoc[m], mirror[m] = partner[g, q], True
                     m += 1
             if m != n:
                 continue
-            # Newton on G(x) = Psi(tau) (tau - d_p)(tau - d_q) = c_p e + c_q x + x e S2, x = tau - d_p, e = tau - d_q
             good = True
             for k in range(n):
                 if mirror[k]:
                     assoc[k] = partner[g, assoc[k - 1]] if assoc[k - 1] >= 0 else -1
                     delta[k] = np.conj(delta[k - 1])
                     continue
-                p = assoc[k]
-                dk = delta[k]
-                done = False
-                for it in range(40):
-                    q, dq = _nearest_other(Dm, g, p, dk, n)
-                    e = Dm[g, p, q] + dk
-                    if dq < dk.real * dk.real + dk.imag * dk.imag:  # nearer to q: the roles swap
-                        p, q = q, p
-                        dk, e = e, dk
-                    S2 = R + 0j
-                    Sp = 0j
-                    for j in range(n):
-                        if j != p and j != q:
-                            inv = 1.0 / (Dm[g, p, j] + dk)
-                            t = c[j] * inv
-                            S2 += t
-                            Sp -= t * inv
-                    step = (c[p] * e + c[q] * dk + dk * e * S2) / (c[p] + c[q] + (e + dk) * S2 + dk * e * Sp)
-                    dk -= step
-                    if done:
-                        break
-                    if abs(step) <= 1e-9 * abs(dk):
-                        done = True  # quadratic convergence: one more step reaches round-off
-                good = good and done and np.isfinite(dk.real) and np.isfinite(dk.imag)
+                p, dk, conv = _newton_near_poles(Dm, c, R, g, assoc[k], delta[k], n)
+                good = good and conv
                 tau = lam[g, p] * lam[g, p] + dk
                 at2 = tau.real * tau.real + tau.imag * tau.imag
                 if good and at2 < (TAYLOR_RADIUS * rconv[g]) ** 2:
-                    # a slow closed-loop pole next to tau = 0, where the partial fractions cancel: Newton
-                    # on the Taylor series Psi = sum_k (r delta_k0 + sum_m w_m T_km) tau^k, whose
-                    # coefficients are accurate (T_0m = G_m(0)^2 >= 0)
-                    done = False
-                    for it in range(20):
-                        ps = 0j
-                        dp = 0j
-                        for kk in range(tay.shape[1] - 1, -1, -1):  # Horner, with the derivative
-                            ck = w0 * tay[g, kk, 0] + w1 * tay[g, kk, 1] + w2 * tay[g, kk, 2]
-                            if kk == 0:
-                                ck += rn[b]
-                            dp = dp * tau + ps
-                            ps = ps * tau + ck
-                        step = ps / dp
-                        tau -= step
-                        if done:
-                            break
-                        if abs(step) <= 1e-9 * abs(tau):
-                            done = True
-                    good = done and np.isfinite(tau.real) and np.isfinite(tau.imag)
+                    dk, good = _polish_taylor(tay, g, w0, w1, w2, rn[b], tau)
                     p = -1
-                    dk = tau
                 elif good and at2 < dk.real * dk.real + dk.imag * dk.imag:
-                    # a slow closed-loop pole: a zero nearer the origin than any pole is polished in tau
-                    # itself (relative accuracy of a small tau, hence of mu = -sqrt(tau)), Newton on
-                    # Psi (tau - d_q) with q the nearest pole
-                    done = False
-                    for it in range(20):
-                        q = 0
-                        dq = np.inf
-                        for j in range(n):
-                            z = tau - lam[g, j] * lam[g, j]
-                            dj = z.real * z.real + z.imag * z.imag
-                            if dj < dq:
-                                q, dq = j, dj
-                        e = tau - lam[g, q] * lam[g, q]
-                        S = R + 0j
-                        Sp = 0j
-                        for j in range(n):
-                            if j != q:
-                                inv = 1.0 / (tau - lam[g, j] * lam[g, j])
-                                t = c[j] * inv
-                                S += t
-                                Sp -= t * inv
-                        step = (c[q] + e * S) / (S + e * Sp)
-                        tau -= step
-                        if done:
-                            break
-                        if abs(step) <= 1e-9 * abs(tau):
-                            done = True
-                    good = done and np.isfinite(tau.real) and np.isfinite(tau.imag)
+                    dk, good = _polish_origin(lam, c, R, g, tau, n)
                     p = -1
-                    dk = tau
                 assoc[k] = p
                 delta[k] = dk
             if not good:
