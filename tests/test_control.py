@@ -658,3 +658,33 @@ def test_family_designs_on_other_bridges(supports, n_modes):
     eh = np.abs(ha - hh) / np.abs(hh).max(axis=1, keepdims=True)
     print(f"\n[family {supports} N={n_modes}] K {e.max():.1e}, h {eh.max():.1e}")
     assert e.max() < 1e-8 and eh.max() < 1e-8
+
+
+def test_family_designs_on_other_vehicles():
+    """Four random quarter cars (one without inerter) at random speeds, road-aware, 8 weight vectors
+    at 9 positions: the fast path equals the Hamiltonian route to 1e-7 normwise (measured over 12
+    such cars and both readings: 1.3e-8 at worst, where both are ~1e-8 from a 40-digit reference).
+
+    The road gain h is compared in the units it shares with the gains on u_s and u_u (N/m), against
+    the largest of them: for the car without inerter (c_s = 460, c_u = 87 N s/m) h is 0.08 N/m against
+    2.9e5 N/m on the suspension, so small that its own relative error means nothing; the two routes
+    differ there by 2.4e-3 of h (scipy's solve_continuous_are on the augmented 15-state model by 1e-4:
+    h inherits the ill-determined bridge block of P through the road's input to the deck), 7e-10 of
+    the suspension gains. Measured on this scale: <= 7e-10."""
+    rng = np.random.default_rng(4)
+    for b_s in (0.0, 50.0, 400.0, 1000.0):
+        qc = vehicle.QuarterCar(m_s=rng.uniform(200, 3000), m_u=rng.uniform(20, 200), k_s=10 ** rng.uniform(4, 5.5),
+                                c_s=10 ** rng.uniform(2.5, 4.5), b_s=b_s, k_u=10 ** rng.uniform(5.5, 6.8),
+                                c_u=10 ** rng.uniform(1, 3.5))
+        sysm = system.coupled_system(bridge.paper_beam(), qc, speed=rng.uniform(5, 40), n_modes=N_MODES)
+        W = 10.0 ** rng.uniform(5.0, 15.0, (8, 3))
+        X = np.r_[np.linspace(0.0, sysm.length, 9), -1.0]
+        Ka, ha, ia = control.design_gains(sysm, W, X)
+        Kh, hh, ih = control.design_gains(sysm, W, X, method="hamiltonian")
+        assert ia["ok"].all() and ih["ok"].all()
+        e = np.max(np.abs(Ka - Kh), axis=2) / np.max(np.abs(Kh), axis=2)
+        N = sysm.n_modes
+        scale = np.maximum(np.abs(hh), np.abs(Kh[:, :, N:N + 2]).max(axis=2))  # N/m: h, and u_s, u_u gains
+        eh = np.abs(ha - hh) / scale
+        print(f"\n[family, quarter car b_s = {b_s:g}] K {e.max():.1e}, h {eh.max():.1e}")
+        assert e.max() < 1e-7 and eh.max() < 1e-7
