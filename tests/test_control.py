@@ -581,8 +581,8 @@ def test_family_designs_equal_hamiltonian_designs(sysm, reading, r):
     for coupled designs) against the Hamiltonian route (``care``): 60 weight
     vectors log-uniform in [1e5, 1e15]^3 at 17 positions plus the rigid road.
 
-    Measured: 6.5e-13 on K (normwise), 1.4e-10 on h (relative to its largest
-    value on the span; 3.8e-9 with r = 1e-3, where h passes near zero). The
+    Measured: 6.5e-13 on K (normwise), 2.7e-12 on h (relative to its largest
+    value on the span; 1.1e-10 with r = 1e-3, where h passes near zero). The
     family path vouched for every one of these designs (and for all of 2,000 x
     17 random ones: the zeros next to tau = 0 of the slow body poles at small
     theta_2/theta_1 are polished on the Taylor series of Psi there).
@@ -666,11 +666,12 @@ def test_family_designs_on_other_vehicles():
     such cars and both readings: 1.3e-8 at worst, where both are ~1e-8 from a 40-digit reference).
 
     The road gain h is compared in the units it shares with the gains on u_s and u_u (N/m), against
-    the largest of them: for the car without inerter (c_s = 460, c_u = 87 N s/m) h is 0.08 N/m against
-    2.9e5 N/m on the suspension, so small that its own relative error means nothing; the two routes
-    differ there by 2.4e-3 of h (scipy's solve_continuous_are on the augmented 15-state model by 1e-4:
-    h inherits the ill-determined bridge block of P through the road's input to the deck), 7e-10 of
-    the suspension gains. Measured on this scale: <= 7e-10."""
+    the largest of them: for the car without inerter (c_s = 460, c_u = 87 N s/m) h is only 0.03-0.08
+    N/m against 2.9e5 N/m on the suspension and inherits the ill-determined bridge block of P (the road
+    also drives the deck): the two routes differ there by 2.6e-7 of h (scipy's solve_continuous_are on
+    the augmented 15-state model differs from both by 2e-5), 9.4e-14 of the suspension gains. (With
+    P~ in the open-loop eigenbasis, whose bridge block cancels, h was 2.4e-3 off; it now comes from the
+    closed-loop eigenbasis.)"""
     rng = np.random.default_rng(4)
     for b_s in (0.0, 50.0, 400.0, 1000.0):
         qc = vehicle.QuarterCar(m_s=rng.uniform(200, 3000), m_u=rng.uniform(20, 200), k_s=10 ** rng.uniform(4, 5.5),

@@ -303,10 +303,11 @@ def care(A, b, Q, R, N=None, labels=None, workers: int = 2, on_failure: str = "r
 # pole factors (smooth across the nearly coincident pole pairs of the almost undamped modes), and a zero
 # next to tau = 0 (a slow body pole) is polished on the Taylor series of Psi there; the factor
 # lambda_p - mu_k of a zero next to its own pole is -delta / (lambda_p + mu_k), free of cancellation. With
-# K known, P~ = V^T P V = (R K~ K~^T - Q~) / (lambda_i + lambda_j) in closed form, which gives the Riccati
-# residual (P~ b~ + N~ - R K~ = 0) and the road-state gain of the road-aware reading, both in O(n^2).
-# Every design is checked (converged, distinct zeros, stable, real gain, residual); one that fails any
-# check is solved again by :func:`care`.
+# K known, P~ = V^T P V = (R K~ K~^T - Q~) / (lambda_i + lambda_j) in closed form gives the Riccati
+# residual (P~ b~ + N~ - R K~ = 0) in O(n^2); the road-state gain of the road-aware reading comes from
+# the closed-loop eigenbasis, where P is a sum of products of G_m(mu_k) (see the kernel). Every design
+# is checked (converged, distinct zeros, stable, residual); one that fails any check is solved again
+# by :func:`care`.
 
 FAMILY_RESIDUAL_TOL = 1e-9
 #: Zeros with |tau| below this fraction of the smallest |d_i| are polished on the Taylor series of Psi
@@ -331,7 +332,6 @@ class ModalFamily:
     Cm: np.ndarray       # (G, n, n) 1 / (lam_i + lam_j)
     beta: np.ndarray     # (G, 3, n) sum_j Cm_ij et_mj bt_j (residual)
     at: np.ndarray       # (G, n) V^-1 a_r (road column)
-    u: np.ndarray        # (G, 3, n) sum_j Cm_ij et_mj at_j (road gain)
     et: np.ndarray       # (G, 3, n) (E V)
     er: np.ndarray       # (G, 3) road column of E
     a: float             # road-state pole is -a
@@ -380,7 +380,6 @@ def modal_family(A, b, E, f, road=None, vehicle_states=None) -> ModalFamily:
         den = dl.prod(axis=2)
         beta = np.einsum("gij,gmj->gmi", Cm, gm)
         at = np.zeros((Gn, n), complex) if road is None else np.einsum("gij,gj->gi", Vi, road[0])
-        u = np.einsum("gij,gmj->gmi", Cm, et * at[:, None, :])
         sep = np.abs(dl).min(axis=2)  # distance to the nearest other eigenvalue
     scale = np.abs(lam).max(axis=1)
     usable = (np.all(np.isfinite(cb), axis=(1, 2)) & (cond < 1e8) & (lam.real.max(axis=1) < 0)
@@ -419,7 +418,7 @@ def modal_family(A, b, E, f, road=None, vehicle_states=None) -> ModalFamily:
     usable &= np.all(np.isfinite(tay), axis=(1, 2))
     c = np.ascontiguousarray  # one compiled kernel for every call: C-contiguous arrays throughout
     return ModalFamily(lam=c(lam), Dm=c(Dm), cb=c(cb), bt=c(bt), Vi=c(Vi), den=c(den), Cm=c(Cm), beta=c(beta),
-                       at=c(at, dtype=complex), u=c(u, dtype=complex), et=c(et), er=er, a=a,
+                       at=c(at, dtype=complex), et=c(et), er=er, a=a,
                        f=c(f, dtype=float), vehicle=veh, partner=c(partner, dtype=np.int64), usable=usable,
                        tay=c(tay), rconv=c(rconv))
 
@@ -549,7 +548,7 @@ def _polish_origin(lam, c, R, g, tau, n):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road, veh, partner, usable, tay, rconv,
+def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, veh, partner, usable, tay, rconv,
                    Wn, rn, starts, K, h, res, maxre, ok):  # pragma: no cover - compiled
     """Designs of :func:`care_family`, one weight vector ``b`` and position ``g`` at a time (see the notes above).
 
@@ -566,6 +565,10 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road
     mirror = np.empty(n, np.bool_)
     mu = np.empty(n, np.complex128)
     Kt = np.empty(n, np.complex128)
+    bhat = np.empty(n, np.complex128)
+    ahat = np.empty(n, np.complex128)
+    Gmu = np.empty((3, n), np.complex128)   # G_m(mu_k)
+    yv = np.empty(n, np.complex128)
     for b in range(B):
         w0, w1, w2 = Wn[b, 0], Wn[b, 1], Wn[b, 2]
         R = w0 * f[0] * f[0] + w1 * f[1] * f[1] + w2 * f[2] * f[2] + rn[b]
@@ -687,23 +690,50 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, u, et, er, a, f, road
                 continue
             ok[b, g] = True
             if road:
-                # (A_cl^T - a I) p_zr = -(P a_r + q_zr - K n_r) in the eigenbasis, by Sherman-Morrison;
-                # h = (p_zr . b + n_r) / R
+                # The road-state gain in the closed-loop eigenbasis X = [x_k], x_k = (mu_k - A)^-1 b
+                # (so K^T x_k = -1): P^_kl = x_k^T P x_l = -(sum_m w_m G_m(mu_k) G_m(mu_l) + r) / (mu_k + mu_l),
+                # a sum of products (the closed form of P~ in the open-loop basis cancels in the bridge
+                # block); (A_cl^T - a I) p_zr = -(P a_r + q_zr - K n_r) becomes diagonal,
+                # p^_k = -((P^ a^)_k + sum_m w_m G_m(mu_k) e_mr) / (mu_k - a), and h = (p^ . b^ + n_r) / R,
+                # with b^ = X^-1 b and a^ = X^-1 a_r from the explicit inverse of the Cauchy matrix
+                # 1 / (mu_k - lam_i): b^_k = prod_i (mu_k - lam_i) / prod_{l != k} (mu_k - mu_l),
+                # a^_k = -b^_k sum_i K~_i at_i / (mu_k - lam_i).
+                for k in range(n):
+                    num = 1.0 + 0j
+                    dd = 1.0 + 0j
+                    ah = 0j
+                    g0 = f[0] + 0j
+                    g1 = f[1] + 0j
+                    g2 = f[2] + 0j
+                    for i in range(n):
+                        dk = delta[k] / (lam[g, i] + mu[k]) if assoc[k] == i else mu[k] - lam[g, i]
+                        num *= dk
+                        inv = 1.0 / dk
+                        ah += Kt[i] * at[g, i] * inv
+                        bi = bt[g, i] * inv
+                        g0 += et[g, 0, i] * bi
+                        g1 += et[g, 1, i] * bi
+                        g2 += et[g, 2, i] * bi
+                    for l in range(n):
+                        if l != k:
+                            dd *= mu[k] - mu[l]
+                    bhat[k] = num / dd
+                    ahat[k] = -bhat[k] * ah
+                    Gmu[0, k], Gmu[1, k], Gmu[2, k] = g0, g1, g2
                 nr = (w0 * f[0]) * er[g, 0] + (w1 * f[1]) * er[g, 1] + (w2 * f[2]) * er[g, 2]
+                for k in range(n):
+                    yv[k] = w0 * Gmu[0, k] * er[g, 0] + w1 * Gmu[1, k] * er[g, 1] + w2 * Gmu[2, k] * er[g, 2]
+                for k in range(n):  # y += P^ a^, P^ symmetric
+                    for l in range(k, n):
+                        pkl = -(w0 * Gmu[0, k] * Gmu[0, l] + w1 * Gmu[1, k] * Gmu[1, l] + w2 * Gmu[2, k] * Gmu[2, l]
+                                + rn[b]) / (mu[k] + mu[l])
+                        yv[k] += pkl * ahat[l]
+                        if l != k:
+                            yv[l] += pkl * ahat[k]
                 s1 = 0j
-                s2 = 0j
-                for i in range(n):
-                    v = 0j
-                    for j in range(n):
-                        v += Cm[g, i, j] * Kt[j] * at[g, j]
-                    pa = R * Kt[i] * v - (w0 * et[g, 0, i] * u[g, 0, i] + w1 * et[g, 1, i] * u[g, 1, i]
-                                          + w2 * et[g, 2, i] * u[g, 2, i])
-                    yi = -(pa + (w0 * er[g, 0]) * et[g, 0, i] + (w1 * er[g, 1]) * et[g, 1, i]
-                           + (w2 * er[g, 2]) * et[g, 2, i] - Kt[i] * nr)
-                    dg = lam[g, i] - a
-                    s1 += bt[g, i] * yi / dg
-                    s2 += bt[g, i] * Kt[i] / dg
-                h[b, g] = ((s1 / (1.0 - s2)).real + nr) / R
+                for k in range(n):
+                    s1 -= yv[k] / (mu[k] - a) * bhat[k]
+                h[b, g] = (s1.real + nr) / R
 
 
 def care_family(fam: ModalFamily, W, r, starts, road: bool, workers: int = 2):
@@ -751,7 +781,7 @@ def care_family(fam: ModalFamily, W, r, starts, road: bool, workers: int = 2):
     res = np.zeros((Bn, Gn))
     mr = np.zeros((Bn, Gn))
     ok = np.zeros((Bn, Gn), dtype=bool)
-    data = (fam.lam, fam.Dm, fam.cb, fam.bt, fam.Vi, fam.den, fam.Cm, fam.beta, fam.at, fam.u, fam.et, fam.er,
+    data = (fam.lam, fam.Dm, fam.cb, fam.bt, fam.Vi, fam.den, fam.Cm, fam.beta, fam.at, fam.et, fam.er,
             fam.a, fam.f, bool(road), fam.vehicle, fam.partner, fam.usable, fam.tay, fam.rconv)
 
     def run(sl):
