@@ -568,7 +568,6 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, v
     bhat = np.empty(n, np.complex128)
     ahat = np.empty(n, np.complex128)
     Gmu = np.empty((3, n), np.complex128)   # G_m(mu_k)
-    yv = np.empty(n, np.complex128)
     for b in range(B):
         w0, w1, w2 = Wn[b, 0], Wn[b, 1], Wn[b, 2]
         R = w0 * f[0] * f[0] + w1 * f[1] * f[1] + w2 * f[2] * f[2] + rn[b]
@@ -699,6 +698,11 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, v
                 # 1 / (mu_k - lam_i): b^_k = prod_i (mu_k - lam_i) / prod_{l != k} (mu_k - mu_l),
                 # a^_k = -b^_k sum_i K~_i at_i / (mu_k - lam_i).
                 for k in range(n):
+                    if mirror[k]:  # the conjugate of the zero before it
+                        bhat[k] = np.conj(bhat[k - 1])
+                        ahat[k] = np.conj(ahat[k - 1])
+                        Gmu[0, k], Gmu[1, k], Gmu[2, k] = np.conj(Gmu[0, k - 1]), np.conj(Gmu[1, k - 1]), np.conj(Gmu[2, k - 1])
+                        continue
                     num = 1.0 + 0j
                     dd = 1.0 + 0j
                     ah = 0j
@@ -721,19 +725,17 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, v
                     ahat[k] = -bhat[k] * ah
                     Gmu[0, k], Gmu[1, k], Gmu[2, k] = g0, g1, g2
                 nr = (w0 * f[0]) * er[g, 0] + (w1 * f[1]) * er[g, 1] + (w2 * f[2]) * er[g, 2]
+                s1 = 0.0  # Re sum_k -(y_k / (mu_k - a)) b^_k; a conjugate zero adds the conjugate term
                 for k in range(n):
-                    yv[k] = w0 * Gmu[0, k] * er[g, 0] + w1 * Gmu[1, k] * er[g, 1] + w2 * Gmu[2, k] * er[g, 2]
-                for k in range(n):  # y += P^ a^, P^ symmetric
-                    for l in range(k, n):
-                        pkl = -(w0 * Gmu[0, k] * Gmu[0, l] + w1 * Gmu[1, k] * Gmu[1, l] + w2 * Gmu[2, k] * Gmu[2, l]
-                                + rn[b]) / (mu[k] + mu[l])
-                        yv[k] += pkl * ahat[l]
-                        if l != k:
-                            yv[l] += pkl * ahat[k]
-                s1 = 0j
-                for k in range(n):
-                    s1 -= yv[k] / (mu[k] - a) * bhat[k]
-                h[b, g] = (s1.real + nr) / R
+                    if mirror[k]:
+                        continue
+                    y = w0 * Gmu[0, k] * er[g, 0] + w1 * Gmu[1, k] * er[g, 1] + w2 * Gmu[2, k] * er[g, 2]
+                    for l in range(n):  # y += (P^ a^)_k
+                        y -= (w0 * Gmu[0, k] * Gmu[0, l] + w1 * Gmu[1, k] * Gmu[1, l] + w2 * Gmu[2, k] * Gmu[2, l]
+                              + rn[b]) / (mu[k] + mu[l]) * ahat[l]
+                    term = -(y / (mu[k] - a) * bhat[k]).real
+                    s1 += 2.0 * term if k + 1 < n and mirror[k + 1] else term
+                h[b, g] = (s1 + nr) / R
 
 
 def care_family(fam: ModalFamily, W, r, starts, road: bool, workers: int = 2):
