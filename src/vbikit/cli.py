@@ -172,7 +172,7 @@ def cmd_simulate(args) -> int:
     from .report import plot_responses, write_json
 
     s = _scenario(args)
-    out = _out_dir(args.out) if args.out else None  # refused before any work if it is a file
+    out = _out_path(args.out) if args.out else None  # refused before any work if it is a file
     plan, res, ctl = run_case(s)
     summ = metrics.summary(res)
     summ["record"] = {"rms": metrics.summary(res, window="record")["rms"]}
@@ -333,7 +333,7 @@ def cmd_optimize(args) -> int:
 
     if args.resume is None and args.out is None:
         raise VbikitError("give --out DIR (or --resume DIR to continue an interrupted run)")
-    out = Path(args.resume) if args.resume else _out_dir(args.out)
+    out = Path(args.resume) if args.resume else _out_path(args.out)
     run_file = out / "run.json"
     if args.resume:
         if not run_file.is_file():
@@ -400,7 +400,7 @@ def cmd_paper(args) -> int:
     from .paper import run_paper
 
     s = _scenario(args)
-    out = _out_dir(args.out)
+    out = _out_path(args.out)
     summ = run_paper(s, out, quick=args.quick, log=lambda m: print(m, file=sys.stderr, flush=True))
     print(f"report written to {out / 'report.html'} (and report.md, summary.json, figures/) in {summ['elapsed_s']:.0f} s")
     if args.readme:
@@ -506,7 +506,7 @@ def cmd_study(args) -> int:
     from . import study as st_mod
 
     st = st_mod.load_study(args.study)
-    out = _out_dir(args.out)
+    out = _out_path(args.out)
     if args.workers is not None and args.workers < 1:
         raise VbikitError(f"--workers {args.workers}: must be >= 1 (leave it out to run serially)")
     mode = (f"{args.workers} Dask workers" if args.workers else
@@ -595,7 +595,7 @@ def add_study_parser(sub) -> None:
 _EXTRA.append(add_study_parser)
 
 
-def _out_dir(path, flag: str = "--out") -> Path:
+def _out_path(path, flag: str = "--out") -> Path:
     """An output folder to be: refused in one line if it is a file (created later, by the writers,
     only once the input has been checked)."""
     out = Path(path)

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from . import bridge as _bridge
+from . import pso as _pso
 from . import road as _road
 from .errors import ConfigError, ParameterError, VbikitError
 from .simulate import DEFAULT_DT, DEFAULT_DT_CONTROLLED
@@ -235,21 +236,24 @@ class ControllerConfig:
                    schedule=self.schedule, r=self.r, force_limit=self.force_limit, n_min=n_min)
 
 
+_PSO_DEFAULTS = _pso.PSOOptions()  # the optimiser's own defaults (the paper's, Sec. 4.1): one source
+
+
 @dataclass(frozen=True)
 class PSOConfig:
     """``[pso]``: the weight-tuning run (paper Sec. 4.1 defaults)."""
 
-    particles: int = 100
-    iterations: int = 100
-    inertia: float = 0.8
-    w_start: float | None = None
-    w_end: float | None = None
-    c1: float = 1.5
-    c2: float = 1.5
+    particles: int = _PSO_DEFAULTS.particles
+    iterations: int = _PSO_DEFAULTS.iterations
+    inertia: float = _PSO_DEFAULTS.inertia
+    w_start: float | None = _PSO_DEFAULTS.w_start
+    w_end: float | None = _PSO_DEFAULTS.w_end
+    c1: float = _PSO_DEFAULTS.c1
+    c2: float = _PSO_DEFAULTS.c2
     lower: float = 1e5
     upper: float = 1e15
     seed: int = 0
-    elite: int = 1
+    elite: int = _PSO_DEFAULTS.elite
     road_seeds: tuple = ()  # robust tuning: average fitness over these road seeds
 
     def __post_init__(self):
@@ -259,14 +263,12 @@ class PSOConfig:
 
     def options(self, particles: int | None = None, iterations: int | None = None):
         """The :class:`pso.PSOOptions` of these settings (``particles``/``iterations`` override)."""
-        from . import pso
-
         try:
-            return pso.PSOOptions(particles=self.particles if particles is None else particles,
+            return _pso.PSOOptions(particles=self.particles if particles is None else particles,
                                   iterations=self.iterations if iterations is None else iterations,
                                   inertia=self.inertia, w_start=self.w_start, w_end=self.w_end, c1=self.c1,
                                   c2=self.c2, elite=self.elite)
-        except pso.PSOError as e:
+        except _pso.PSOError as e:
             raise ParameterError(f"pso.{e}") from None
 
 

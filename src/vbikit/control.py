@@ -324,6 +324,7 @@ class ModalFamily:
     """
 
     lam: np.ndarray      # (G, n) eigenvalues of A
+    d: np.ndarray        # (G, n) lam^2, the poles of the secular function
     Dm: np.ndarray       # (G, n, n) d_p - d_j, d = lam^2
     cb: np.ndarray       # (G, 3, n) c^(m), the secular-function numerators per unit weight
     bt: np.ndarray       # (G, n) V^-1 b
@@ -417,7 +418,7 @@ def modal_family(A, b, E, f, road=None, vehicle_states=None) -> ModalFamily:
     rconv = np.abs(d).min(axis=1)
     usable &= np.all(np.isfinite(tay), axis=(1, 2))
     c = np.ascontiguousarray  # one compiled kernel for every call: C-contiguous arrays throughout
-    return ModalFamily(lam=c(lam), Dm=c(Dm), cb=c(cb), bt=c(bt), Vi=c(Vi), den=c(den), Cm=c(Cm), beta=c(beta),
+    return ModalFamily(lam=c(lam), d=c(d), Dm=c(Dm), cb=c(cb), bt=c(bt), Vi=c(Vi), den=c(den), Cm=c(Cm), beta=c(beta),
                        at=c(at, dtype=complex), et=c(et), er=er, a=a,
                        f=c(f, dtype=float), vehicle=veh, partner=c(partner, dtype=np.int64), usable=usable,
                        tay=c(tay), rconv=c(rconv))
@@ -438,12 +439,12 @@ def _nearest_other(Dm, g, p, dk, n):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _nearest_pole(lam, g, tau, n):  # pragma: no cover - compiled
+def _nearest_pole(d, g, tau, n):  # pragma: no cover - compiled
     """The pole d_q = lam_q^2 nearest to ``tau``."""
     q = 0
     dq = np.inf
     for j in range(n):
-        z = tau - lam[g, j] * lam[g, j]
+        z = tau - d[g, j]
         dj = z.real * z.real + z.imag * z.imag
         if dj < dq:
             q, dq = j, dj
@@ -523,18 +524,18 @@ def _polish_taylor(tay, g, w0, w1, w2, r, tau):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _polish_origin(lam, c, R, g, tau, n):  # pragma: no cover - compiled
+def _polish_origin(d, c, R, g, tau, n):  # pragma: no cover - compiled
     """A zero nearer the origin than any pole, in tau itself (relative accuracy of a small tau, hence of
     mu = -sqrt(tau)): Newton on Psi (tau - d_q), q the nearest pole. Returns (tau, converged)."""
     done = False
     for it in range(20):
-        q = _nearest_pole(lam, g, tau, n)
-        e = tau - lam[g, q] * lam[g, q]
+        q = _nearest_pole(d, g, tau, n)
+        e = tau - d[g, q]
         S = R + 0j
         Sp = 0j
         for j in range(n):
             if j != q:
-                inv = 1.0 / (tau - lam[g, j] * lam[g, j])
+                inv = 1.0 / (tau - d[g, j])
                 t = c[j] * inv
                 S += t
                 Sp -= t * inv
@@ -548,7 +549,7 @@ def _polish_origin(lam, c, R, g, tau, n):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, veh, partner, usable, tay, rconv,
+def _family_kernel(lam, d, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, veh, partner, usable, tay, rconv,
                    Wn, rn, starts, K, h, res, maxre, ok):  # pragma: no cover - compiled
     """Designs of :func:`care_family`, one weight vector ``b`` and position ``g`` at a time (see the notes above).
 
@@ -595,8 +596,8 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, v
                 if t.imag < 0.0 or m >= n:
                     continue
                 tau = t * t
-                q = _nearest_pole(lam, g, tau, n)
-                assoc[m], delta[m], mirror[m] = q, tau - lam[g, q] * lam[g, q], False
+                q = _nearest_pole(d, g, tau, n)
+                assoc[m], delta[m], mirror[m] = q, tau - d[g, q], False
                 m += 1
                 if t.imag > 0.0 and m < n:
                     assoc[m], mirror[m] = partner[g, q], True
@@ -611,13 +612,13 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, v
                     continue
                 p, dk, conv = _newton_near_poles(Dm, c, R, g, assoc[k], delta[k], n)
                 good = good and conv
-                tau = lam[g, p] * lam[g, p] + dk
+                tau = d[g, p] + dk
                 at2 = tau.real * tau.real + tau.imag * tau.imag
                 if good and at2 < (TAYLOR_RADIUS * rconv[g]) ** 2:
                     dk, good = _polish_taylor(tay, g, w0, w1, w2, rn[b], tau)
                     p = -1
                 elif good and at2 < dk.real * dk.real + dk.imag * dk.imag:
-                    dk, good = _polish_origin(lam, c, R, g, tau, n)
+                    dk, good = _polish_origin(d, c, R, g, tau, n)
                     p = -1
                 assoc[k] = p
                 delta[k] = dk
@@ -626,7 +627,7 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, v
             mr = -np.inf
             for k in range(n):
                 if assoc[k] >= 0:
-                    mu[k] = -np.sqrt(lam[g, assoc[k]] * lam[g, assoc[k]] + delta[k])
+                    mu[k] = -np.sqrt(d[g, assoc[k]] + delta[k])
                 else:
                     mu[k] = -np.sqrt(delta[k])
                 mr = max(mr, mu[k].real)
@@ -710,9 +711,9 @@ def _family_kernel(lam, Dm, cb, bt, Vi, den, Cm, beta, at, et, er, a, f, road, v
                     g1 = f[1] + 0j
                     g2 = f[2] + 0j
                     for i in range(n):
-                        dk = delta[k] / (lam[g, i] + mu[k]) if assoc[k] == i else mu[k] - lam[g, i]
-                        num *= dk
-                        inv = 1.0 / dk
+                        dki = delta[k] / (lam[g, i] + mu[k]) if assoc[k] == i else mu[k] - lam[g, i]
+                        num *= dki
+                        inv = 1.0 / dki
                         ah += Kt[i] * at[g, i] * inv
                         bi = bt[g, i] * inv
                         g0 += et[g, 0, i] * bi
@@ -783,7 +784,7 @@ def care_family(fam: ModalFamily, W, r, starts, road: bool, workers: int = 2):
     res = np.zeros((Bn, Gn))
     mr = np.zeros((Bn, Gn))
     ok = np.zeros((Bn, Gn), dtype=bool)
-    data = (fam.lam, fam.Dm, fam.cb, fam.bt, fam.Vi, fam.den, fam.Cm, fam.beta, fam.at, fam.et, fam.er,
+    data = (fam.lam, fam.d, fam.Dm, fam.cb, fam.bt, fam.Vi, fam.den, fam.Cm, fam.beta, fam.at, fam.et, fam.er,
             fam.a, fam.f, bool(road), fam.vehicle, fam.partner, fam.usable, fam.tay, fam.rconv)
 
     def run(sl):
