@@ -176,4 +176,7 @@ def test_optimize_a_skyhook_through_the_cli(tmp_path, capsys):
     assert cli.main(["optimize", "--config", str(cfg), "--controller", "skyhook", "--reading", "road-blind",
                      "--out", str(tmp_path / "o2")]) == 2
     assert "--reading is an LQR option" in capsys.readouterr().err
-    assert cli.main(["optimize", "--config", str(cfg), "--fitness", "comfort", "--out", str(tmp_path / "o3")]) == 2
+    assert cli.main(["optimize", "--config", str(cfg), "--controller", "skyhook", "--force-penalty", "0.5",
+                     "--out", str(tmp_path / "o3")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--fitness comfort" in err

@@ -532,27 +532,37 @@ _RUN_OPTIONS = (("particles", "--particles"), ("iterations", "--iterations"), ("
                 ("landscape", "--landscape"))
 
 
+#: What a weight tuning tunes and by which fitness (``--controller``, ``--fitness``, ``--force-penalty``), and
+#: their defaults: a run.json records those given otherwise (so a default run's tag is what it always was).
+_TUNING_DEFAULTS = {"controller": "lqr", "fitness": "H", "force_penalty": 0.0}
+
+
 def _run_tag(scenario: dict, options: dict) -> str:
     """SHA-256 of what determines the PSO's trajectory: the scenario and the swarm options."""
-    key = {"scenario": scenario, **{k: options[k] for k in ("particles", "iterations", "pso_seed")}}
+    key = {"scenario": scenario, **{k: options[k] for k in ("particles", "iterations", "pso_seed")},
+           **{k: options[k] for k in _TUNING_DEFAULTS if k in options}}
     return hashlib.sha256(json.dumps(key, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
 def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, reading=None, design=None,
-                 resume=False, landscape_n=25, quiet=False, run_info=None, tag=""):
+                 resume=False, landscape_n=25, quiet=False, run_info=None, tag="", fitness="H", controller="lqr",
+                 force_penalty=0.0):
     """The ``optimize`` command's work; returns (TuningResult, best dict).
 
     ``run_info`` (a dict) is written to ``out/run.json`` once the problem is
     built (the input has then been checked); ``tag`` identifies the run in
     the PSO checkpoint. The result files are written as one set
     (``files.FileSet``: staged, moved in together, ``manifest.json`` last).
+    ``fitness``, ``controller`` (``"lqr"`` or ``"lqg"``) and ``force_penalty``
+    are those of ``tuning.tuning_problem``.
     """
     from . import tuning
     from .files import write_json
     from .report import preload_pyplot, tuning_record, write_tuning_files
 
     seed = s.pso.seed if seed is None else seed
-    prob = tuning.tuning_problem(s, reading=reading, design=design)
+    prob = tuning.tuning_problem(s, reading=reading, design=design, fitness=fitness, controller=controller,
+                                 force_penalty=force_penalty)
     opts = tuning.pso_options(s, particles, iterations)
     out.mkdir(parents=True, exist_ok=True)
     if run_info is not None:
@@ -599,6 +609,7 @@ def _stored_run(args, out: Path):
     try:
         stored = config.from_dict(saved["scenario"])
         options = {k: saved["options"][k] for k, _ in _RUN_OPTIONS}
+        options.update({k: saved["options"][k] for k in _TUNING_DEFAULTS if k in saved["options"]})
         if saved.get("tag") != _run_tag(config.to_dict(stored), options):
             raise ValueError("its tag does not match its scenario and options")
     except (KeyError, TypeError, ValueError, VbikitError) as e:
@@ -634,7 +645,7 @@ def _flat_dict(d, prefix=""):
 
 
 def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, iterations=None, seed=None,
-                      quiet=False) -> dict:
+                      quiet=False, force_penalty: float = 0.0) -> dict:
     """``vbikit optimize --controller skyhook|groundhook|hybrid``: the PSO of the law's damping
     (``tuning.tune_hook``); ``best.json``, ``best.toml`` and ``history.csv`` written as one set.
 
@@ -648,6 +659,8 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
         Override ``[pso]``.
     quiet : bool
         No progress lines.
+    force_penalty : float
+        Comfort fitness: cost per kN of RMS actuator force, 1/kN.
 
     Returns
     -------
@@ -657,13 +670,14 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
     from . import config, tuning
     from .files import FileSet
 
-    prob = tuning.hook_problem(s, kind, fitness=fitness)
+    prob = tuning.hook_problem(s, kind, fitness=fitness, force_penalty=force_penalty)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
     res = tuning.tune_hook(prob, opts, seed=seed, callback=None if quiet else _Progress(opts.iterations))
     params = {k: float(v) for k, v in zip(prob.parameters, res.theta)}
     ratio_names = (("weighted_body_acceleration",) + tuning.RATIO_KEYS[1:]) if fitness == "comfort" else tuning.RATIO_KEYS
-    best = {"controller": kind, "mode": prob.law.mode, "fitness_kind": fitness, "parameters": params,
+    best = {"controller": kind, "mode": prob.law.mode, "fitness_kind": fitness, "force_penalty": float(force_penalty),
+            "parameters": params,
             "fitness": float(res.H), "feasible": bool(res.feasible),
             "ratios": {k: float(v) for k, v in zip(ratio_names, res.ratios)},
             "particles": opts.particles, "iterations": int(res.pso.iterations), "pso_seed": seed,
@@ -679,14 +693,35 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
     return best
 
 
+def _tuning_choice(args, stored=None) -> dict:
+    """``--controller``, ``--fitness``, ``--force-penalty`` of a weight tuning (LQR, LQG), checked before any work;
+    on ``--resume`` those stored in run.json, which the options given now must agree with."""
+    given = {"controller": getattr(args, "controller", None), "fitness": getattr(args, "fitness", None),
+             "force_penalty": getattr(args, "force_penalty", None)}
+    flags = {"controller": "--controller", "fitness": "--fitness", "force_penalty": "--force-penalty"}
+    if stored is not None:
+        run = {k: stored.get(k, v) for k, v in _TUNING_DEFAULTS.items()}
+        for k, v in given.items():
+            if v is not None and v != run[k]:
+                raise VbikitError(f"--resume {args.resume}: {flags[k]} {v} contradicts the stored run "
+                                  f"({flags[k]} {run[k]}); leave it out to resume, or start a new run with --out")
+        return run
+    run = {k: _TUNING_DEFAULTS[k] if v is None else v for k, v in given.items()}
+    if run["force_penalty"] and run["fitness"] != "comfort":
+        raise VbikitError(f"--force-penalty {run['force_penalty']:g}: a term of the comfort fitness; give "
+                          "--fitness comfort (or bound the force with --force-limit)")
+    if not (math.isfinite(run["force_penalty"]) and run["force_penalty"] >= 0):
+        raise VbikitError(f"--force-penalty {run['force_penalty']!r} must be a finite number >= 0 (per kN of RMS force)")
+    if run["controller"] == "lqg" and getattr(args, "schedule", None) is not None:
+        raise VbikitError("--schedule is an LQR option: the LQG's gains and filter are designed at one position")
+    return run
+
+
 def cmd_optimize(args) -> int:
     from . import config
 
-    if getattr(args, "controller", None) not in (None, "lqr"):
+    if getattr(args, "controller", None) not in (None, "lqr", "lqg"):
         return _cmd_optimize_hook(args)
-    if args.fitness not in (None, "H"):
-        raise VbikitError(f"--fitness {args.fitness}: the LQR tuning uses the paper's H; comfort is for "
-                          "--controller skyhook|groundhook|hybrid")
     if args.resume is None and args.out is None:
         raise VbikitError("give --out DIR (or --resume DIR to continue an interrupted run)")
     if args.resume is not None and args.out is not None:
@@ -696,7 +731,9 @@ def cmd_optimize(args) -> int:
         if not out.is_dir():
             raise VbikitError(f"--resume {args.resume}: no such folder; start a run with --out {args.resume}")
         s, options, _ = _stored_run(args, out)
+        tuned = _tuning_choice(args, options)
     else:
+        tuned = _tuning_choice(args)
         s = _scenario(args)
         config.check_one_quarter_car(s, "vbikit optimize")
         _check_pso_flags(args, s)
@@ -704,10 +741,11 @@ def cmd_optimize(args) -> int:
         options = {"particles": opts.particles, "iterations": opts.iterations,
                    "pso_seed": s.pso.seed if args.pso_seed is None else args.pso_seed,
                    "landscape": 25 if args.landscape is None else args.landscape}
+        options.update({k: v for k, v in tuned.items() if v != _TUNING_DEFAULTS[k]})
     n_seeds = 1 if (s.road.file is not None or s.road.smooth) else max(1, len(s.pso.road_seeds))
     batch = max(options["particles"], 100 if options["landscape"] else 0)  # the landscape runs 100 at a time
     _check_crossing_memory(s, f"a PSO iteration ({batch} weight vectors x {n_seeds} road seeds)",
-                           batch=batch * n_seeds, controlled=True)
+                           batch=batch * n_seeds, histories=int(tuned["fitness"] == "comfort"), controlled=True)
     scen = config.to_dict(s)
     tag = _run_tag(scen, options)
     run_info = None if args.resume is not None else {
@@ -716,17 +754,18 @@ def cmd_optimize(args) -> int:
     with _lock(out, args, "--resume" if args.resume is not None else "--out"):
         res, best = run_optimize(s, out, options["particles"], options["iterations"], options["pso_seed"],
                                  resume=args.resume is not None, landscape_n=options["landscape"],
-                                 run_info=run_info, tag=tag)
+                                 run_info=run_info, tag=tag, **tuned)
     if res.pso.stopped == "interrupted":
         print(f"interrupted after iteration {res.pso.iterations}; the checkpoint in {out} is intact. "
               f"Resume with: vbikit optimize --resume {out}", file=sys.stderr)
         return 130
     r = best["ratios"]
-    print(f"PSO-LQR ({best['reading']}, {best['design']}, {best['schedule']}): {best['particles']} particles x "
+    print(f"PSO-{best['controller'].upper()} ({best['reading']}, {best['design']}, {best['schedule']}): "
+          f"{best['particles']} particles x "
           f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
     print(f"  weights theta = ({', '.join(f'{x:.4g}' for x in best['weights'])}); "
           f"theta2/theta1 = {best['weight_ratios']['theta2/theta1']:.4g}, theta3/theta1 = {best['weight_ratios']['theta3/theta1']:.4g}")
-    print(f"  fitness H = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
+    print(f"  fitness {best['fitness_kind']} = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in r.items()))
     files = "best.json, best.toml, history.csv, convergence.png" + (", landscape.csv, landscape.png" if options["landscape"] else "")
     print(f"results written to {out} ({files})")
@@ -746,8 +785,13 @@ def _cmd_optimize_hook(args) -> int:
     config.check_one_quarter_car(s, "vbikit optimize")
     _check_pso_flags(args, s)
     fitness = args.fitness or "H"
+    if args.force_penalty and fitness != "comfort":
+        raise VbikitError(f"--force-penalty {args.force_penalty:g}: a term of the comfort fitness; give --fitness comfort")
+    if args.force_penalty is not None and not (math.isfinite(args.force_penalty) and args.force_penalty >= 0):
+        raise VbikitError(f"--force-penalty {args.force_penalty!r} must be a finite number >= 0 (per kN of RMS force)")
     with _lock(out, args, "--out"):
-        best = run_optimize_hook(s, out, args.controller, fitness, args.particles, args.iterations, args.pso_seed)
+        best = run_optimize_hook(s, out, args.controller, fitness, args.particles, args.iterations, args.pso_seed,
+                                 force_penalty=args.force_penalty or 0.0)
     print(f"PSO of the {best['mode']} {best['controller']} ({fitness} fitness): {best['particles']} particles x "
           f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
     print("  " + ", ".join(f"{k} = {v:.4g} N s/m" for k, v in best["parameters"].items())
@@ -773,12 +817,14 @@ def _add_optimize(sub):
     p.add_argument("--schedule", choices=["frozen", "constant"],
                    help="gain schedule of the LQR designs (frozen: the paper's reading; constant: ~5x faster)")
     p.add_argument("--landscape", type=int, metavar="N", help="N x N weight-ratio map (default 25; 0: none)")
-    p.add_argument("--controller", choices=["lqr", "skyhook", "groundhook", "hybrid"],
-                   help="what to tune: the LQR weights (default) or a hook law's damping ([controller] gives its "
-                        "mode, damper range and force limit)")
+    p.add_argument("--controller", choices=["lqr", "lqg", "skyhook", "groundhook", "hybrid"],
+                   help="what to tune: the LQR weights (default), the LQR weights of the LQG from the [controller] "
+                        "sensors, or a hook law's damping ([controller] gives its mode, damper range and force limit)")
     p.add_argument("--fitness", choices=["H", "comfort"],
                    help="H: the paper's sum of RMS ratios (default); comfort: ISO 2631-1 W_k ratio with travel and "
-                        "tire-deflection limits (hook laws)")
+                        "tire-deflection limits")
+    p.add_argument("--force-penalty", dest="force_penalty", type=float, metavar="P",
+                   help="comfort fitness: added cost per kN of RMS actuator force (default 0)")
     where = p.add_mutually_exclusive_group(required=True)  # the usage shows one of them is required
     where.add_argument("--out", metavar="DIR", help="output folder of a new run")
     where.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")

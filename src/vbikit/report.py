@@ -587,7 +587,28 @@ def tuning_record(problem, result, options, seed: int) -> dict:
     best["pso_seed"] = seed
     best["particles"], best["iterations_requested"] = options.particles, options.iterations
     best["passive_rms"] = {k: float(v) for k, v in zip(tuning.RATIO_KEYS, problem.passive.mean(axis=0))}
+    best.update(_tuning_kind(problem, best))
     return best
+
+
+def _tuning_kind(problem, best: dict) -> dict:
+    """The controller in the loop and the fitness of a tuning record (LQG, comfort: docs/model.md §10)."""
+    fitness = getattr(problem, "fitness", "H")
+    kind = {"controller": getattr(problem, "controller", "lqr"), "fitness_kind": fitness}
+    if fitness == "comfort":
+        kind["force_penalty"] = float(problem.force_penalty)
+        r = best["ratios"]
+        kind["ratios"] = {"weighted_body_acceleration": r["body_acceleration"],
+                          **{k: v for k, v in r.items() if k != "body_acceleration"}}
+        kind["passive_rms"] = {**best["passive_rms"],
+                               "wk_rms_body_acceleration": float(problem.passive_wk.mean())}
+    if kind["controller"] == "lqg":
+        lqg = problem.lqg
+        kind["schedule"] = "frozen"
+        kind["sensors"] = list(lqg.sensors)
+        kind["noise"] = [float(x) for x in lqg.noise_std]
+        kind["noise_seed"] = int(lqg.seed)
+    return kind
 
 
 def write_tuning_files(out, s, problem, result, options, seed: int, landscape_n: int = 25) -> TuningFiles:
@@ -628,7 +649,8 @@ def write_tuning_files(out, s, problem, result, options, seed: int, landscape_n:
     best = tuning_record(problem, result, options, seed)
     rows = ["iteration,best_fitness,mean_fitness"] + [
         f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in enumerate(zip(result.pso.best_cost, result.pso.mean_cost))]
-    best_s = config.with_values(s, {"controller.kind": "lqr", "controller.weights": [float(x) for x in result.theta],
+    best_s = config.with_values(s, {"controller.kind": best["controller"],
+                                    "controller.weights": [float(x) for x in result.theta],
                                     "controller.reading": problem.lqr.reading, "controller.design": problem.lqr.design,
                                     "controller.schedule": problem.lqr.schedule, "simulation.dt": problem.plan.dt,
                                     "pso.particles": options.particles, "pso.iterations": options.iterations,
@@ -645,8 +667,8 @@ def write_tuning_files(out, s, problem, result, options, seed: int, landscape_n:
         fs.write_json("best.json", best)
         fs.write_text("history.csv", "\n".join(rows) + "\n")
         plot_convergence(result.pso.best_cost, result.pso.mean_cost, fs.path("convergence.png"))
-        fs.write_text("best.toml", f"# written by vbikit {__version__}: the PSO-LQR weights and every parameter "
-                      "of the run (PSO options as run)\n" + config.to_toml(best_s, full=True))
+        fs.write_text("best.toml", f"# written by vbikit {__version__}: the PSO-{best['controller'].upper()} weights "
+                      "and every parameter of the run (PSO options as run)\n" + config.to_toml(best_s, full=True))
         if land is not None:
             a, b, cost = land
             lines = ["log10_theta2_over_theta1,log10_theta3_over_theta1,fitness"] + [

@@ -12,13 +12,20 @@ costs ``inf``. With several road seeds the ratios are averaged over the seeds
 
 The whole swarm is one batched Riccati design (``control.design_gains``) and
 one batched simulation (``simulate.simulate``) per iteration.
+
+Selectable fitness (``fitness="comfort"``, the same definition for the LQR, the LQG and the hook
+laws, :func:`_constrained_fitness`): the ISO 2631-1 ``W_k``-weighted body acceleration RMS over the
+passive one, plus ``force_penalty`` per kN of RMS actuator force, feasible when the suspension
+travel and the tire deflection RMS do not exceed the passive car's. ``controller="lqg"`` tunes
+the LQR weights of an LQG (``control.LQG``: the gains act on the Kalman estimate from the
+``[controller]`` sensors); every particle sees the same sensor noise realisation on a road.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -29,11 +36,11 @@ from .control import LQR
 from .errors import ParameterError, VbikitError
 from .files import NonFiniteError
 from .simulate import Plan, road_inputs, simulate
-from .system import Feedback
+from .system import EstimatorFeedback, Feedback
 
 __all__ = ["TuningProblem", "tuning_problem", "Evaluation", "evaluate", "fitness", "tune", "TuningResult", "RATIO_KEYS",
            "Landscape", "landscape", "TuningError", "HOOK_FITNESS", "HOOK_PARAMETERS", "HookProblem", "hook_problem",
-           "evaluate_hook", "tune_hook"]
+           "evaluate_hook", "tune_hook", "FITNESSES", "TUNED_CONTROLLERS"]
 
 
 class TuningError(VbikitError):
@@ -54,19 +61,32 @@ class TuningProblem:
     seeds: tuple
     lower: float
     upper: float
+    fitness: str = "H"            # one of FITNESSES
+    force_penalty: float = 0.0    # comfort fitness: cost per kN of RMS actuator force, 1/kN
+    passive_wk: np.ndarray | None = None  # (S,) passive W_k-weighted body acceleration RMS, m/s^2 (comfort)
+    lqg: object = None            # control.LQG template (controller="lqg"): the LQR weights act on its estimate
 
     @property
     def n_seeds(self) -> int:
         return self.road_inputs.shape[2]
 
+    @property
+    def controller(self) -> str:
+        """``"lqg"`` or ``"lqr"``: the controller in the loop."""
+        return "lqr" if self.lqg is None else "lqg"
+
 
 def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None,
-                   plan: Plan | None = None) -> TuningProblem:
+                   plan: Plan | None = None, fitness: str = "H", force_penalty: float = 0.0,
+                   controller: str = "lqr") -> TuningProblem:
     """Build the tuning problem of a scenario (its road seed, or ``road_seeds`` for robust tuning).
 
     ``reading``, ``design`` and ``schedule`` override the scenario's controller
     settings; ``plan`` reuses a discretised crossing of the scenario (built with
-    the controlled time step otherwise).
+    the controlled time step otherwise). ``controller="lqg"`` puts the scenario's
+    LQG in the loop (``[controller]`` sensors, noise, noise_seed, reading, design,
+    r, force_limit; the filter's road model of ``[road]``): the tuned weights are its
+    LQR's, acting on the estimate.
 
     Parameters
     ----------
@@ -74,9 +94,15 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
     road_seeds : sequence of int, optional
         Road seeds of robust tuning (default ``[pso] road_seeds`` or ``road.seed``).
     reading, design, schedule : str, optional
-        LQR settings overriding the scenario's.
+        LQR settings overriding the scenario's (``schedule`` does not apply to the LQG).
     plan : simulate.Plan, optional
         A discretised crossing of ``s`` to reuse.
+    fitness : {"H", "comfort"}
+        The paper's ``H`` or the constrained ISO 2631-1 comfort (module docstring).
+    force_penalty : float
+        Comfort fitness: added cost per kN of RMS actuator force, 1/kN (>= 0).
+    controller : {"lqr", "lqg"}
+        The controller in the loop.
 
     Returns
     -------
@@ -86,8 +112,16 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
     ------
     TuningError
         A passive RMS that is zero or not finite (the fitness divides by it).
+    errors.ParameterError
+        An unknown fitness or controller, a bad force penalty, a schedule for the LQG.
     """
     check_one_quarter_car(s, "the PSO tuning")
+    _check_fitness(fitness, force_penalty)
+    if controller not in TUNED_CONTROLLERS:
+        raise ParameterError(f"controller = {controller!r} has no weight tuning; choose one of "
+                             f"{', '.join(TUNED_CONTROLLERS)}")
+    if controller == "lqg":
+        _check_lqg(s, schedule)
     seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
     plan = build_plan(s, build_system(s), controlled=True) if plan is None else plan
     # the fitness reads the on-bridge window only: stop the crossing where the wheel leaves the span
@@ -99,13 +133,95 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
     else:
         prof = build_road(s, plan, seeds=list(seeds))
     E = road_inputs(plan, prof)
-    rms = simulate(plan, E, None, store=False, outputs=RATIO_KEYS).rms()
-    passive = np.stack([rms[k] for k in RATIO_KEYS], axis=1)
+    if fitness == "H":
+        rms = simulate(plan, E, None, store=False, outputs=RATIO_KEYS).rms()
+        passive = np.stack([rms[k] for k in RATIO_KEYS], axis=1)
+        passive_wk = None
+    else:
+        passive, passive_wk = _passive_of(plan, E)
     _check_passive(passive, seeds, s)
     lqr = replace(s.controller.lqr(n_min=s.road.n_min), reading=reading or s.controller.reading,
                   design=design or s.controller.design, schedule=schedule or s.controller.schedule)
+    lqg = None
+    if controller == "lqg":
+        lqg = replace(s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min), reading=lqr.reading,
+                      design=lqr.design)
     return TuningProblem(plan=plan, passive=passive, road_inputs=E, lqr=lqr, seeds=seeds,
-                         lower=s.pso.lower, upper=s.pso.upper)
+                         lower=s.pso.lower, upper=s.pso.upper, fitness=fitness, force_penalty=float(force_penalty),
+                         passive_wk=passive_wk, lqg=lqg)
+
+
+#: The fitnesses of every tuning: the paper's H, or ISO 2631-1 comfort under travel and tire limits.
+FITNESSES = ("H", "comfort")
+#: The controllers whose LQR weights :func:`tuning_problem` tunes.
+TUNED_CONTROLLERS = ("lqr", "lqg")
+
+
+def _check_fitness(fitness: str, force_penalty: float) -> None:
+    """One fitness of ``FITNESSES``; a force penalty >= 0, and only with the comfort fitness."""
+    if fitness not in FITNESSES:
+        raise ParameterError(f"fitness = {fitness!r} must be one of {', '.join(FITNESSES)}")
+    if isinstance(force_penalty, bool) or not isinstance(force_penalty, (int, float)) or not (
+            math.isfinite(force_penalty) and force_penalty >= 0):
+        raise ParameterError(f"force_penalty = {force_penalty!r} must be a finite number >= 0 (1/kN)")
+    if force_penalty and fitness != "comfort":
+        raise ParameterError(f"force_penalty = {force_penalty!r} is a term of the comfort fitness; the fitness "
+                             f"{fitness!r} has none (use fitness 'comfort', or a force limit)")
+
+
+def _check_lqg(s: Scenario, schedule) -> None:
+    """What the LQG in the loop cannot do: a gain schedule (its gains are frozen), a real actuator."""
+    if schedule is not None:
+        raise ParameterError(f"schedule = {schedule!r}: the LQG's gains and filter are designed at one position "
+                             "(frozen); the schedule is an LQR option")
+    if s.controller.actuator() is not None:
+        raise ParameterError("the LQG runs with the ideal actuator; remove controller.bandwidth, rate_limit, "
+                             "sample_rate and delay")
+
+
+def _passive_of(plan: Plan, E: np.ndarray):
+    """Passive RMS of ``RATIO_KEYS`` (S, 3) and ``W_k``-weighted body acceleration RMS (S,) of the roads."""
+    from .metrics import weighted_body_rms
+
+    res = simulate(plan, E, None, store=["body_acceleration"], outputs=RATIO_KEYS)
+    rms = res.rms()
+    return np.stack([rms[k] for k in RATIO_KEYS], axis=1), weighted_body_rms(res)
+
+
+def _fitness_run(fitness: str):
+    """``(outputs, store)`` of the simulations a fitness needs."""
+    if fitness == "comfort":
+        return RATIO_KEYS + ("actuator_force",), ["body_acceleration"]
+    return RATIO_KEYS, False
+
+
+def _constrained_fitness(res, P: int, S: int, passive, passive_wk, fitness: str, force_penalty: float,
+                         designed=True) -> Evaluation:
+    """The fitness of ``P`` controllers on ``S`` roads (case ``p * S + s``), one source for every tuning.
+
+    ``"H"``: ``sum_i M_i / P_i`` of ``RATIO_KEYS``, feasible when every ratio is below 1.
+    ``"comfort"``: ``W_k / W_k,passive + force_penalty * RMS(F) / 1 kN``, feasible when the travel
+    and tire-deflection ratios are at most 1. Ratios are averaged over the roads.
+    """
+    from .metrics import weighted_body_rms
+
+    rms = res.rms()
+    M = np.stack([rms[k] for k in RATIO_KEYS], axis=1).reshape(P, S, 3)
+    per_seed = M / passive[None, :, :]
+    comfort = fitness == "comfort"
+    if comfort:
+        wk = weighted_body_rms(res).reshape(P, S) / passive_wk[None, :]
+        per_seed = np.concatenate([wk[:, :, None], per_seed[:, :, 1:]], axis=2)
+    ratios = per_seed.mean(axis=1)
+    ok = designed & np.all(np.isfinite(ratios), axis=1)
+    if comfort:
+        force = rms["actuator_force"].reshape(P, S).mean(axis=1) / 1e3
+        H = ratios[:, 0] + force_penalty * force
+        feasible = ok & np.all(ratios[:, 1:] <= 1.0, axis=1)
+    else:
+        H = ratios.sum(axis=1)
+        feasible = ok & np.all(ratios < 1.0, axis=1)
+    return Evaluation(ratios=ratios, per_seed=per_seed, H=H, feasible=feasible, ok=ok, M=M)
 
 
 def _check_passive(passive: np.ndarray, seeds, s: Scenario) -> None:
@@ -179,21 +295,67 @@ def evaluate(problem: TuningProblem, theta) -> Evaluation:
     """
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     P, S = theta.shape[0], problem.n_seeds
-    ctl = replace(problem.lqr, weights=theta)
-    fb, info = ctl.feedback_with_info(problem.plan, on_failure="flag")
-    if S > 1:
-        fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
-                      force_limit=fb.force_limit)
+    if problem.lqg is not None:
+        fb, designed = _lqg_feedback(problem, theta)
+        if fb is None:  # no weight vector of the batch has a design
+            nan = np.full((P, S, 3), np.nan)
+            return Evaluation(ratios=nan[:, 0], per_seed=nan, H=np.full(P, np.nan), feasible=designed,
+                              ok=designed, M=nan)
+    else:
+        ctl = replace(problem.lqr, weights=theta)
+        fb, info = ctl.feedback_with_info(problem.plan, on_failure="flag")
+        designed = info["ok"]
+        if S > 1:
+            fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
+                          force_limit=fb.force_limit)
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: particle p on road s
-    res = simulate(problem.plan, E, fb, store=False, outputs=RATIO_KEYS)
-    rms = res.rms()
-    M = np.stack([rms[k] for k in RATIO_KEYS], axis=1).reshape(P, S, 3)
-    per_seed = M / problem.passive[None, :, :]
-    ratios = per_seed.mean(axis=1)
-    ok = info["ok"] & np.all(np.isfinite(ratios), axis=1)
-    H = ratios.sum(axis=1)
-    feasible = ok & np.all(ratios < 1.0, axis=1)
-    return Evaluation(ratios=ratios, per_seed=per_seed, H=H, feasible=feasible, ok=ok, M=M)
+    outputs, store = _fitness_run(problem.fitness)
+    res = simulate(problem.plan, E, fb, store=store, outputs=outputs)
+    return _constrained_fitness(res, P, S, problem.passive, problem.passive_wk, problem.fitness,
+                                problem.force_penalty, designed)
+
+
+@dataclass(frozen=True, eq=False)
+class _CommonNoise(EstimatorFeedback):
+    """An LQG feedback whose case ``p * roads + s`` draws the sensor noise of case ``s``.
+
+    Every particle sees the noise realisation that a crossing of road ``s`` alone sees
+    (``EstimatorFeedback.noise``: case ``b`` of a batch draws from ``(seed, b)``): the particles are
+    compared on the same noise (common random numbers), and the first road's numbers are what
+    ``vbikit simulate`` gives for that road.
+    """
+
+    roads: int = 1
+
+    def noise(self, cases, nt: int) -> np.ndarray:
+        """The sensor noise of ``cases``: that of case ``b % roads``, (len(cases), nt, p)."""
+        return EstimatorFeedback.noise(self, [int(b) % self.roads for b in cases], nt)
+
+
+def _lqg_feedback(problem: TuningProblem, theta: np.ndarray):
+    """One batched LQG feedback for the weight vectors ``theta`` (P, 3), each repeated over the roads.
+
+    A weight vector whose Riccati equation has no acceptable solution is flagged (``designed``
+    False) and runs with a designed vector's gains in its place (its cost is then ``inf``).
+    The filter is weight-independent: one filter, ``P`` regulators, one batched estimator run.
+
+    Returns
+    -------
+    (EstimatorFeedback or None, ndarray (P,) of bool)
+    """
+    from .control import design_gains
+
+    lqg, plan = problem.lqg, problem.plan
+    x_d = -1.0 if lqg.design == "vehicle" else plan.system.length / 2  # as control.LQG.design_on
+    designed = design_gains(plan.system, theta, [x_d], lqg.reading, lqg.design, lqg.r, lqg.n_min,
+                            on_failure="flag", cache=plan.cache.designs).ok
+    if not designed.any():
+        return None, designed
+    th = np.where(designed[:, None], theta, theta[int(np.argmax(designed))][None, :])
+    fb = replace(lqg, weights=th).feedback(plan)
+    parts = {f.name: getattr(fb, f.name) for f in fields(EstimatorFeedback)}
+    parts["K"] = np.repeat(fb.K, problem.n_seeds, axis=0)
+    return _CommonNoise(**parts, roads=problem.n_seeds), designed
 
 
 def _cost(ev: Evaluation) -> np.ndarray:
@@ -355,8 +517,8 @@ def landscape(problem: TuningProblem, n: int = 25, span=(-10.0, 10.0), theta_1: 
 
 # --------------------------------------------------------------------------- tuning a hook law (skyhook ...)
 
-#: The fitness choices of :func:`hook_problem`: the paper's H, or ISO 2631-1 comfort under constraints.
-HOOK_FITNESS = ("H", "comfort")
+#: The fitness choices of :func:`hook_problem` (``FITNESSES``, the same definitions as the LQR's).
+HOOK_FITNESS = FITNESSES
 #: The tuned parameters of each hook law (N s/m, searched on a log scale).
 HOOK_PARAMETERS = {"skyhook": ("c_sky",), "groundhook": ("c_ground",), "hybrid": ("c_sky", "c_ground")}
 
@@ -427,14 +589,12 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
     HookProblem
     """
     from . import control
-    from .metrics import weighted_body_rms
 
     check_one_quarter_car(s, "the hook-law tuning")
     if kind not in HOOK_PARAMETERS:
         raise ParameterError(f"controller.kind = {kind!r} has no hook-law tuning; choose one of "
                              f"{', '.join(HOOK_PARAMETERS)}")
-    if fitness not in HOOK_FITNESS:
-        raise ParameterError(f"fitness = {fitness!r} must be one of {', '.join(HOOK_FITNESS)}")
+    _check_fitness(fitness, force_penalty)
     if not 0.0 < lower < upper:
         raise ParameterError(f"the damping search box [{lower!r}, {upper!r}] N s/m must satisfy 0 < lower < upper")
     seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
@@ -446,14 +606,12 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
     smooth_or_file = s.road.file is not None or s.road.smooth
     prof = build_road(s, plan) if smooth_or_file else build_road(s, plan, seeds=list(seeds))
     E = road_inputs(plan, prof)
-    res = simulate(plan, E, None, store=["body_acceleration"], outputs=RATIO_KEYS)
-    rms = res.rms()
-    passive = np.stack([rms[k] for k in RATIO_KEYS], axis=1)
+    passive, passive_wk = _passive_of(plan, E)
     _check_passive(passive, seeds, s)
     c = s.controller
     cls = {"skyhook": control.Skyhook, "groundhook": control.Groundhook, "hybrid": control.Hybrid}[kind]
     law = cls(mode=c.mode, c_min=c.c_min, c_max=c.c_max, force_limit=c.force_limit)
-    return HookProblem(plan=plan, passive=passive, passive_wk=weighted_body_rms(res), road_inputs=E, law=law,
+    return HookProblem(plan=plan, passive=passive, passive_wk=passive_wk, road_inputs=E, law=law,
                        parameters=HOOK_PARAMETERS[kind], fitness=fitness, lower=lower, upper=upper,
                        force_penalty=force_penalty)
 
@@ -486,31 +644,14 @@ def evaluate_hook(problem: HookProblem, params) -> Evaluation:
         As :func:`evaluate`; for the comfort fitness ``ratios`` holds the
         comfort, travel and tire-deflection ratios and ``H`` the comfort cost.
     """
-    from .metrics import weighted_body_rms
-
     params = np.atleast_2d(np.asarray(params, dtype=float))
     P, S = params.shape[0], problem.road_inputs.shape[2]
     E = np.tile(problem.road_inputs, (1, 1, P))
-    comfort = problem.fitness == "comfort"
-    outs = RATIO_KEYS + (("actuator_force",) if comfort else ())
+    outputs, store = _fitness_run(problem.fitness)
     fb = _hook_feedback(problem, params, S)
-    res = simulate(problem.plan, E, fb, store=["body_acceleration"] if comfort else False, outputs=outs)
-    rms = res.rms()
-    M = np.stack([rms[k] for k in RATIO_KEYS], axis=1).reshape(P, S, 3)
-    per_seed = M / problem.passive[None, :, :]
-    if comfort:
-        wk = weighted_body_rms(res).reshape(P, S) / problem.passive_wk[None, :]
-        per_seed = np.concatenate([wk[:, :, None], per_seed[:, :, 1:]], axis=2)
-    ratios = per_seed.mean(axis=1)
-    ok = np.all(np.isfinite(ratios), axis=1)
-    if comfort:
-        force = rms["actuator_force"].reshape(P, S).mean(axis=1) / 1e3
-        H = ratios[:, 0] + problem.force_penalty * force
-        feasible = ok & np.all(ratios[:, 1:] <= 1.0, axis=1)
-    else:
-        H = ratios.sum(axis=1)
-        feasible = ok & np.all(ratios < 1.0, axis=1)
-    return Evaluation(ratios=ratios, per_seed=per_seed, H=H, feasible=feasible, ok=ok, M=M)
+    res = simulate(problem.plan, E, fb, store=store, outputs=outputs)
+    return _constrained_fitness(res, P, S, problem.passive, problem.passive_wk, problem.fitness,
+                                problem.force_penalty)
 
 
 def tune_hook(problem: HookProblem, options: _pso.PSOOptions, seed: int = 0, callback=None) -> TuningResult:
