@@ -76,6 +76,10 @@ def test_lqg_in_the_loop_shares_the_noise_and_is_its_own_controller(scenario):
         np.testing.assert_array_equal(tuning.evaluate(prob, THETA[i]).M[0], ev.M[i])
     lqr = tuning.evaluate(tuning.tuning_problem(scenario), THETA)
     assert np.all(np.abs(ev.ratios[:, 0] / lqr.ratios[:, 0] - 1) > 1e-4)
+    # several roads: the first is the single-road problem's, bit for bit; the fitness averages the roads
+    two = tuning.evaluate(tuning.tuning_problem(scenario, controller="lqg", road_seeds=(0, 5)), THETA[:2])
+    np.testing.assert_array_equal(two.per_seed[:, 0], ev.per_seed[:2, 0])
+    np.testing.assert_allclose(two.H, two.per_seed.mean(axis=1).sum(axis=1), rtol=1e-15)
 
 
 def test_lqg_weight_vector_without_a_design_costs_inf(scenario, monkeypatch):

@@ -253,13 +253,15 @@ class Evaluation:
     Attributes
     ----------
     ratios : ndarray (P, 3)
-        Active over passive RMS of ``RATIO_KEYS``, averaged over the seeds (dimensionless).
+        Active over passive RMS of ``RATIO_KEYS``, averaged over the seeds (dimensionless); for the
+        comfort fitness the first is the ``W_k``-weighted body acceleration's.
     per_seed : ndarray (P, S, 3)
         The same ratios per road seed.
     H : ndarray (P,)
-        Fitness ``sum(ratios)``.
+        The fitness: ``sum(ratios)`` (``"H"``), or the comfort cost ``ratios[:, 0]`` plus the
+        force penalty (``"comfort"``).
     feasible : ndarray (P,) of bool
-        Designed and every ratio below 1.
+        Designed and every ratio below 1 (``"H"``; ``"comfort"``: travel and tire ratios at most 1).
     ok : ndarray (P,) of bool
         The Riccati design succeeded and the ratios are finite.
     M : ndarray (P, S, 3)
@@ -279,7 +281,10 @@ class Evaluation:
 
 
 def evaluate(problem: TuningProblem, theta) -> Evaluation:
-    """Active/passive RMS ratios of a batch of weight vectors ``theta`` (P, 3).
+    """Active/passive RMS ratios and fitness of a batch of weight vectors ``theta`` (P, 3).
+
+    The controller in the loop is the problem's LQR or LQG (one batched design and one batched
+    simulation of the ``P x S`` cases); the fitness is ``problem.fitness``.
 
     Parameters
     ----------
