@@ -57,6 +57,7 @@ __all__ = [
     "Feedback",
     "DamperFeedback",
     "EstimatorFeedback",
+    "PreviewFeedback",
     "Actuator",
 ]
 
@@ -1009,6 +1010,57 @@ class Feedback:
     @property
     def batch(self) -> int:
         return self.K.shape[0]
+
+
+@dataclass(frozen=True, eq=False)
+class PreviewFeedback(Feedback):
+    """Linear feedback with wheelbase preview (docs/model.md §9, "Wheelbase preview"; several contact points).
+
+    ``F_a = -(K(x_c) z + h(x_c) r + H_f xi)``: the :class:`Feedback` law plus the states ``xi`` of a
+    filter driven by the road elevation under the front contact point ``r_1`` (a delay model of the
+    road the rear contact points will read, ``control.preview_gains``), run in the time loop by the
+    plant's trapezoidal rule,
+
+        (I - dt/2 A_f) xi_{k+1} = (I + dt/2 A_f) xi_k + dt/2 b_f (r_1,k + r_1,k+1),
+
+    from ``xi_0 = S_f [r_1(0), .., r_nw(0)]``.
+
+    Attributes
+    ----------
+    A_f : ndarray (n_f, n_f)
+        Filter dynamics, 1/s.
+    b_f : ndarray (n_f,)
+        Filter input column (per metre of front road elevation), 1/s.
+    H_f : ndarray (B, m, n_f), or (m, n_f) for a batch of one
+        Gains of each actuator on the filter states, N/m.
+    S_f : ndarray (n_f, n_w)
+        Initial filter state per metre of road elevation under each contact point at ``t = 0``.
+    """
+
+    A_f: np.ndarray | None = None
+    b_f: np.ndarray | None = None
+    H_f: np.ndarray | None = None
+    S_f: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.A_f is None or self.b_f is None or self.H_f is None or self.S_f is None:
+            raise ParameterError("preview feedback needs A_f, b_f, H_f and S_f (control.MultiLQR(preview=p) builds it)")
+        A = np.asarray(self.A_f, dtype=float)
+        nf = A.shape[0] if A.ndim == 2 else -1
+        b = np.asarray(self.b_f, dtype=float).reshape(-1)
+        H = np.asarray(self.H_f, dtype=float)
+        H = H[None] if H.ndim == 2 else H
+        S = np.asarray(self.S_f, dtype=float)
+        if (nf < 1 or A.shape != (nf, nf) or b.shape != (nf,) or H.ndim != 3 or H.shape[2] != nf
+                or S.ndim != 2 or S.shape[0] != nf):
+            raise ParameterError(f"preview feedback shapes must be A_f (n_f, n_f), b_f (n_f,), H_f (B, m, n_f), "
+                                 f"S_f (n_f, n_w); got {A.shape}, {b.shape}, {H.shape}, {S.shape}")
+        if not all(np.all(np.isfinite(a)) for a in (A, b, H, S)):
+            raise ParameterError("preview feedback filter or gains contain NaN or infinite values")
+        if np.linalg.eigvals(A).real.max() >= 0:
+            raise ParameterError("preview filter A_f must be stable (every eigenvalue with a negative real part)")
+        for name, val in (("A_f", A), ("b_f", b), ("H_f", H), ("S_f", S)):
+            object.__setattr__(self, name, val)
 
 
 @dataclass(frozen=True, eq=False)

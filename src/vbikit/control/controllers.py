@@ -11,10 +11,11 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ParameterError
-from ..system import Feedback
+from ..system import Feedback, PreviewFeedback
 from .lqr import DesignGains, _check_weights, design_gains
 from .model import DESIGNS, DEFAULT_N_MIN, READINGS
 from .multi import WEIGHTINGS, multi_design_gains
+from .preview import PREVIEW_METHODS, preview_gains, preview_start
 
 __all__ = ["SCHEDULES", "DEFAULT_GRID", "ScheduledGains", "Passive", "LQR", "MultiLQR"]
 
@@ -63,6 +64,24 @@ def _check_options(c) -> None:
         raise ParameterError(f"road n_min = {c.n_min!r} must be a finite number > 0 cycle/m (the road-aware noise model)")
     if c.position is not None and not (isinstance(c.position, (int, float)) and math.isfinite(c.position)):
         raise ParameterError(f"controller position = {c.position!r} must be a finite number (m)")
+    _check_preview(c)
+
+
+def _check_preview(c) -> None:
+    """The wheelbase-preview options (``preview``, ``preview_method``) of :class:`LQR` and :class:`MultiLQR`."""
+    p = c.preview
+    if isinstance(p, bool) or not isinstance(p, (int, np.integer)) or p < 0:
+        raise ParameterError(f"controller.preview = {p!r} must be an integer >= 0 (delay-model states per rear "
+                             "contact point; 0: no preview)")
+    if c.preview_method not in PREVIEW_METHODS:
+        raise ParameterError(f"controller.preview_method = {c.preview_method!r} must be one of "
+                             f"{', '.join(PREVIEW_METHODS)}")
+    if p and c.reading != "road-aware":
+        raise ParameterError(f"controller.preview = {p} needs reading = 'road-aware' (the preview models the "
+                             f"road the rear axles will read); got reading = {c.reading!r}")
+    if p and c.design != "vehicle":
+        raise ParameterError(f"controller.preview = {p} is a design on the vehicle alone: set design = 'vehicle' "
+                             f"(got design = {c.design!r})")
 
 
 def _positions(c, plan) -> np.ndarray:
@@ -125,6 +144,11 @@ class LQR:
         Design position of the constant schedule, m (default midspan).
     n_min : float
         Lowest road spatial frequency, cycle/m (the road-aware noise model).
+    preview : int
+        Wheelbase preview on a vehicle with several axles (:class:`MultiLQR`): delay-model states
+        per rear contact point; 0 (default) none.
+    preview_method : {"chain", "pade"}
+        The delay model of the preview.
     """
 
     weights: object = (1e8, 1e12, 1e14)
@@ -136,6 +160,8 @@ class LQR:
     grid: int = DEFAULT_GRID
     position: float | None = None
     n_min: float = DEFAULT_N_MIN
+    preview: int = 0
+    preview_method: str = "chain"
 
     def __post_init__(self):
         _check_weights(self.weights)
@@ -177,7 +203,8 @@ class LQR:
         """
         return MultiLQR(weights=_kind_weights(self.weights, plan.system.vehicle), reading=self.reading,
                         design=self.design, schedule=self.schedule, r=self.r, force_limit=self.force_limit,
-                        grid=self.grid, position=self.position, n_min=self.n_min)
+                        grid=self.grid, position=self.position, n_min=self.n_min, preview=self.preview,
+                        preview_method=self.preview_method)
 
     def gains(self, plan, on_failure="raise") -> ScheduledGains:
         """Gains at the span positions, then one row for the rigid road off the span.
@@ -201,6 +228,9 @@ class LQR:
         """
         if not plan.system.single:
             return self.multi(plan).gains(plan, on_failure)
+        if self.preview:
+            raise ParameterError(f"controller.preview = {self.preview} needs a vehicle with two or more axles "
+                                 "(the rear axles read the road the front one read)")
         x = self.positions(plan)
         L = plan.system.length
         if self.position is not None and not (0.0 <= self.position <= L):
@@ -240,6 +270,8 @@ class LQR:
         feedback : system.Feedback
         info : DesignGains
         """
+        if not plan.system.single:
+            return self.multi(plan).feedback_with_info(plan, on_failure)
         sg = self.gains(plan, on_failure)
         K, h, x = sg.K, sg.h, sg.grid
         G = x.size
@@ -255,7 +287,11 @@ class LQR:
         """
         w = np.atleast_2d(np.asarray(self.weights, dtype=float))
         wt = ", ".join(f"{x:.4g}" for x in w[0]) if w.shape[0] == 1 else f"{w.shape[0]} weight vectors"
-        return f"LQR ({wt}; {self.reading}, {self.design}, {self.schedule})"
+        return f"LQR ({wt}; {self.reading}, {self.design}, {self.schedule}{_preview_text(self)})"
+
+
+def _preview_text(c) -> str:
+    return f"; wheelbase preview, {c.preview_method} of {c.preview}" if c.preview else ""
 
 
 def _kind_weights(theta, vm) -> np.ndarray:
@@ -300,6 +336,13 @@ class MultiLQR:
         How ``weights`` is read.
     warm : bool
         Warm-start the schedule's designs from the neighbouring position (``control.multi_design_gains``).
+    preview : int
+        Wheelbase preview (docs/model.md §9): ``preview`` delay-model states per rear contact point
+        (``control.preview_gains``), run in the time loop (``system.PreviewFeedback``); 0 (default)
+        none. Needs ``reading = "road-aware"`` and ``design = "vehicle"``.
+    preview_method : {"chain", "pade"}
+        The delay model: a chain of equal lags (its states approximate the road between the axles)
+        or the Padé approximant.
     """
 
     weights: object = None
@@ -313,6 +356,8 @@ class MultiLQR:
     n_min: float = DEFAULT_N_MIN
     weighting: str = "kind"
     warm: bool = False
+    preview: int = 0
+    preview_method: str = "chain"
 
     def __post_init__(self):
         if self.weights is not None:
@@ -363,6 +408,12 @@ class MultiLQR:
         L = plan.system.length
         if self.position is not None and not (0.0 <= self.position <= L):
             raise ParameterError(f"controller position = {self.position!r} m must be on the span [0, {L:g}] m")
+        if self.preview:
+            pg = self._preview(plan)
+            K = np.repeat(pg.K[:, None], 2, axis=1)
+            h = np.zeros(K.shape[:3] + (plan.system.vehicle.n_wheels,))
+            h[..., 0] = pg.h_front[:, None]
+            return ScheduledGains(K=K, h=h, grid=x, design=pg)
         off = -1.0 - max(0.0, float(plan.system.vehicle.offsets.max()))
         dg = multi_design_gains(plan.system, self._weights(plan), np.r_[x, off], self.reading, self.design, self.r,
                                 self.n_min, self.weighting, on_failure=on_failure, warm=self.warm,
@@ -398,9 +449,27 @@ class MultiLQR:
         """
         sg = self.gains(plan, on_failure)
         G = sg.grid.size
-        fb = Feedback(K=sg.K[:, :G], h=sg.h[:, :G], grid=sg.grid, force_limit=self.force_limit,
-                      K_off=sg.K[:, G], h_off=sg.h[:, G])
-        return fb, sg.design
+        kw = dict(K=sg.K[:, :G], h=sg.h[:, :G], grid=sg.grid, force_limit=self.force_limit, K_off=sg.K[:, G],
+                  h_off=sg.h[:, G])
+        if not self.preview:
+            return Feedback(**kw), sg.design
+        pg = sg.design
+        fb = PreviewFeedback(**kw, A_f=pg.A_f, b_f=pg.b_f, H_f=pg.H_filter,
+                             S_f=preview_start(plan.system, pg.A_f, pg.b_f))
+        return fb, pg
+
+    def _preview(self, plan):
+        """The preview design (``control.preview_gains``) on the plan's system, kept in its design cache."""
+        W = np.asarray(self._weights(plan), dtype=float)
+        key = ("preview", W.tobytes(), W.shape, np.asarray(self.r, dtype=float).tobytes(), self.preview,
+               self.preview_method, self.n_min, self.weighting)
+        cache = plan.cache.designs
+        if key not in cache:
+            if plan.system.vehicle.n_wheels < 2:
+                raise ParameterError(f"controller.preview = {self.preview} needs a vehicle with two or more axles")
+            cache[key] = preview_gains(plan.system, W, self.preview, self.preview_method, self.r, self.n_min,
+                                       self.weighting)
+        return cache[key]
 
     def describe(self) -> str:
         """One line for reports.
@@ -414,7 +483,8 @@ class MultiLQR:
         else:
             w = np.atleast_2d(np.asarray(self.weights, dtype=float))
             wt = ", ".join(f"{x:.4g}" for x in w[0]) if w.shape[0] == 1 else f"{w.shape[0]} weight vectors"
-        return f"multi-input LQR ({wt}; {self.weighting}; {self.reading}, {self.design}, {self.schedule})"
+        return (f"multi-input LQR ({wt}; {self.weighting}; {self.reading}, {self.design}, {self.schedule}"
+                f"{_preview_text(self)})")
 
 
 def _numeric(x) -> bool:

@@ -9,8 +9,10 @@ controller then carries the filter states (driven by the front road elevation):
 
     xi' = A_f xi + b_f r_1,      F_a = -(K z + h_1 r_1 + H_f xi)
 
-which the time loop of ``simulate`` does not run (its feedback reads the road under each contact
-point only), so :func:`preview_crossing` measures the benefit on the vehicle on the rigid road.
+run in the time loop of ``simulate`` (``system.PreviewFeedback``, :func:`preview_start` for the
+filter's initial state; ``control.MultiLQR(preview=p)`` builds it), and on the vehicle alone on the
+rigid road by :func:`preview_crossing`, a measurement aid that can also feed back the road itself at
+the chain's points.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from .model import DEFAULT_N_MIN
 from .multi import _check_actuator_weight, _check_multi_weights, cost_outputs, multi_design_model
 from .riccati import RESIDUAL_TOL, _multi_residual, care_batch
 
-__all__ = ["PREVIEW_METHODS", "delay_model", "PreviewGains", "preview_gains", "preview_crossing"]
+__all__ = ["PREVIEW_METHODS", "delay_model", "PreviewGains", "preview_gains", "preview_crossing", "preview_start"]
 
 PREVIEW_METHODS = ("chain", "pade")
 
@@ -213,6 +215,50 @@ def preview_gains(system: CoupledSystem, weights, order: int = 4, method: str = 
     A_f = A_e[1:, 1:]
     b_f = A_e[1:, 0]
     return PreviewGains(K=K, h_front=h1, H_filter=Hf, A_f=A_f, b_f=b_f, residual=residual, max_real=max_real)
+
+
+def preview_start(system: CoupledSystem, A_f, b_f) -> np.ndarray:
+    """The initial state of the preview filter per metre of road under each contact point at ``t = 0``.
+
+    The crossing starts with the vehicle at rest on the road under its wheels (docs/model.md §5),
+    and the filter as it would be after the front contact point had read, over the last ``tau_w``
+    seconds, the road between the axles interpolated linearly: from ``r_w(0)`` (where rear contact
+    point ``w`` is now) to ``r_1(0)``, the filter at rest on ``r_w(0)`` before that. For each rear
+    block ``(A, b)`` of the delay model (:func:`preview_gains`' layout, ``tau_w = (s_1 - s_w) / v``),
+    with the ramp slope ``s = (r_1(0) - r_w(0)) / tau_w``, the closed form
+
+        xi_w(0) = -A^-1 b r_1(0) - (I - exp(A tau_w)) A^-2 b s .
+
+    Parameters
+    ----------
+    system : system.CoupledSystem
+        One vehicle at one speed with two or more contact points.
+    A_f : ndarray (n_f, n_f)
+    b_f : ndarray (n_f,)
+        The delay models of :class:`PreviewGains` (equal blocks, one per rear contact point).
+
+    Returns
+    -------
+    ndarray (n_f, n_w)
+        ``S_f``: ``xi(0) = S_f [r_1(0), .., r_nw(0)]``.
+    """
+    vm = system.vehicle
+    nw = vm.n_wheels
+    A_f, b_f = np.asarray(A_f, dtype=float), np.asarray(b_f, dtype=float)
+    nf = A_f.shape[0]
+    if nw < 2 or nf % (nw - 1):
+        raise ParameterError(f"preview filter of {nf} states does not fit {nw} contact points (equal blocks per rear one)")
+    p = nf // (nw - 1)
+    S = np.zeros((nf, nw))
+    for w in range(1, nw):
+        o = (w - 1) * p
+        A, b = A_f[o:o + p, o:o + p], b_f[o:o + p]
+        tau = (vm.offsets[0] - vm.offsets[w]) / system.speed
+        Ab = np.linalg.solve(A, b)
+        a2 = (np.eye(p) - sla.expm(A * tau)) @ np.linalg.solve(A, Ab) / tau
+        S[o:o + p, 0] = -Ab - a2
+        S[o:o + p, w] = a2
+    return S
 
 
 def preview_crossing(system: CoupledSystem, road, K, h, A_f=None, b_f=None, H_f=None, dt: float = 2.5e-4,

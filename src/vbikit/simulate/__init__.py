@@ -44,18 +44,21 @@ import numpy as np
 from ..errors import AccuracyWarning, ParameterError, check_finite, check_nonnegative, check_positive
 from ..system import (CoupledSystem, DamperFeedback, EstimatorFeedback, Feedback, OutputMap, StateSpace, numbered,
                       output_map, quantity, state_space)
+from ..system import PreviewFeedback
 from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator
+from .preview import PreviewFilter, run_preview_cases
 from .semiactive import Damper, run_damper, run_damper_blocks
 from .kernels import (KERNELS, Accumulators, Gains, OutputRows, Record, Steps, batch_kernel, run_blocks, run_cases,
                       window_stats)
 
 __all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "KERNELS", "check_dt", "default_dt", "highest_frequency", "phase_error",
            "time_grid", "crossing_window", "road_inputs", "sample_instants", "Plan", "PlanCache", "prepare", "Feedback",
-           "Results", "Statistics", "simulate", "steps_per_period", "estimator_trace", "EstimatorTrace"]
+           "Results", "Statistics", "simulate", "steps_per_period", "estimator_trace", "EstimatorTrace",
+           "preview_trace", "PreviewTrace"]
 
 #: Default time step of passive crossings, s (see module docstring).
 DEFAULT_DT = 5e-4
@@ -1392,6 +1395,8 @@ def simulate(
             raise ParameterError("a semi-active damper, an estimator (LQG) or a real actuator (lag, rate limit, "
                                  "sampling) runs on a one-wheel crossing without lift-off (for now)")
         return _simulate_general(plan, road, feedback, store, chunk, nw, outputs)
+    if isinstance(feedback, PreviewFeedback):
+        raise ParameterError("wheelbase preview needs a vehicle with two or more contact points (a general plan)")
     E_all = _road_inputs(plan, road, nw, check=False)  # checked below, by the batch kernel as it reads it
     if isinstance(feedback, DamperFeedback):
         _check_road(E_all)
@@ -1649,7 +1654,7 @@ def _dense_general(plan: Plan, sel: list):
 
 
 def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: int, outputs,
-                      dense: bool = False) -> Results:
+                      dense: bool = False, trace: np.ndarray | None = None) -> Results:
     """:func:`simulate` on a general plan (:func:`_prepare_general`): the kernels of :mod:`.compressed`
     (``dense``: the reference kernel of :mod:`.general` on the dense maps, the same numbers to rounding)."""
     if feedback is not None and not isinstance(feedback, Feedback):
@@ -1664,6 +1669,9 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     if Br == 1 and B > 1:
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, E_all.shape[:2] + (B,)))
     g = _general_gains(plan, feedback, B)
+    pv = _preview_filter(plan, feedback, B) if isinstance(feedback, PreviewFeedback) else None
+    if pv is not None and dense:
+        raise ParameterError("the dense reference kernel runs no preview filter")
     out = plan.outputs
     sel, names, units, stored, store_idx, _, _ = _outputs_of_run(out, outputs, store)
     ny = len(names)
@@ -1698,7 +1706,13 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
                                np.zeros((a.shape[0], hi - lo, nt)) for i, a in enumerate(accs)))
         gc = g._replace(table=np.ascontiguousarray(g.table[..., sl])) if g.active else g
         Ec = np.ascontiguousarray(E_all[:, :, sl])
-        if dense:
+        if pv is not None:
+            tr = np.zeros((0, 0, 0)) if trace is None else np.zeros((hi - lo,) + trace.shape[1:])
+            run_preview_cases(st, oy, ct, gc, pv._replace(H=np.ascontiguousarray(pv.H[..., sl]), trace=tr), rec, Ec,
+                              part)
+            if trace is not None:
+                trace[sl] = tr
+        elif dense:
             run_general(st, oy, ct, gc, rec, Ec, part)
         elif lanes and hi - lo >= SMALL_BATCH:
             compressed.run_lanes(st, oy, rec, Ec, part, (0.0,) * GENERAL_LANES)
@@ -1725,6 +1739,72 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units,
                    histories={s_: accs.hist[j] for j, s_ in enumerate(stored)}, stats=stats, saturated=accs.sat,
                    dt=plan.dt, airborne=accs.air if plan.lift_off else None, wheel_names=wheel_names)
+
+
+def _preview_filter(plan: Plan, fb: PreviewFeedback, B: int) -> PreviewFilter:
+    """The kernel's :class:`~.preview.PreviewFilter` of a preview feedback on a general plan (trace empty)."""
+    vm = plan.system.vehicle
+    m, nwh = vm.actuators.shape[1], vm.n_wheels
+    A, b, H, S = fb.A_f, fb.b_f, fb.H_f, fb.S_f
+    nf = A.shape[0]
+    if H.shape[1] != m or S.shape[1] != nwh:
+        raise ParameterError(f"preview feedback H_f must be (B, {m}, n_f) and S_f (n_f, {nwh}) on this plan; "
+                             f"got {H.shape} and {S.shape}")
+    if H.shape[0] not in (1, B):
+        raise ParameterError(f"preview feedback batch {H.shape[0]} does not match the batch {B}")
+    h2 = 0.5 * plan.dt
+    I = np.eye(nf)
+    Lm, Nm, gam = I - h2 * A, I + h2 * A, h2 * b
+    if np.any(np.triu(A, 1) != 0.0):  # not triangular (the Pade's companion form): the step matrix itself
+        Nm, gam = np.linalg.solve(Lm, Nm), np.linalg.solve(Lm, gam)
+        Lm = I
+    d = np.diag(Lm).copy()
+    Hk = np.ascontiguousarray(np.broadcast_to(H, (B,) + H.shape[1:]).transpose(1, 2, 0))
+    return PreviewFilter(L=compressed.compress_parts([(np.tril(Lm, -1)[None], 0)]), d=d,
+                         N=compressed.compress_parts([(Nm[None], 0)]), gam=np.ascontiguousarray(gam),
+                         S0=np.ascontiguousarray(S), H=Hk, trace=np.zeros((0, 0, 0)))
+
+
+class PreviewTrace(NamedTuple):
+    """The preview filter's states along a crossing (:func:`preview_trace`).
+
+    Attributes
+    ----------
+    xi : ndarray (B, n_f, nt)
+        The filter states at every step, m (a chain's states approximate the road between the axles).
+    results : Results
+        The crossing's results.
+    """
+
+    xi: np.ndarray
+    results: Results
+
+
+def preview_trace(plan: Plan, road, feedback: PreviewFeedback, store=True, outputs=None,
+                  workers: int | None = None) -> PreviewTrace:
+    """Run a crossing with wheelbase preview as :func:`simulate` does and keep the filter's states.
+
+    Parameters
+    ----------
+    plan : Plan
+        A general plan (a vehicle with two or more contact points).
+    road : as for :func:`simulate`
+    feedback : system.PreviewFeedback
+    store, outputs, workers : as for :func:`simulate`
+
+    Returns
+    -------
+    PreviewTrace
+    """
+    if plan.general is None or not isinstance(feedback, PreviewFeedback):
+        raise ParameterError("preview_trace needs a general plan and a system.PreviewFeedback "
+                             "(control.MultiLQR(preview=p, ...).feedback(plan))")
+    nw = min(2, os.cpu_count() or 1) if workers is None else workers
+    E = _road_inputs_general(plan, road, nw)
+    B = max(E.shape[2], feedback.batch)
+    tr = np.zeros((B, feedback.A_f.shape[0], plan.nt))
+    res = _simulate_general(plan, E, feedback, store, 256, nw, outputs, trace=tr)
+    return PreviewTrace(xi=tr, results=res)
 
 
 def sample_instants(plan: Plan, sample_rate: float | None) -> np.ndarray:
