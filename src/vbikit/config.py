@@ -427,7 +427,10 @@ class ControllerConfig:
     ``force_limit`` (N) for every active kind. ``c_sky`` and ``c_ground`` default to the chosen
     law's own defaults (``control.Skyhook`` ...). A real actuator (``system.Actuator``):
     ``bandwidth`` (Hz, first-order lag), ``rate_limit`` (N/s), ``sample_rate`` (Hz, zero-order
-    hold) and ``delay`` (0 or 1 sample); none given is the ideal actuator.
+    hold) and ``delay`` (0 or 1 sample); none given is the ideal actuator. Wheelbase preview
+    (``kind = "lqr"`` on a vehicle with several axles, ``reading = "road-aware"``, ``design =
+    "vehicle"``): ``preview`` (delay-model states per rear axle, 0: none) and ``preview_method``
+    (``chain`` or ``pade``).
     """
 
     kind: str = "passive"
@@ -449,11 +452,16 @@ class ControllerConfig:
     sensors: tuple = ("body_acceleration", "suspension_travel")
     noise: tuple = ()
     noise_seed: int = 0
+    preview: int = 0
+    preview_method: str = "chain"
 
     def __post_init__(self):
         if self.kind not in CONTROLLER_KINDS:
             raise ParameterError(f"controller.kind = {self.kind!r} must be one of {', '.join(CONTROLLER_KINDS)}")
         self.lqr()  # control.LQR validates every other key
+        if self.preview and self.kind != "lqr":
+            raise ParameterError(f"controller.preview = {self.preview!r} is a wheelbase preview of the LQR: it needs "
+                                 f"controller.kind = 'lqr' (got {self.kind!r})")
         if self.kind in _HOOKS:
             self.hook()
         if self.kind == "lqg":
@@ -490,7 +498,8 @@ class ControllerConfig:
         from .control import LQR
 
         return LQR(weights=self.weights if weights is None else weights, reading=self.reading, design=self.design,
-                   schedule=self.schedule, r=self.r, force_limit=self.force_limit, n_min=n_min)
+                   schedule=self.schedule, r=self.r, force_limit=self.force_limit, n_min=n_min, preview=self.preview,
+                   preview_method=self.preview_method)
 
     def lqg(self, road_class: str = "C", n_min: float = _road.RoadSpec.n_min):
         """The :class:`control.LQG` these settings describe (``kind = "lqg"``).
@@ -672,10 +681,11 @@ _SECTIONS = ("bridge", "road", "vehicle", "vehicles", "simulation", "controller"
 
 
 #: Value kinds of the keys that are not plain numbers (everything else is a float).
-_INT_KEYS = {"delay", "noise_seed", "n_modes", "particles", "iterations", "seed", "elite", "n_harmonics"}
+_INT_KEYS = {"delay", "noise_seed", "n_modes", "particles", "iterations", "seed", "elite", "n_harmonics", "preview"}
 _LIST_KEYS = {"positions": float, "road_seeds": int, "weights": float, "noise": float,
               "rayleigh_frequencies": float, "modal_damping_ratios": float, "spans": float}
-_STR_KEYS = {"supports", "method", "road_class", "file", "kind", "reading", "design", "schedule", "mode"}
+_STR_KEYS = {"supports", "method", "road_class", "file", "kind", "reading", "design", "schedule", "mode",
+             "preview_method"}
 _BOOL_KEYS = {"gravity", "smooth", "strict_dt", "lift_off"}
 _STR_LIST_KEYS = {"position_quantities", "sensors"}
 
