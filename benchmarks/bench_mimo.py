@@ -3,9 +3,12 @@ paper's bridge (5 modes) at 20 m/s: the half car (2 actuators, 22 coupled states
 3-axle truck and the tractor-trailer (5 actuators; these two with an actuator-force weight r, since
 their accelerations do not weigh every combination of the actuator forces). Frozen-schedule designs, Hamiltonian start against
 the neighbouring position's warm start, a batch of 100 weight vectors (one swarm iteration), and one
-closed-loop crossing on class C against passive; the wheelbase preview designs on the rigid road.
+closed-loop crossing on class C against passive; the wheelbase preview designs on the rigid road and in
+the time loop of the coupled crossing.
 Run: python benchmarks/bench_mimo.py
 """
+
+import dataclasses
 
 import numpy as np
 from _timing import best
@@ -71,6 +74,45 @@ def main():
               "(largest)")
 
     preview(half)
+    preview_coupled(half, plan)
+
+
+def preview_coupled(half, plan):
+    """Wheelbase preview in the time loop of the coupled crossing (the half car on the paper's bridge,
+    class C, 4 seeds, on-bridge window): each preview design against the road-aware vehicle design
+    without preview (same weights), the coupled frozen design and passive; the crossing's time."""
+    names, kinds = control.cost_outputs(half)
+    w = np.array((1e8, 1.96e8, 1e10, 1e12))
+    wy = w[kinds] / w[0]
+    prof = road.harmonic_profiles(road.RoadSpec(road_class="C"), seeds=[0, 1, 2, 3])
+    designs = {"passive": None,
+               "road-aware, coupled frozen": control.MultiLQR(weights=w).feedback(plan),
+               "road-aware, vehicle (no preview)": control.MultiLQR(weights=w, design="vehicle").feedback(plan)}
+    for method, orders in (("chain", (4, 8, 16, 32, 64)), ("pade", (2, 4))):
+        for p in orders:
+            designs[f"{method} {p}"] = control.MultiLQR(weights=w, design="vehicle", preview=p,
+                                                        preview_method=method).feedback(plan)
+    fb16 = designs["chain 16"]
+    rest = np.zeros_like(fb16.S_f)
+    rest[:, 0] = 1.0  # the chain at rest on r_1(0)
+    designs["chain 16, started at rest"] = dataclasses.replace(fb16, S_f=rest)
+    rows = {}
+    for k, fb in designs.items():
+        r = simulate.simulate(plan, prof, fb, store=False).rms()
+        J = sum(wy[i] * r[n] ** 2 for i, n in enumerate(names))
+        F = np.max([r[a] for a in r if a.startswith("actuator_force")], axis=0) if fb is not None else np.zeros(4)
+        rows[k] = np.array([r["body_acceleration"].mean(), r["pitch_acceleration"].mean(), J.mean(), F.mean()])
+    base = rows["road-aware, vehicle (no preview)"]
+    print("wheelbase preview in the coupled crossing, half car on the paper's bridge, class C, 4 seeds, on the "
+          "bridge (mean; change vs the vehicle design without preview):")
+    for k, m in rows.items():
+        d = 100 * (m / base - 1)
+        print(f"  {k:34s} body {m[0]:.3f} m/s^2 ({d[0]:+.1f} %), pitch {m[1]:.3f} rad/s^2 ({d[1]:+.1f} %), "
+              f"cost {m[2]:.3f} ({d[2]:+.1f} %), largest actuator {m[3]:.0f} N RMS")
+    one = simulate._road_inputs_general(plan, road.harmonic_profiles(road.RoadSpec(road_class="C"), seeds=[0]))
+    for k in ("road-aware, vehicle (no preview)", "chain 16", "chain 64", "pade 4"):
+        t = best(lambda k=k: simulate.simulate(plan, one, designs[k], store=False), n=5)
+        print(f"  one crossing ({plan.nt} steps, statistics only, the road read once), {k}: {t * 1e3:.1f} ms")
 
 
 def preview(half):
