@@ -38,7 +38,8 @@ Riccati equation) and :func:`lqg` (the compensator on the measured outputs).
 Files: ``riccati.py`` (:func:`care`, :func:`care_batch`), ``family.py`` (:func:`care_family`),
 ``model.py`` (:func:`design_model`), ``lqr.py`` (:func:`design_gains`), ``multi.py``
 (:func:`multi_design_model`, :func:`multi_design_gains`: several actuators), ``preview.py``
-(:func:`preview_gains`, :func:`delay_model`, :func:`preview_crossing`: wheelbase preview), ``estimation.py``
+(:func:`preview_gains`, :func:`delay_model`, :func:`preview_start`, :func:`preview_crossing`: wheelbase preview;
+``MultiLQR(preview=p)`` runs it in the time loop), ``estimation.py``
 (:func:`kalman`, :func:`lqg`), ``lqg_feedback.py`` (:class:`LQG`, the filter in the time loop; not ``lqg.py``,
 which would shadow :func:`lqg`), ``controllers.py`` (:class:`Passive`, :class:`LQR`, :class:`MultiLQR`,
 ``CONTROLLERS``).
@@ -55,7 +56,7 @@ from .family import FamilyDesigns, ModalFamily, care_family, modal_family
 from .lqr import DesignGains, design_gains
 from .multi import KINDS, WEIGHTINGS, MultiDesignGains, MultiDesignModel, cost_outputs, multi_design_gains
 from .multi import multi_design_model
-from .preview import PREVIEW_METHODS, PreviewGains, delay_model, preview_crossing, preview_gains
+from .preview import PREVIEW_METHODS, PreviewGains, delay_model, preview_crossing, preview_gains, preview_start
 from .model import DEFAULT_N_MIN, DESIGNS, READINGS, DesignModel, decoupled_modes, design_model
 from .riccati import CareBatch, CareSolution, care, care_batch
 from .semiactive import HOOK_MODES, Groundhook, Hook, Hybrid, Skyhook
@@ -118,6 +119,7 @@ __all__ = [
     "PreviewGains",
     "delay_model",
     "preview_crossing",
+    "preview_start",
     "PREVIEW_METHODS",
     "LQG",
     "LQGDesign",
