@@ -6,7 +6,8 @@ What is checked, and against what:
    ``xi' = A_f xi + b_f r_1`` along the front road (scipy's ``lsim``, exact for a piecewise-linear
    input), and the filter's start (``control.preview_start``) against ``lsim`` of its ramp.
 2. With the preview gains zeroed, the preview kernel gives the non-preview ``MultiLQR`` crossing
-   bit for bit (histories and statistics, with a force limit that clips).
+   bit for bit (histories and statistics, with a force limit that clips; with lift-off); a batch of
+   preview designs is its single runs.
 3. On the rigid road (the vehicle on the approach road, before a short span) the in-loop crossing
    agrees with ``control.preview_crossing``, the joint trapezoidal integration of the vehicle and
    the filter, to 1e-9 relative.
@@ -89,6 +90,38 @@ def test_zero_preview_gains_equal_the_multi_lqr_bit_for_bit(plan, prof):
         assert np.array_equal(a.histories[k], b.histories[k]), k
     for k in ("sum", "sumsq", "min", "max", "neg", "power"):
         assert np.array_equal(getattr(a.stats, k), getattr(b.stats, k)), k
+
+
+def test_zero_preview_gains_bit_for_bit_with_lift_off():
+    """The same on a lift-off plan (class D: the rear wheel flies 4 % of the window), where the new level's
+    system carries the airborne wheels' corrections: bit for bit."""
+    s = system.coupled_system(bridge.paper_beam(), vehicle.HalfCar(), speed=SPEED, n_modes=3)
+    p = simulate.prepare(s, 2.5e-4, lift_off=True)
+    prof_d = road.harmonic_profiles(road.RoadSpec(road_class="D"), seeds=[0])
+    fb = control.MultiLQR(weights=W, design="vehicle").feedback(p)
+    pf = control.MultiLQR(weights=W, design="vehicle", preview=8).feedback(p)
+    z = dataclasses.replace(pf, K=fb.K, h=fb.h, K_off=fb.K_off, h_off=fb.h_off, H_f=np.zeros_like(pf.H_f))
+    a = simulate.simulate(p, prof_d, fb, store=False)
+    b = simulate.simulate(p, prof_d, z, store=False)
+    assert a.airborne_share()["airborne_share_2"][0] > 0.01
+    for k in ("sum", "sumsq", "min", "max", "neg", "power"):
+        assert np.array_equal(getattr(a.stats, k), getattr(b.stats, k)), k
+    assert np.array_equal(a.airborne, b.airborne)
+    # and the preview itself runs with lift-off (the filter does not care whether a wheel flies)
+    c = simulate.simulate(p, prof_d, pf, store=False)
+    assert np.all(np.isfinite(c.stats.sumsq)) and c.airborne_share()["airborne_share_2"][0] > 0.01
+
+
+def test_a_batch_of_preview_designs_is_its_single_runs(plan, prof):
+    """Two weight vectors in one preview feedback: case b of the batch is the crossing of design b alone."""
+    W2 = np.array([W, (1e8, 1e8, 1e9, 1e11)])
+    fb = control.MultiLQR(weights=W2, design="vehicle", preview=8).feedback(plan)
+    assert fb.batch == 2 and fb.H_f.shape == (2, 2, 8)
+    both = simulate.simulate(plan, prof, fb, store=False, outputs=("body_acceleration", "actuator_force_2"))
+    for b in range(2):
+        one = control.MultiLQR(weights=W2[b], design="vehicle", preview=8).feedback(plan)
+        r = simulate.simulate(plan, prof, one, store=False, outputs=("body_acceleration", "actuator_force_2"))
+        assert np.array_equal(r.stats.sumsq[..., 0], both.stats.sumsq[..., b])
 
 
 def test_rigid_road_agrees_with_preview_crossing(prof):
