@@ -1359,7 +1359,9 @@ def simulate(
         ``road.MeasuredProfile``); ``None`` is a smooth road.
     feedback : Feedback, DamperFeedback, EstimatorFeedback, callable or None
         Linear actuator feedback for the batch (``control`` builds it; exact
-        implicit treatment in the compiled loop), a semi-active damper
+        implicit treatment in the compiled loop; a ``system.PreviewFeedback``
+        runs the controller's wheelbase-preview filter in the loop too, on
+        plans of several contact points), a semi-active damper
         (:mod:`.semiactive`), output feedback through a state estimator
         (LQG, :mod:`.estimator`; one-wheel plans), or any callable
         ``F_a = f(z, x_c, r_c)`` taking the states ``z`` (B, nz), the contact
