@@ -268,8 +268,10 @@ def preview_crossing(system: CoupledSystem, road, K, h, A_f=None, b_f=None, H_f=
     The vehicle alone (every contact point on the rigid road) rolls ``distance`` metres over
     ``road`` (each contact point reads the same profile, the rear ones later); the controller's
     delay-model states ``xi' = A_f xi + b_f r_1`` run beside it. Trapezoidal rule on the joint
-    state, the road sampled at every step. A measurement aid for the preview designs, which the
-    time loop of ``simulate`` does not run.
+    state, the road sampled at every step, the filter started at rest on ``r_1(0)``. A measurement
+    aid (the time loop of ``simulate`` runs the same controller on the coupled crossing,
+    ``control.MultiLQR(preview=p)``); ``sampled`` feeds back the road itself, which the time loop
+    does not offer.
 
     Parameters
     ----------
