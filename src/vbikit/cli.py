@@ -684,6 +684,8 @@ def cmd_optimize(args) -> int:
 
     if getattr(args, "controller", None) not in (None, "lqr"):
         return _cmd_optimize_hook(args)
+    if _is_multi_input(args):
+        return _cmd_optimize_multi(args)
     if args.fitness not in (None, "H"):
         raise VbikitError(f"--fitness {args.fitness}: the LQR tuning uses the paper's H; comfort is for "
                           "--controller skyhook|groundhook|hybrid")
@@ -754,6 +756,116 @@ def _cmd_optimize_hook(args) -> int:
           + f"; fitness {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
     print(f"results written to {out} (best.json, best.toml, history.csv)")
+    return 0
+
+
+#: Format of ``run.json`` of a multi-input LQR tuning (``vbikit optimize`` on a half car, a truck).
+MULTI_RUN_FORMAT = "vbikit.optimize.multi/1"
+
+
+def _is_multi_input(args) -> bool:
+    """Whether ``optimize`` tunes the multi-input LQR: a new run on one vehicle other than the quarter
+    car, or ``--resume`` of a folder such a run wrote."""
+    if args.resume is not None:
+        try:
+            saved = json.loads((Path(args.resume) / "run.json").read_text(encoding="utf-8"))
+            return isinstance(saved, dict) and saved.get("format") == MULTI_RUN_FORMAT
+        except (OSError, ValueError, UnicodeDecodeError):
+            return False
+    if args.out is None:
+        return False
+    s = _scenario(args)
+    model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
+    return len(s.fleet) == 1 and model != "quarter-car"
+
+
+def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None, quiet=False, run_info=None) -> dict:
+    """``vbikit optimize`` on a vehicle with one actuator per axle: the PSO of the multi-input LQR
+    weights (``tuning.tune_multi``, one weight per kind); ``best.json``, ``best.toml``,
+    ``history.csv`` (and ``run.json``) written as one set.
+
+    Parameters
+    ----------
+    s : config.Scenario
+    out : pathlib.Path
+    particles, iterations, seed : int, optional
+        Override ``[pso]``.
+    quiet : bool
+        No progress lines.
+    run_info : dict, optional
+        Written as ``run.json``.
+
+    Returns
+    -------
+    dict
+        What ``best.json`` holds.
+    """
+    from . import config, tuning
+    from .files import FileSet
+
+    prob = tuning.multi_problem(s)
+    opts = tuning.pso_options(s, particles, iterations)
+    seed = s.pso.seed if seed is None else seed
+    res = tuning.tune_multi(prob, opts, seed=seed, callback=None if quiet else _Progress(opts.iterations))
+    c = prob.lqr
+    weights = [float(x) for x in res.theta]
+    best = {"controller": "lqr", "inputs": int(prob.plan.system.vehicle.actuators.shape[1]),
+            "reading": c.reading, "design": c.design, "schedule": c.schedule, "weighting": prob.weighting,
+            "weights": dict(zip(prob.names, weights)), "fitness": float(res.H), "feasible": bool(res.feasible),
+            "ratios": {k: float(v) for k, v in zip(prob.keys, res.ratios)},
+            "start": {"weights": dict(zip(prob.names, map(float, prob.start))),
+                      "fitness": float(tuning.evaluate_multi(prob, prob.start).H[0])},
+            "particles": opts.particles, "iterations": int(res.pso.iterations), "pso_seed": seed,
+            "road_seeds": list(prob.seeds), "elapsed_s": float(res.elapsed), "vbikit": __version__}
+    # three per-kind weights (no pitch output) are the paper's theta, which LQR.multi reads the same way
+    best_s = config.with_values(s, {"controller.kind": "lqr", "controller.weights": weights,
+                                    "controller.reading": c.reading, "controller.design": c.design,
+                                    "controller.schedule": c.schedule})
+    rows = ["iteration,best_fitness,mean_fitness"] + [f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in
+                                                     enumerate(zip(res.pso.best_cost, res.pso.mean_cost))]
+    with FileSet(out) as fs:
+        fs.write_json("best.json", best)
+        fs.write_text("history.csv", "\n".join(rows) + "\n")
+        fs.write_text("best.toml", f"# written by vbikit {__version__}: the tuned multi-input LQR weights ("
+                      f"{', '.join(prob.names)}) and every parameter of the run\n" + config.to_toml(best_s, full=True))
+        if run_info is not None:
+            fs.write_json("run.json", run_info)
+    return best
+
+
+def _cmd_optimize_multi(args) -> int:
+    from . import config
+
+    if args.resume is not None:
+        raise VbikitError(f"--resume {args.resume}: the multi-input LQR tuning does not resume; run it again with --out")
+    if args.fitness not in (None, "H"):
+        raise VbikitError(f"--fitness {args.fitness}: the multi-input LQR tuning uses the generalised H")
+    if args.landscape is not None:
+        raise VbikitError("--landscape: the multi-input LQR tuning has no weight-ratio map; leave it out")
+    out = _out_path(args.out)
+    s = _scenario(args)
+    from .tuning import check_multi_input
+
+    check_multi_input(s, "vbikit optimize")
+    _check_pso_flags(args, s)
+    opts = s.pso.options(args.particles, args.iterations)
+    n_seeds = 1 if (s.road.file is not None or s.road.smooth) else max(1, len(s.pso.road_seeds))
+    _check_crossing_memory(s, f"a PSO iteration ({opts.particles} weight vectors x {n_seeds} road seeds)",
+                           batch=opts.particles * n_seeds, controlled=True)
+    seed = s.pso.seed if args.pso_seed is None else args.pso_seed
+    run_info = {"format": MULTI_RUN_FORMAT, "vbikit": __version__, "command": _command_line(args),
+                "scenario": config.to_dict(s), "options": {"particles": opts.particles, "iterations": opts.iterations,
+                                                          "pso_seed": seed}}
+    with _lock(out, args, "--out"):
+        best = run_optimize_multi(s, out, opts.particles, opts.iterations, seed, run_info=run_info)
+    print(f"PSO of the multi-input LQR ({best['inputs']} actuators; {best['reading']}, {best['design']}, "
+          f"{best['schedule']}): {best['particles']} particles x {best['iterations']} iterations in "
+          f"{best['elapsed_s']:.1f} s")
+    print("  weights " + ", ".join(f"{k} {v:.4g}" for k, v in best["weights"].items())
+          + f"; fitness H = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}; "
+          f"scenario's weights: {best['start']['fitness']:.5f})")
+    print("  " + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
+    print(f"results written to {out} (best.json, best.toml, history.csv, run.json)")
     return 0
 
 

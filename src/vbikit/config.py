@@ -479,17 +479,26 @@ class ControllerConfig:
         Parameters
         ----------
         weights : array_like, optional
-            ``(theta_1, theta_2, theta_3)`` or a (B, 3) batch instead of ``weights``.
+            ``(theta_1, theta_2, theta_3)`` or a (B, 3) batch instead of ``weights``. Four numbers
+            (per kind: body, pitch, travel, tire) or one per cost output give a
+            :class:`control.MultiLQR` (a vehicle with one actuator per axle).
         n_min : float
             Lowest road wavenumber of the road model the road-aware design uses, cycle/m.
 
         Returns
         -------
-        control.LQR
+        control.LQR or control.MultiLQR
         """
-        from .control import LQR
+        from .control import LQR, MultiLQR
 
-        return LQR(weights=self.weights if weights is None else weights, reading=self.reading, design=self.design,
+        w = self.weights if weights is None else weights
+        if isinstance(w, (tuple, list)) and len(w) not in (0, 3) and all(isinstance(x, (int, float)) for x in w):
+            # four per-kind weights, or one per cost output, of a vehicle with one actuator per axle
+            # (control.MultiLQR; what the multi-input tuning writes)
+            return MultiLQR(weights=tuple(w), weighting="kind" if len(w) == 4 else "output", reading=self.reading,
+                            design=self.design, schedule=self.schedule, r=self.r, force_limit=self.force_limit,
+                            n_min=n_min)
+        return LQR(weights=w, reading=self.reading, design=self.design,
                    schedule=self.schedule, r=self.r, force_limit=self.force_limit, n_min=n_min)
 
     def lqg(self, road_class: str = "C", n_min: float = _road.RoadSpec.n_min):
@@ -1434,5 +1443,9 @@ def build_controller(s: Scenario, weights=None):
                                  "(a moving force or mass): use controller.kind = 'passive'")
         # a vehicle with one actuator per axle: the multi-input LQR (control.MultiLQR, docs/model.md §9)
     law = s.controller.lqr(weights, n_min=s.road.n_min)
+    if model == "quarter-car" and isinstance(law, control.MultiLQR):
+        raise ParameterError(f"controller.weights = {list(s.controller.weights)!r}: a quarter car takes three weights "
+                             "(theta_1, theta_2, theta_3); four or more are the per-kind or per-output weights of a "
+                             "vehicle with one actuator per axle")
     act = s.controller.actuator()
     return law if act is None else control.Actuated(law, act)

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import pso as _pso
-from .config import Scenario, build_plan, build_road, build_system, check_one_quarter_car
+from .config import BASELINE_WEIGHTS, Scenario, build_plan, build_road, build_system, check_one_quarter_car
 from .control import LQR
 from .errors import ParameterError, VbikitError
 from .files import NonFiniteError
@@ -33,7 +33,8 @@ from .system import Feedback
 
 __all__ = ["TuningProblem", "tuning_problem", "Evaluation", "evaluate", "fitness", "tune", "TuningResult", "RATIO_KEYS",
            "Landscape", "landscape", "TuningError", "HOOK_FITNESS", "HOOK_PARAMETERS", "HookProblem", "hook_problem",
-           "evaluate_hook", "tune_hook"]
+           "evaluate_hook", "tune_hook", "MULTI_WEIGHTINGS", "MultiTuningProblem", "check_multi_input", "multi_problem",
+           "evaluate_multi", "fitness_multi", "tune_multi"]
 
 
 class TuningError(VbikitError):
@@ -541,5 +542,296 @@ def tune_hook(problem: HookProblem, options: _pso.PSOOptions, seed: int = 0, cal
         raise NonFiniteError("no hook-law parameters in the search box gave a finite fitness")
     best = 10.0 ** np.asarray(res.x, dtype=float)
     ev = evaluate_hook(problem, best[None, :])
+    return TuningResult(theta=best, H=float(ev.H[0]), ratios=ev.ratios[0], feasible=bool(ev.feasible[0]), pso=res,
+                        elapsed=time.perf_counter() - t0)
+
+
+# --------------------------------------------------------------------------- several actuators (half car, truck)
+
+#: How the weight vector of the multi-input tuning is read (``control.MultiLQR`` ``weighting``).
+MULTI_WEIGHTINGS = ("kind", "output")
+
+
+@dataclass(frozen=True, eq=False)
+class MultiTuningProblem:
+    """The PSO problem of the multi-input LQR weights of a vehicle with one actuator per axle
+    (:func:`multi_problem`; docs/model.md §10, "Several actuators").
+
+    Attributes
+    ----------
+    plan : simulate.Plan
+        The crossing, up to the end of the on-bridge window.
+    keys : tuple of str
+        The outputs of the fitness: ``control.cost_outputs`` (every body and pitch acceleration,
+        suspension travel and tire deflection).
+    passive : ndarray (S, ny)
+        Passive RMS of ``keys`` per road.
+    road_inputs : ndarray (nt, 2 n_w, S)
+        The roads under every contact point.
+    lqr : control.MultiLQR
+        The template (reading, design, schedule, r, force limit, grid); its weights are replaced.
+    weighting : {"kind", "output"}
+        The PSO variables: one weight per kind (body, pitch, travel, tire; no pitch on a vehicle
+        without a pitch output) or one per output of ``keys``.
+    names : tuple of str
+        What each weight weighs, in order.
+    start : ndarray (d,)
+        The scenario's weights in that reading (``control.LQR.multi`` of ``[controller] weights``).
+    seeds : tuple of int
+    lower, upper : float
+        Search box of every weight.
+    warm : bool
+        Warm-start each particle's designs from its previous iteration's (``starts``).
+    starts : dict
+        The stored Riccati solutions, per batch size (``control.multi_design_gains`` ``starts``).
+    """
+
+    plan: Plan
+    keys: tuple
+    passive: np.ndarray
+    road_inputs: np.ndarray
+    lqr: object
+    weighting: str
+    names: tuple
+    start: np.ndarray
+    seeds: tuple
+    lower: float
+    upper: float
+    warm: bool = True
+    starts: dict = None
+
+    @property
+    def n_seeds(self) -> int:
+        return self.road_inputs.shape[2]
+
+    @property
+    def n_weights(self) -> int:
+        return len(self.names)
+
+
+def check_multi_input(s: Scenario, what: str) -> None:
+    """Refuse a scenario that is not one vehicle with actuators on axles on the linear model.
+
+    Parameters
+    ----------
+    s : config.Scenario
+    what : str
+        What needs it, for the message.
+
+    Returns
+    -------
+    None
+        Raises :class:`errors.ParameterError` naming the setting that is not supported.
+    """
+    fleet = s.fleet
+    if len(fleet) > 1:
+        raise ParameterError(f"{what} tunes the LQR of one vehicle; this scenario has {len(fleet)} vehicles "
+                             "([[vehicles]])")
+    key = "vehicles.1.model" if s.vehicles else "vehicle.model"
+    model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
+    if model == "quarter-car":
+        raise ParameterError(f"{what}: {key} = 'quarter-car' has one actuator: tune it with tuning.tuning_problem "
+                             "(the paper's theta)")
+    if fleet[0].vehicle.matrices().actuators.shape[1] == 0:
+        raise ParameterError(f"{what} tunes suspension actuators; {key} = {model!r} has none")
+    if s.simulation.lift_off:
+        raise ParameterError(f"{what} tunes the LQR on the linear model; simulation.lift_off = true is not "
+                             "supported there: set it to false")
+    if s.controller.actuator() is not None:
+        raise ParameterError(f"{what} tunes the LQR with the ideal actuator; controller.bandwidth, rate_limit, "
+                             "sample_rate and delay are not supported there: remove them")
+
+
+def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None, weighting: str = "kind",
+                  warm: bool = True, plan: Plan | None = None) -> MultiTuningProblem:
+    """Build the multi-input LQR tuning problem of a scenario (half car, truck: one actuator per axle).
+
+    The fitness generalises the paper's ``H``: the sum over every output of
+    ``control.cost_outputs`` (body and pitch accelerations, each suspension travel, each tire
+    deflection) of the active over the passive RMS, averaged over the road seeds; feasible when
+    every ratio is below 1 (docs/model.md §10).
+
+    Parameters
+    ----------
+    s : config.Scenario
+        One vehicle with actuators; ``[controller]`` gives reading, design, schedule, ``r`` and
+        the force limit, ``[pso]`` the box and the road seeds.
+    road_seeds : sequence of int, optional
+        Roads of the fitness (default ``[pso] road_seeds`` or ``road.seed``).
+    reading, design, schedule : str, optional
+        Override the scenario's controller settings.
+    weighting : {"kind", "output"}
+        PSO variables: one weight per kind, or one per cost output (per axle).
+    warm : bool
+        Start each particle's Riccati designs from its previous iteration's solutions.
+    plan : simulate.Plan, optional
+        A discretised crossing of ``s`` to reuse.
+
+    Returns
+    -------
+    MultiTuningProblem
+
+    Raises
+    ------
+    errors.ParameterError
+        A scenario the tuning does not take, or weights the design cannot use (e.g. more
+        actuators than weighted accelerations and ``r = 0``).
+    TuningError
+        A passive RMS that is zero or not finite.
+    """
+    from .control import KINDS, MultiLQR, cost_outputs
+    from .control.controllers import _kind_weights
+
+    check_multi_input(s, "the multi-input PSO tuning")
+    if weighting not in MULTI_WEIGHTINGS:
+        raise ParameterError(f"weighting = {weighting!r} must be one of {', '.join(MULTI_WEIGHTINGS)}")
+    seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
+    plan = build_plan(s, build_system(s), controlled=True) if plan is None else plan
+    plan = plan.head(int(np.flatnonzero(plan.on_bridge)[-1]) + 1)
+    if s.road.file is not None or s.road.smooth:
+        prof = build_road(s, plan)
+        seeds = (s.road.seed,)
+    else:
+        prof = build_road(s, plan, seeds=list(seeds))
+    E = road_inputs(plan, prof)
+    keys, kinds = cost_outputs(plan.system)
+    rms = simulate(plan, E, None, store=False, outputs=keys).rms()
+    passive = np.stack([rms[k] for k in keys], axis=1)
+    bad = np.argwhere(~(np.isfinite(passive) & (passive > 0.0)))
+    if bad.size:
+        j, i = int(bad[0][0]), int(bad[0][1])
+        raise TuningError(f"the passive RMS {keys[i]} is {float(passive[j, i])!r} on road seed {seeds[j]}: the "
+                          "fitness M/P is undefined (a smooth road, or a diverging passive crossing?)")
+    c = s.controller
+    given = np.asarray(c.weights, dtype=float)
+    # the scenario's weights as per-kind weights: the paper's theta (LQR.multi), or four per kind
+    w4 = _kind_weights(given if given.size == 3 else BASELINE_WEIGHTS, plan.system.vehicle)[0]
+    if given.size == 4:
+        w4 = given
+    has_pitch = bool(np.any(kinds == 1))
+    if weighting == "kind":
+        names = tuple(k for i, k in enumerate(KINDS) if has_pitch or i != 1)
+        start = w4 if has_pitch else np.delete(w4, 1)
+    else:
+        names = keys
+        start = given if given.size not in (3, 4) else w4[kinds]
+    lqr = MultiLQR(reading=reading or c.reading, design=design or c.design, schedule=schedule or c.schedule, r=c.r,
+                   force_limit=c.force_limit, n_min=s.road.n_min, weighting=weighting)
+    problem = MultiTuningProblem(plan=plan, keys=keys, passive=passive, road_inputs=E, lqr=lqr, weighting=weighting,
+                                 names=names, start=np.asarray(start, dtype=float), seeds=seeds, lower=s.pso.lower,
+                                 upper=s.pso.upper, warm=warm, starts={})
+    # weights the design cannot take (more actuators than weighted accelerations, r = 0) fail here, before the swarm
+    replace(lqr, weights=problem.start[None, :]).gains(plan, on_failure="flag")
+    return problem
+
+
+def _multi_feedback(problem: MultiTuningProblem, weights: np.ndarray, S: int):
+    """The batched feedback of weight vectors ``weights`` (P, d), each repeated over the ``S`` roads,
+    and the designs' checks (warm-started from the problem's stored solutions)."""
+    P = weights.shape[0]
+    starts = problem.starts.setdefault(P, {}) if problem.warm else None
+    fb, info = replace(problem.lqr, weights=weights).feedback_with_info(problem.plan, on_failure="flag", starts=starts)
+    if S > 1:
+        fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
+                      force_limit=fb.force_limit, K_off=np.repeat(fb.K_off, S, axis=0),
+                      h_off=np.repeat(fb.h_off, S, axis=0))
+    return fb, info
+
+
+def evaluate_multi(problem: MultiTuningProblem, weights) -> Evaluation:
+    """Active/passive RMS ratios of a batch of multi-input LQR weight vectors.
+
+    One batched design (warm-started, ``problem.warm``) and one batched crossing of every
+    weight vector on every road.
+
+    Parameters
+    ----------
+    problem : MultiTuningProblem
+    weights : array_like (P, d)
+        Weights in ``problem.weighting``'s reading (``problem.names``).
+
+    Returns
+    -------
+    Evaluation
+        ``ratios`` (P, ny) over ``problem.keys`` (averaged over the roads), ``per_seed``
+        (P, S, ny), ``H`` (P,) their sum, ``feasible`` (every ratio below 1), ``ok`` (every
+        design passed its checks and the ratios are finite), ``M`` (P, S, ny) active RMS.
+    """
+    W = np.atleast_2d(np.asarray(weights, dtype=float))
+    if W.ndim != 2 or W.shape[1] != problem.n_weights:
+        raise ParameterError(f"weights must have shape (P, {problem.n_weights}) ({', '.join(problem.names)}); "
+                             f"got {np.shape(weights)}")
+    P, S, ny = W.shape[0], problem.n_seeds, len(problem.keys)
+    fb, info = _multi_feedback(problem, W, S)
+    E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: weight vector p on road s
+    rms = simulate(problem.plan, E, fb, store=False, outputs=problem.keys).rms()
+    M = np.stack([rms[k] for k in problem.keys], axis=1).reshape(P, S, ny)
+    per_seed = M / problem.passive[None, :, :]
+    ratios = per_seed.mean(axis=1)
+    ok = info.ok & np.all(np.isfinite(ratios), axis=1)
+    H = ratios.sum(axis=1)
+    feasible = ok & np.all(ratios < 1.0, axis=1)
+    return Evaluation(ratios=ratios, per_seed=per_seed, H=H, feasible=feasible, ok=ok, M=M)
+
+
+def fitness_multi(problem: MultiTuningProblem, log_weights) -> np.ndarray:
+    """PSO cost of particles ``log_weights`` (P, d): ``H`` if feasible, ``ny + H`` if not, ``inf`` if no design.
+
+    ``ny`` is the number of outputs of the fitness (a feasible ``H`` is below it).
+
+    Parameters
+    ----------
+    problem : MultiTuningProblem
+    log_weights : array_like (P, d)
+        ``log10`` of the weights.
+
+    Returns
+    -------
+    numpy.ndarray (P,)
+    """
+    ev = evaluate_multi(problem, 10.0 ** np.asarray(log_weights, dtype=float))
+    return np.where(ev.ok, np.where(ev.feasible, ev.H, len(problem.keys) + ev.H), np.inf)
+
+
+def tune_multi(problem: MultiTuningProblem, options: _pso.PSOOptions, seed: int = 0, callback=None) -> TuningResult:
+    """PSO of the multi-input LQR weights (``log10`` of each weight in ``[lower, upper]``).
+
+    One batched evaluation per iteration; each particle's designs start from its previous
+    iteration's (``problem.warm``; the stored starts are cleared first, so a run is reproducible).
+
+    Parameters
+    ----------
+    problem : MultiTuningProblem
+        From :func:`multi_problem`.
+    options : pso.PSOOptions
+        Swarm settings.
+    seed : int
+        PSO seed.
+    callback : callable, optional
+        Passed to :func:`pso.minimize`.
+
+    Returns
+    -------
+    TuningResult
+        ``theta`` the best weights (in the order of ``problem.names``), ``H``, ``ratios``
+        (over ``problem.keys``), ``feasible``, the PSO history.
+
+    Raises
+    ------
+    files.NonFiniteError
+        No weight vector of the box gave a finite fitness.
+    """
+    d = problem.n_weights
+    lo, hi = math.log10(problem.lower), math.log10(problem.upper)
+    problem.starts.clear()
+    t0 = time.perf_counter()
+    res = _pso.minimize(lambda X: fitness_multi(problem, X), [lo] * d, [hi] * d, options, seed=seed,
+                        callback=callback)
+    if not np.isfinite(res.cost):
+        raise NonFiniteError(f"PSO fitness = {res.cost!r}: no weight vector in [{problem.lower:g}, {problem.upper:g}]"
+                             f"^{d} gave a stabilising multi-input LQR design with finite RMS; widen [pso] lower/upper "
+                             "or check the vehicle")
+    best = 10.0 ** np.asarray(res.x, dtype=float)
+    ev = evaluate_multi(problem, best[None, :])
     return TuningResult(theta=best, H=float(ev.H[0]), ratios=ev.ratios[0], feasible=bool(ev.feasible[0]), pso=res,
                         elapsed=time.perf_counter() - t0)

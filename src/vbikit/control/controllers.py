@@ -344,7 +344,7 @@ class MultiLQR:
         """
         return _positions(self, plan)
 
-    def gains(self, plan, on_failure="raise") -> ScheduledGains:
+    def gains(self, plan, on_failure="raise", starts=None) -> ScheduledGains:
         """Gains at the span positions, then the rigid-road row (every contact point off the span).
 
         Parameters
@@ -353,6 +353,8 @@ class MultiLQR:
             The crossing (its system and its design cache).
         on_failure : {"raise", "flag"}
             See ``control.multi_design_gains``.
+        starts : dict, optional
+            Warm starts kept between calls (``control.multi_design_gains``).
 
         Returns
         -------
@@ -366,7 +368,7 @@ class MultiLQR:
         off = -1.0 - max(0.0, float(plan.system.vehicle.offsets.max()))
         dg = multi_design_gains(plan.system, self._weights(plan), np.r_[x, off], self.reading, self.design, self.r,
                                 self.n_min, self.weighting, on_failure=on_failure, warm=self.warm,
-                                cache=plan.cache.designs)
+                                cache=plan.cache.designs, starts=starts)
         return ScheduledGains(K=dg.K, h=dg.h, grid=x, design=dg)
 
     def feedback(self, plan, on_failure="raise") -> Feedback:
@@ -383,20 +385,22 @@ class MultiLQR:
         """
         return self.feedback_with_info(plan, on_failure)[0]
 
-    def feedback_with_info(self, plan, on_failure="raise"):
+    def feedback_with_info(self, plan, on_failure="raise", starts=None):
         """The feedback and the design checks (a ``MultiDesignGains``).
 
         Parameters
         ----------
         plan : simulate.Plan
         on_failure : {"raise", "flag"}
+        starts : dict, optional
+            Warm starts kept between calls (``control.multi_design_gains``).
 
         Returns
         -------
         feedback : system.Feedback
         info : MultiDesignGains
         """
-        sg = self.gains(plan, on_failure)
+        sg = self.gains(plan, on_failure, starts)
         G = sg.grid.size
         fb = Feedback(K=sg.K[:, :G], h=sg.h[:, :G], grid=sg.grid, force_limit=self.force_limit,
                       K_off=sg.K[:, G], h_off=sg.h[:, G])

@@ -244,8 +244,11 @@ class MultiDesignGains(NamedTuple):
     route: np.ndarray
 
 
-def _solve_model(dm: MultiDesignModel, Wy, Rn, labels, workers, on_failure, warm: bool):
-    """Designs of every (weight vector, position) pair of ``dm``; flattened as ``b * G + g``."""
+def _solve_model(dm: MultiDesignModel, Wy, Rn, labels, workers, on_failure, warm: bool, X0=None):
+    """Designs of every (weight vector, position) pair of ``dm``; flattened as ``b * G + g``.
+
+    ``X0`` (Bn, G, n, n): a start for every design (the same weight vector's previous solution);
+    returns the solutions ``X`` too, last."""
     Bn, Gg, n, m = Wy.shape[0], dm.A.shape[0], dm.A.shape[1], dm.B.shape[1]
     nw = dm.a.size
     EW = dm.E[None] * Wy[:, None, :, None]  # (Bn, G, ny, n)
@@ -269,7 +272,9 @@ def _solve_model(dm: MultiDesignModel, Wy, Rn, labels, workers, on_failure, warm
     okz = np.ones((Bn, Gg), dtype=bool)
     iters = np.zeros((Bn, Gg), dtype=np.int64)
     route = np.full((Bn, Gg), "hamiltonian", dtype=object)
-    if warm and Gg > 2:
+    if X0 is not None:
+        waves = [np.arange(Gg)]
+    elif warm and Gg > 2:
         cold = sorted(set(range(0, Gg, COLD_STRIDE)) | {Gg - 1})
         waves = [np.array(cold)] + [np.array([c + j for c in cold if c + j < Gg and c + j not in cold])
                                     for j in range(1, COLD_STRIDE)]
@@ -278,9 +283,12 @@ def _solve_model(dm: MultiDesignModel, Wy, Rn, labels, workers, on_failure, warm
     for k, g in enumerate(waves):
         if g.size == 0:
             continue
-        X0 = None if k == 0 else X[:, g - 1].reshape(-1, n, n)
+        if X0 is not None:
+            Xs = X0.reshape(-1, n, n)
+        else:
+            Xs = None if k == 0 else X[:, g - 1].reshape(-1, n, n)
         sol = care_batch(A[:, g].reshape(-1, n, n), dm.B, Q[:, g].reshape(-1, n, n), Rg[:, g].reshape(-1, m, m),
-                         Nz[:, g].reshape(-1, n, m), X0=X0, labels=lambda i, g=g: labels(i // g.size * Gg + g[i % g.size]),
+                         Nz[:, g].reshape(-1, n, m), X0=Xs, labels=lambda i, g=g: labels(i // g.size * Gg + g[i % g.size]),
                          workers=workers, on_failure=on_failure)
         X[:, g] = sol.X.reshape(Bn, g.size, n, n)
         K[:, g] = sol.K.reshape(Bn, g.size, m, n)
@@ -339,12 +347,12 @@ def _solve_model(dm: MultiDesignModel, Wy, Rn, labels, workers, on_failure, warm
                 raise RiccatiError(f"road-state gains for {labels(b * Gg + g)} fail the Riccati check "
                                    f"(relative residual {rf[b, g]:.1e})")
         okz &= ~bad
-    return K, H, res, mr, okz, iters, route
+    return K, H, res, mr, okz, iters, route, X
 
 
 def multi_design_gains(system: CoupledSystem, weights, x_c, reading="road-aware", design="coupled", r=0.0,
                        n_min=DEFAULT_N_MIN, weighting="kind", workers=2, on_failure="raise", warm=False,
-                       cache: dict | None = None) -> MultiDesignGains:
+                       cache: dict | None = None, starts: dict | None = None) -> MultiDesignGains:
     """Multi-input LQR gains for a batch of weight vectors at front-contact positions ``x_c``.
 
     Cost ``J = int Y^T diag(w) Y + F_a^T r F_a dt`` (docs/model.md §9, "Several actuators"), ``Y``
@@ -381,6 +389,12 @@ def multi_design_gains(system: CoupledSystem, weights, x_c, reading="road-aware"
         warm starts do not stabilise the nearly undamped bridge modes and restart cold).
     cache : dict, optional
         Keeps the weight-independent design models between calls for the same ``system``.
+    starts : dict, optional
+        Warm starts between calls for the same ``system``, positions and batch size (the PSO:
+        each particle's previous design). A call starts every design from the Riccati solution
+        the previous call stored here for the same batch row and position (Newton-Kleinman;
+        an element whose start does not stabilise starts from its Hamiltonian), then stores
+        its own solutions. Every design is checked as without it.
 
     Returns
     -------
@@ -448,7 +462,14 @@ def multi_design_gains(system: CoupledSystem, weights, x_c, reading="road-aware"
             i, j = divmod(k, Gg)
             return f"weights {tuple(float(x) for x in Wraw[min(i, Wraw.shape[0] - 1)])} at x_c = {dm.x_c[j]:g} m ({reading}, {dsg})"
 
-        Kd, Hd, res, mr, okd, it, rt = _solve_model(dm, Wn, Rn, labels, workers, on_failure, warm)
+        X0 = None
+        if starts is not None:
+            X0 = starts.get(key)
+            if X0 is not None and X0.shape[:2] != (Wn.shape[0], dm.A.shape[0]):
+                X0 = None
+        Kd, Hd, res, mr, okd, it, rt, Xd = _solve_model(dm, Wn, Rn, labels, workers, on_failure, warm, X0)
+        if starts is not None:
+            starts[key] = Xd
         ok &= okd.all(axis=1)
         src = np.zeros(cols.size, dtype=int) if shared else np.arange(cols.size)
         for i_, zi in enumerate(dm.index):

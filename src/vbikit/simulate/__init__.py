@@ -1198,7 +1198,9 @@ def road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
     """The road under the wheel in the time loop's layout, (nt, 2, B): elevation ``r`` (m) and slope ``r'``.
 
     ``simulate`` accepts this array as ``road``; building it once saves the
-    copy when the same roads are simulated many times (tuning).
+    copy when the same roads are simulated many times (tuning). On a plan with
+    several contact points (or lift-off) the layout is (nt, 2 n_w, B): ``r_w``
+    and ``r_w'`` in columns ``2w, 2w + 1``.
 
     Parameters
     ----------
@@ -1211,8 +1213,10 @@ def road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
 
     Returns
     -------
-    ndarray (nt, 2, B)
+    ndarray (nt, 2, B), or (nt, 2 n_w, B)
     """
+    if plan.general is not None:
+        return _road_inputs_general(plan, road, workers)
     return _road_inputs(plan, road, workers)
 
 
