@@ -144,3 +144,23 @@ def test_quarter_car_takes_three_weights():
         config.build_controller(s)
     with pytest.raises(config.ParameterError, match="tuning_problem"):
         tuning.multi_problem(config.load())
+
+
+def test_feedback_lanes_equal_case_by_case(problem):
+    """The swarm's kernel (simulate/lanes_feedback.py: linear feedback in blocks of 16 lanes, the last
+    padded) against one crossing at a time (compressed.run_cases): every statistic and a stored
+    history bit for bit, with a force limit that clips (saturated-step counts equal too)."""
+    rng = np.random.default_rng(5)
+    W = 10 ** rng.uniform([7, 7, 10, 11], [10, 10, 14, 15], size=(18, 4))
+    fb = replace(problem.lqr, weights=W, force_limit=300.0).feedback(problem.plan)
+    outs = problem.keys + ("actuator_force_1", "actuator_force_2", "suspension_velocity_1", "suspension_velocity_2")
+    E = np.tile(problem.road_inputs, (1, 1, W.shape[0]))
+    batch = simulate.simulate(problem.plan, E, fb, store=["body_acceleration"], outputs=outs)
+    assert np.all(batch.saturated > 0)
+    for i in (0, 9, 17):
+        one = replace(fb, K=fb.K[i:i + 1], h=fb.h[i:i + 1], K_off=fb.K_off[i:i + 1], h_off=fb.h_off[i:i + 1])
+        ref = simulate.simulate(problem.plan, problem.road_inputs, one, store=["body_acceleration"], outputs=outs)
+        for f in ("sum", "sumsq", "min", "max", "neg", "power"):
+            np.testing.assert_array_equal(getattr(batch.stats, f)[..., i], getattr(ref.stats, f)[..., 0])
+        np.testing.assert_array_equal(batch.histories["body_acceleration"][i], ref.histories["body_acceleration"][0])
+        assert batch.saturated[i] == ref.saturated[0]

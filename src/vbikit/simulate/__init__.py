@@ -47,6 +47,7 @@ from ..system import (CoupledSystem, DamperFeedback, EstimatorFeedback, Feedback
 from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
+from .lanes_feedback import run_lanes_feedback
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator
 from .semiactive import Damper, run_damper, run_damper_blocks
@@ -1570,6 +1571,8 @@ def _general_gains(plan: Plan, fb, B: int):
 
 #: Block width of the lane kernel of passive linear general crossings (:func:`.compressed.run_lanes`).
 GENERAL_LANES = 64
+#: Block width of the lane kernel of linear feedback general crossings (:func:`.lanes_feedback.run_lanes_feedback`).
+FEEDBACK_LANES = 16
 
 
 def _entries(rows, q):
@@ -1691,6 +1694,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     else:
         st, oy, ct = _compressed_steps(plan), _compressed_outputs(plan, sel), _compressed_contact(plan)
     lanes = (not dense and not g.active and not plan.lift_off)
+    fb_lanes = (not dense and g.active and not plan.lift_off)  # linear feedback: the tuning swarm
     accs = GAccumulators(hist=np.zeros((len(stored), B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
                          s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
                          s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
@@ -1706,6 +1710,8 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
             run_general(st, oy, ct, gc, rec, Ec, part)
         elif lanes and hi - lo >= SMALL_BATCH:
             compressed.run_lanes(st, oy, rec, Ec, part, (0.0,) * GENERAL_LANES)
+        elif fb_lanes and hi - lo >= SMALL_BATCH:
+            run_lanes_feedback(st, oy, gc, rec, Ec, part, (0.0,) * FEEDBACK_LANES)
         else:
             compressed.run_cases(st, oy, ct, gc, rec, Ec, part)
         accs.hist[:, sl] = part.hist
