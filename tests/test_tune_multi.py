@@ -60,8 +60,13 @@ def test_fitness_equals_an_independent_simulation(scenario, problem):
         np.testing.assert_allclose(ev.ratios[i], ratios, rtol=1e-9, atol=0)
         assert ev.H[i] == pytest.approx(ratios.sum(), rel=1e-9)
         assert ev.feasible[i] == bool(np.all(ratios < 1.0))
-    cost = tuning.fitness_multi(problem, np.log10(W))  # warm-started from the designs above
+    cost = tuning.fitness_multi(problem, np.log10(W))
     np.testing.assert_allclose(cost, np.where(ev.feasible, ev.H, 6 + ev.H), rtol=1e-12)
+    # the same fitness with each weight vector's designs warm-started from those of other weights
+    warm = replace(problem, warm=True, starts={})
+    tuning.evaluate_multi(warm, W * np.array([1.5, 1.0, 0.7, 1.2]))
+    ev_w = tuning.evaluate_multi(warm, W)
+    np.testing.assert_allclose(ev_w.ratios, ev.ratios, rtol=1e-9, atol=0)
 
 
 def test_warm_started_designs_equal_cold_designs(problem):

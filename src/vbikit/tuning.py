@@ -581,7 +581,8 @@ class MultiTuningProblem:
     lower, upper : float
         Search box of every weight.
     warm : bool
-        Warm-start each particle's designs from its previous iteration's (``starts``).
+        Warm-start each particle's designs from its previous iteration's (``starts``; see
+        :func:`multi_problem`).
     starts : dict
         The stored Riccati solutions, per batch size (``control.multi_design_gains`` ``starts``).
     """
@@ -597,7 +598,7 @@ class MultiTuningProblem:
     seeds: tuple
     lower: float
     upper: float
-    warm: bool = True
+    warm: bool = False
     starts: dict = None
 
     @property
@@ -643,7 +644,7 @@ def check_multi_input(s: Scenario, what: str) -> None:
 
 
 def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None, weighting: str = "kind",
-                  warm: bool = True, plan: Plan | None = None) -> MultiTuningProblem:
+                  warm: bool = False, plan: Plan | None = None) -> MultiTuningProblem:
     """Build the multi-input LQR tuning problem of a scenario (half car, truck: one actuator per axle).
 
     The fitness generalises the paper's ``H``: the sum over every output of
@@ -663,7 +664,11 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
     weighting : {"kind", "output"}
         PSO variables: one weight per kind, or one per cost output (per axle).
     warm : bool
-        Start each particle's Riccati designs from its previous iteration's solutions.
+        Start each particle's Riccati designs from its previous iteration's solutions
+        (Newton-Kleinman; a start that does not stabilise falls back to the Hamiltonian). Default
+        False: on the half car the swarm moves too far between iterations for it to pay (measured,
+        100 particles: 5-7+ Newton steps per design and about 3x the time of the Hamiltonian start,
+        which needs one step; benchmarks/bench_tune_multi.py).
     plan : simulate.Plan, optional
         A discretised crossing of ``s`` to reuse.
 
