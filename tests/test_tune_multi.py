@@ -152,7 +152,7 @@ def test_quarter_car_takes_three_weights():
 
 
 def test_feedback_lanes_equal_case_by_case(problem):
-    """The swarm's kernel (simulate/lanes_feedback.py: linear feedback in blocks of 16 lanes, the last
+    """The swarm's kernel (simulate/lanes_feedback.py: linear feedback in blocks of 64 lanes, this one
     padded) against one crossing at a time (compressed.run_cases): every statistic and a stored
     history bit for bit, with a force limit that clips (saturated-step counts equal too)."""
     rng = np.random.default_rng(5)

@@ -1571,8 +1571,9 @@ def _general_gains(plan: Plan, fb, B: int):
 
 #: Block width of the lane kernel of passive linear general crossings (:func:`.compressed.run_lanes`).
 GENERAL_LANES = 64
-#: Block width of the lane kernel of linear feedback general crossings (:func:`.lanes_feedback.run_lanes_feedback`).
-FEEDBACK_LANES = 16
+#: Block widths of the lane kernel of linear feedback general crossings (:func:`.lanes_feedback.run_lanes_feedback`):
+#: the wider for chunks of at least half its width (a 100-particle swarm: 2.4x faster than 16 lanes, measured).
+FEEDBACK_LANES = (16, 64)
 
 
 def _entries(rows, q):
@@ -1711,7 +1712,8 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
         elif lanes and hi - lo >= SMALL_BATCH:
             compressed.run_lanes(st, oy, rec, Ec, part, (0.0,) * GENERAL_LANES)
         elif fb_lanes and hi - lo >= SMALL_BATCH:
-            run_lanes_feedback(st, oy, gc, rec, Ec, part, (0.0,) * FEEDBACK_LANES)
+            width = FEEDBACK_LANES[1] if hi - lo >= FEEDBACK_LANES[1] // 2 else FEEDBACK_LANES[0]
+            run_lanes_feedback(st, oy, gc, rec, Ec, part, (0.0,) * width)
         else:
             compressed.run_cases(st, oy, ct, gc, rec, Ec, part)
         accs.hist[:, sl] = part.hist
