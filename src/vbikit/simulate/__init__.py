@@ -48,6 +48,7 @@ from ..system import PreviewFeedback
 from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
+from .lanes_feedback import run_lanes_feedback
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator
 from .preview import PreviewFilter, run_preview_cases
@@ -1201,7 +1202,9 @@ def road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
     """The road under the wheel in the time loop's layout, (nt, 2, B): elevation ``r`` (m) and slope ``r'``.
 
     ``simulate`` accepts this array as ``road``; building it once saves the
-    copy when the same roads are simulated many times (tuning).
+    copy when the same roads are simulated many times (tuning). On a plan with
+    several contact points (or lift-off) the layout is (nt, 2 n_w, B): ``r_w``
+    and ``r_w'`` in columns ``2w, 2w + 1``.
 
     Parameters
     ----------
@@ -1214,8 +1217,10 @@ def road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
 
     Returns
     -------
-    ndarray (nt, 2, B)
+    ndarray (nt, 2, B), or (nt, 2 n_w, B)
     """
+    if plan.general is not None:
+        return _road_inputs_general(plan, road, workers)
     return _road_inputs(plan, road, workers)
 
 
@@ -1573,6 +1578,9 @@ def _general_gains(plan: Plan, fb, B: int):
 
 #: Block width of the lane kernel of passive linear general crossings (:func:`.compressed.run_lanes`).
 GENERAL_LANES = 64
+#: Block widths of the lane kernel of linear feedback general crossings (:func:`.lanes_feedback.run_lanes_feedback`):
+#: the wider for chunks of at least half its width (a 100-particle swarm: 2.4x faster than 16 lanes, measured).
+FEEDBACK_LANES = (16, 64)
 
 
 def _entries(rows, q):
@@ -1697,6 +1705,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     else:
         st, oy, ct = _compressed_steps(plan), _compressed_outputs(plan, sel), _compressed_contact(plan)
     lanes = (not dense and not g.active and not plan.lift_off)
+    fb_lanes = (not dense and g.active and not plan.lift_off)  # linear feedback: the tuning swarm
     accs = GAccumulators(hist=np.zeros((len(stored), B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
                          s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
                          s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
@@ -1718,6 +1727,9 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
             run_general(st, oy, ct, gc, rec, Ec, part)
         elif lanes and hi - lo >= SMALL_BATCH:
             compressed.run_lanes(st, oy, rec, Ec, part, (0.0,) * GENERAL_LANES)
+        elif fb_lanes and hi - lo >= SMALL_BATCH:
+            width = FEEDBACK_LANES[1] if hi - lo >= FEEDBACK_LANES[1] // 2 else FEEDBACK_LANES[0]
+            run_lanes_feedback(st, oy, gc, rec, Ec, part, (0.0,) * width)
         else:
             compressed.run_cases(st, oy, ct, gc, rec, Ec, part)
         accs.hist[:, sl] = part.hist
