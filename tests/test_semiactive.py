@@ -180,3 +180,8 @@ def test_optimize_a_skyhook_through_the_cli(tmp_path, capsys):
                      "--out", str(tmp_path / "o3")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--fitness comfort" in err
+    # without --controller the config's kind decides what is tuned: the same run as --controller skyhook
+    out4 = tmp_path / "o4"
+    assert cli.main(["optimize", "--config", str(cfg), "--fitness", "comfort", "--particles", "6", "--iterations", "3",
+                     "--out", str(out4)]) == 0
+    assert json.loads((out4 / "best.json").read_text())["parameters"] == best["parameters"]

@@ -720,6 +720,10 @@ def _tuning_choice(args, stored=None) -> dict:
 def cmd_optimize(args) -> int:
     from . import config
 
+    if getattr(args, "controller", None) is None and args.resume is None and args.out is not None:
+        kind = _scenario(args).controller.kind  # a config that names a tunable controller tunes that one
+        if kind in ("lqg", "skyhook", "groundhook", "hybrid"):
+            args.controller = kind
     if getattr(args, "controller", None) not in (None, "lqr", "lqg"):
         return _cmd_optimize_hook(args)
     if _is_multi_input(args):
