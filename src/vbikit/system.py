@@ -1024,10 +1024,10 @@ class DamperFeedback:
 
     Attributes
     ----------
-    g : ndarray (B, nz)
+    g : ndarray (B, nz), or (B, m, nz) for one damper per actuator (general plans)
         Desired-force gains per case (skyhook: ``c_sky`` on ``u_s'``), N per unit state.
-    s : ndarray (nz,)
-        The suspension velocity row.
+    s : ndarray (nz,), or (m, nz)
+        The suspension velocity row (one per damper).
     c_min, c_max : ndarray (B,)
         Damping range, N s/m (``0 <= c_min <= c_max``).
     force_limit : float or None

@@ -58,7 +58,7 @@ from .multi import multi_design_model
 from .preview import PREVIEW_METHODS, PreviewGains, delay_model, preview_crossing, preview_gains
 from .model import DEFAULT_N_MIN, DESIGNS, READINGS, DesignModel, decoupled_modes, design_model
 from .riccati import CareBatch, CareSolution, care, care_batch
-from .semiactive import HOOK_MODES, Groundhook, Hook, Hybrid, Skyhook
+from .semiactive import HOOK_MODES, Groundhook, Hook, Hybrid, Skyhook, hook_rows
 from .actuation import Actuated
 from .lqg_feedback import DISCRETISATIONS, IDEAL_SENSORS, LQG, SENSORS, LQGDesign, foh, sensor_rows, trapezoidal
 
@@ -81,6 +81,7 @@ __all__ = [
     "Groundhook",
     "Hybrid",
     "HOOK_MODES",
+    "hook_rows",
     "Actuated",
     "care",
     "CareSolution",

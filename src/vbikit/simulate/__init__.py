@@ -47,6 +47,7 @@ from ..system import (CoupledSystem, DamperFeedback, EstimatorFeedback, Feedback
 from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
+from .general_control import MDampers, run_actuated_cases, run_damper_cases
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator
 from .semiactive import Damper, run_damper, run_damper_blocks
@@ -1387,10 +1388,12 @@ def simulate(
         raise ParameterError(f"simulation kernel = {kernel!r} must be one of {', '.join(KERNELS)}")
     nw = min(2, os.cpu_count() or 1) if workers is None else workers
     if plan.general is not None:
-        if isinstance(feedback, (DamperFeedback, EstimatorFeedback)) or (
-                isinstance(feedback, Feedback) and feedback.actuator is not None and not feedback.actuator.ideal):
-            raise ParameterError("a semi-active damper, an estimator (LQG) or a real actuator (lag, rate limit, "
-                                 "sampling) runs on a one-wheel crossing without lift-off (for now)")
+        if isinstance(feedback, EstimatorFeedback):
+            raise ParameterError("an estimator (LQG) runs on a one-wheel crossing without lift-off (for now)")
+        if isinstance(feedback, DamperFeedback):
+            return _simulate_general_damper(plan, road, feedback, store, chunk, nw, outputs)
+        if isinstance(feedback, Feedback) and feedback.actuator is not None and not feedback.actuator.ideal:
+            return _simulate_general_actuated(plan, road, feedback, store, chunk, nw, outputs)
         return _simulate_general(plan, road, feedback, store, chunk, nw, outputs)
     E_all = _road_inputs(plan, road, nw, check=False)  # checked below, by the batch kernel as it reads it
     if isinstance(feedback, DamperFeedback):
@@ -1649,10 +1652,12 @@ def _dense_general(plan: Plan, sel: list):
 
 
 def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: int, outputs,
-                      dense: bool = False) -> Results:
+                      dense: bool = False, runner=None) -> Results:
     """:func:`simulate` on a general plan (:func:`_prepare_general`): the kernels of :mod:`.compressed`
-    (``dense``: the reference kernel of :mod:`.general` on the dense maps, the same numbers to rounding)."""
-    if feedback is not None and not isinstance(feedback, Feedback):
+    (``dense``: the reference kernel of :mod:`.general` on the dense maps, the same numbers to rounding;
+    ``runner(st, oy, ct, g, rec, E, acc, lo, hi)``: another kernel on the cases ``lo:hi``, as
+    :func:`_simulate_general_damper` and :func:`_simulate_general_actuated` pass)."""
+    if runner is None and feedback is not None and not isinstance(feedback, Feedback):
         raise ParameterError("a vehicle with several contact points or actuators (or lift-off) takes a "
                              "system.Feedback or no feedback; callable controllers need a one-wheel linear crossing")
     E_all = _road_inputs_general(plan, road, workers)
@@ -1663,7 +1668,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     B = max(Br, Bc)
     if Br == 1 and B > 1:
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, E_all.shape[:2] + (B,)))
-    g = _general_gains(plan, feedback, B)
+    g = _general_gains(plan, feedback if isinstance(feedback, Feedback) else None, B)
     out = plan.outputs
     sel, names, units, stored, store_idx, _, _ = _outputs_of_run(out, outputs, store)
     ny = len(names)
@@ -1686,7 +1691,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
         st, oy, ct = _dense_general(plan, sel)
     else:
         st, oy, ct = _compressed_steps(plan), _compressed_outputs(plan, sel), _compressed_contact(plan)
-    lanes = (not dense and not g.active and not plan.lift_off)
+    lanes = (runner is None and not dense and not g.active and not plan.lift_off)
     accs = GAccumulators(hist=np.zeros((len(stored), B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
                          s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
                          s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
@@ -1698,7 +1703,9 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
                                np.zeros((a.shape[0], hi - lo, nt)) for i, a in enumerate(accs)))
         gc = g._replace(table=np.ascontiguousarray(g.table[..., sl])) if g.active else g
         Ec = np.ascontiguousarray(E_all[:, :, sl])
-        if dense:
+        if runner is not None:
+            runner(st, oy, ct, gc, rec, Ec, part, lo, hi)
+        elif dense:
             run_general(st, oy, ct, gc, rec, Ec, part)
         elif lanes and hi - lo >= SMALL_BATCH:
             compressed.run_lanes(st, oy, rec, Ec, part, (0.0,) * GENERAL_LANES)
@@ -1725,6 +1732,45 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units,
                    histories={s_: accs.hist[j] for j, s_ in enumerate(stored)}, stats=stats, saturated=accs.sat,
                    dt=plan.dt, airborne=accs.air if plan.lift_off else None, wheel_names=wheel_names)
+
+
+def _simulate_general_damper(plan: Plan, road, fb: DamperFeedback, store, chunk: int, workers: int,
+                             outputs) -> Results:
+    """:func:`simulate` on a general plan under one semi-active damper per actuator
+    (:func:`.general_control.run_damper_cases`; docs/model.md §19, "Several dampers")."""
+    vm, nz = plan.system.vehicle, plan.system.n_state
+    m = vm.actuators.shape[1]
+    g, sv = np.asarray(fb.g, dtype=float), np.asarray(fb.s, dtype=float)
+    if g.ndim == 2:  # a one-wheel law (quarter car) on a general plan
+        g, sv = g[:, None, :], sv[None, :]
+    if m == 0 or g.shape[1:] != (m, nz) or sv.shape != (m, nz):
+        raise ParameterError(f"damper gains must have shape (B, {m}, {nz}) and the velocity rows ({m}, {nz}) "
+                             f"(one damper per actuator); got {g.shape} and {sv.shape}")
+    lim = -1.0 if fb.force_limit is None else float(fb.force_limit)
+
+    def runner(st, oy, ct, g0, rec, Ec, part, lo, hi):
+        def cases(a):  # the law's rows of cases lo:hi (a batch of 1 serves every case)
+            return np.ascontiguousarray(np.broadcast_to(a, (max(a.shape[0], hi),) + a.shape[1:])[lo:hi])
+
+        dm = MDampers(g=cases(g), s=np.ascontiguousarray(sv), c_min=cases(fb.c_min), c_max=cases(fb.c_max), limit=lim)
+        run_damper_cases(st, oy, ct, dm, g0, rec, Ec, part)
+
+    return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
+
+
+def _simulate_general_actuated(plan: Plan, road, fb: Feedback, store, chunk: int, workers: int,
+                               outputs) -> Results:
+    """:func:`simulate` on a general plan of linear feedback through a real actuator per input
+    (:func:`.general_control.run_actuated_cases`; docs/model.md §20, "Several actuators")."""
+    ac = fb.actuator
+    a = 0.0 if ac.bandwidth is None else math.exp(-plan.dt * 2.0 * math.pi * ac.bandwidth)
+    act = Act(a=a, rate=-1.0 if ac.rate_limit is None else ac.rate_limit * plan.dt,
+              sample=sample_instants(plan, ac.sample_rate), delay=int(ac.delay))
+
+    def runner(st, oy, ct, g, rec, Ec, part, lo, hi):
+        run_actuated_cases(st, oy, ct, g, act, rec, Ec, part)
+
+    return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
 
 
 def sample_instants(plan: Plan, sample_rate: float | None) -> np.ndarray:
