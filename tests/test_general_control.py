@@ -149,6 +149,24 @@ def test_every_damper_dissipates_at_every_step(paper, half, law, lift_off):
     assert np.all(r.actuator_power()[0] <= 0.0)
 
 
+def test_dampers_on_several_vehicles(paper):
+    """A quarter car, a moving force and a half car on the span together: one hybrid damper per suspension
+    (actuators numbered in order, suspensions by wheel), each dissipating at every step."""
+    beam, md = paper
+    fl = system.coupled_system(beam, modes=md, fleet=[system.Placed(vehicle.QuarterCar(), 0.0, 20.0),
+                                                      system.Placed(vehicle.MovingForce(), -10.0, 20.0),
+                                                      system.Placed(vehicle.HalfCar(), -30.0, 25.0)])
+    plan = simulate.prepare(fl, DT)
+    law = control.Hybrid(c_sky=3000.0, c_ground=1000.0, c_min=100.0, c_max=4000.0)
+    g, _ = control.hook_rows(fl, 3000.0, 1000.0)
+    assert g.shape == (3, fl.n_state)
+    r = simulate.simulate(plan, road.harmonic_profiles(road.RoadSpec("C"), seeds=[2]), law.feedback(plan))
+    for i, w in ((1, 1), (2, 3), (3, 4)):
+        F, v = r.histories[f"actuator_force_{i}"], r.histories[f"suspension_velocity_{w}"]
+        assert np.all(F * v <= 0.0) and np.sqrt(np.mean(F**2)) > 10.0
+    assert r.actuator_power()[0][0] < 0.0
+
+
 def test_a_fixed_damper_is_a_passive_damper_on_a_half_car(paper, half):
     """c_min = c_max = c at every axle: the crossing equals the passive half car with c_s + c (1e-12)."""
     plan, prof = half
@@ -249,3 +267,36 @@ def test_actuated_feedback_with_lift_off(paper):
     assert 0.0 < _rel(lag.histories["actuator_force_1"], ideal.histories["actuator_force_1"]) < 1.0
     for k in ("contact_force_1", "contact_force_2"):
         assert np.all(lag.histories[k] >= -1e-6)
+
+
+def test_hook_laws_and_actuators_on_a_half_car_through_the_config(tmp_path, capsys):
+    """examples/half_car_skyhook.toml: a semi-active skyhook at each axle of a half car from TOML, the
+    CLI's numbers those of the API; the active law through a real actuator; a moving force is refused
+    in one line before any work."""
+    import json
+    from pathlib import Path
+
+    from vbikit import cli, config
+
+    ex = Path(__file__).resolve().parents[1] / "examples" / "half_car_skyhook.toml"
+    s = config.load(ex)
+    law = config.build_controller(s)
+    assert law == control.Skyhook(c_sky=4000.0, c_min=200.0, c_max=6000.0, force_limit=3000.0)
+    plan = config.build_plan(s)
+    res = simulate.simulate(plan, config.build_road(s, plan), law.feedback(plan), store=False)
+    assert cli.main(["simulate", "--config", str(ex), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["rms"]["body_acceleration"] == pytest.approx(res.rms()["body_acceleration"][0], rel=1e-12)
+    assert d["mean_actuator_power"] < 0.0
+    assert 0.0 < d["rms"]["actuator_force_1"] and d["rms"]["actuator_force_2"] > 0.0
+    f = tmp_path / "active.toml"
+    f.write_text(ex.read_text().replace('mode = "semi-active"', 'mode = "active"\nbandwidth = 10.0\nsample_rate = 500.0'))
+    act = config.build_controller(config.load(f))
+    assert isinstance(act, control.Actuated) and act.actuator == system.Actuator(bandwidth=10.0, sample_rate=500.0)
+    assert cli.main(["simulate", "--config", str(f), "--json"]) == 0
+    d2 = json.loads(capsys.readouterr().out)
+    assert 0.0 < d2["rms"]["body_acceleration"] < 10.0 and d2["peak"]["actuator_force_1"] <= 3000.0
+    f.write_text('[vehicle]\nmodel = "moving-force"\n[controller]\nkind = "hybrid"\n')
+    assert cli.main(["simulate", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "needs a vehicle with suspensions and actuators" in err

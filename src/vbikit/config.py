@@ -1404,6 +1404,26 @@ def _road_error(msg):
     return RoadFileError(msg)
 
 
+def _check_hook_vehicles(s: Scenario) -> None:
+    """A hook law needs one actuator along each suspension of every vehicle with actuators (docs/model.md §19:
+    a quarter car, a half car, a truck, a tractor-trailer, several of them; a moving force takes none)."""
+    import numpy as np
+
+    n_act = 0
+    for i, p in enumerate(s.fleet):
+        vm = p.vehicle.matrices(gravity=False)
+        T, Ba = np.asarray(vm.suspensions, dtype=float), np.asarray(vm.actuators, dtype=float)
+        if Ba.shape[1] != T.shape[0] or (T.size and not np.allclose(Ba, T.T, rtol=0.0, atol=1e-12)):
+            raise ParameterError(f"controller.kind = {s.controller.kind!r} needs one actuator along each suspension; "
+                                 f"vehicle {i + 1} of the scenario ({type(p.vehicle).__name__}) has {T.shape[0]} "
+                                 f"suspensions and {Ba.shape[1]} actuators")
+        n_act += Ba.shape[1]
+    if n_act == 0:
+        key = "vehicles.1.model" if s.vehicles else "vehicle.model"
+        raise ParameterError(f"controller.kind = {s.controller.kind!r} needs a vehicle with suspensions and actuators; "
+                             f"{key} has none (a moving force or mass): use controller.kind = 'passive'")
+
+
 def build_controller(s: Scenario, weights=None):
     """The controller of a scenario (``control.Passive`` or ``control.LQR``); ``weights`` overrides."""
     from . import control
@@ -1420,9 +1440,7 @@ def build_controller(s: Scenario, weights=None):
                                  "rate_limit, sample_rate and delay")
         return s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
     if s.controller.kind in _HOOKS and weights is None:
-        if model != "quarter-car" or len(s.fleet) > 1:
-            key = "vehicles.1.model" if s.vehicles else "vehicle.model"
-            raise ParameterError(f"controller.kind = {s.controller.kind!r} needs one quarter car; {key} = {model!r}")
+        _check_hook_vehicles(s)
         law = s.controller.hook()
         act = s.controller.actuator()
         return law if act is None else control.Actuated(law, act)

@@ -1358,7 +1358,8 @@ def simulate(
     feedback : Feedback, DamperFeedback, EstimatorFeedback, callable or None
         Linear actuator feedback for the batch (``control`` builds it; exact
         implicit treatment in the compiled loop), a semi-active damper
-        (:mod:`.semiactive`), output feedback through a state estimator
+        (:mod:`.semiactive`; one per actuator on general plans,
+        :mod:`.general_control`, as a real actuator is), output feedback through a state estimator
         (LQG, :mod:`.estimator`; one-wheel plans), or any callable
         ``F_a = f(z, x_c, r_c)`` taking the states ``z`` (B, nz), the contact
         position (m) and the road elevation under the wheel ``r_c`` (B,) and
