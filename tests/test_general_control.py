@@ -300,3 +300,60 @@ def test_hook_laws_and_actuators_on_a_half_car_through_the_config(tmp_path, caps
     assert cli.main(["simulate", "--config", str(f)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "needs a vehicle with suspensions and actuators" in err
+
+
+def _regime(Fd, v, cmin, cmax):
+    """The damper law's regime (0 desired force, 1 softest, 2 hardest damper), as the kernel defines it."""
+    if Fd * v >= 0.0:
+        return 1
+    c = -Fd / v
+    return 1 if c < cmin else (2 if c > cmax else 0)
+
+
+def test_the_coupled_dampers_match_a_brute_force_reference(half):
+    """An independent reference on the dense step maps (Python): at every step every combination of the
+    two dampers' regimes (3^2) is solved and the one consistent with its own F_d and v at the new level
+    is taken. The kernel's active-set iteration on the compressed maps gives the same forces (1e-10 of the
+    peak; measured 1e-14), and at every step exactly one combination is consistent (the new level is
+    unique)."""
+    import itertools
+
+    plan, prof = half
+    nk = 2000  # steps compared: the first 20 m of the span
+    law = control.Hybrid(c_sky=1e4, c_ground=2000.0, c_min=100.0, c_max=3000.0)
+    fb = law.feedback(plan)
+    r = simulate.simulate(plan, prof, fb)
+    g, sv = fb.g[0], fb.s
+    E = simulate._road_inputs_general(plan, prof)[:, :, :1]
+    T, Gr, Fs, Wa, _, _ = plan._dense_steps()
+    h2 = 0.5 * plan.dt
+    m, n = g.shape[0], g.shape[1] // 2
+    z = plan.general.s0 @ E[0, 0::2, 0]
+
+    def law_force(a, zz, reg):
+        Fd, v = -g[a] @ zz, sv[a] @ zz
+        return Fd if reg == 0 else -(law.c_min if reg == 1 else law.c_max) * v
+
+    F = np.array([law_force(a, z, _regime(-g[a] @ z, sv[a] @ z, law.c_min, law.c_max)) for a in range(m)])
+    hist, multiple = [F.copy()], 0
+    for k in range(nk - 1):
+        rr = plan.step_row[k]
+        e = np.concatenate([E[k, :, 0], E[k + 1, :, 0]])
+        Pv = T[rr] @ z + Gr[rr] @ e + Fs[rr] + Wa[rr] @ F
+        P = np.concatenate([z[:n] + h2 * (z[n:] + Pv), Pv])
+        W = np.vstack([h2 * Wa[rr], Wa[rr]])
+        found = []
+        for combo in itertools.product(range(3), repeat=m):
+            K = np.array([g[a] if c == 0 else (law.c_min if c == 1 else law.c_max) * sv[a] for a, c in enumerate(combo)])
+            Fn = np.linalg.solve(np.eye(m) + K @ W, -K @ P)
+            zn = P + W @ Fn
+            if all(_regime(-g[a] @ zn, sv[a] @ zn, law.c_min, law.c_max) == c for a, c in enumerate(combo)):
+                found.append((Fn, zn))
+        assert found, f"no consistent regimes at step {k}"
+        multiple += len(found) > 1
+        F, z = found[0]
+        hist.append(F.copy())
+    ref = np.array(hist).T
+    err = max(_rel(r.histories[f"actuator_force_{a + 1}"][0, :nk], ref[a]) for a in range(m))
+    print(f"\ncoupled dampers vs brute-force regimes: {err:.1e}; steps with several consistent regimes: {multiple}")
+    assert err < 1e-10 and multiple == 0
