@@ -357,3 +357,24 @@ def test_the_coupled_dampers_match_a_brute_force_reference(half):
     err = max(_rel(r.histories[f"actuator_force_{a + 1}"][0, :nk], ref[a]) for a in range(m))
     print(f"\ncoupled dampers vs brute-force regimes: {err:.1e}; steps with several consistent regimes: {multiple}")
     assert err < 1e-10 and multiple == 0
+
+
+def test_batched_dampers_and_actuators_are_the_single_crossings(half):
+    """A batch of laws (one per case: c_sky, c_min, c_max per case) over two roads, run in chunks on two
+    threads, is bit for bit each crossing alone; the same for a batch through the actuator."""
+    plan, prof = half
+    laws = [control.Skyhook(c_sky=c, c_min=lo, c_max=hi) for c, lo, hi in ((2000.0, 100.0, 3000.0),
+                                                                         (5000.0, 300.0, 8000.0))]
+    fbs = [law.feedback(plan) for law in laws]
+    batch = system.DamperFeedback(g=np.concatenate([f.g for f in fbs]), s=fbs[0].s,
+                                  c_min=[law.c_min for law in laws], c_max=[law.c_max for law in laws])
+    r = simulate.simulate(plan, prof, batch, chunk=1, workers=2)
+    rr = [simulate.simulate(plan, prof, f, workers=1) for f in fbs]  # each law on both roads
+    for b in range(2):
+        for k in ("actuator_force_1", "actuator_force_2", "body_acceleration"):
+            assert np.array_equal(r.histories[k][b], rr[b].histories[k][b]), k
+    fa = control.Skyhook(c_sky=3000.0, mode="active").feedback(plan)
+    fa = replace(fa, actuator=system.Actuator(bandwidth=30.0, sample_rate=500.0))
+    one = simulate.simulate(plan, prof, fa, chunk=1, workers=2)
+    assert np.array_equal(one.histories["actuator_force_2"][1],
+                          simulate.simulate(plan, prof, fa, workers=1).histories["actuator_force_2"][1])
