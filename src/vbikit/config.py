@@ -422,7 +422,8 @@ class ControllerConfig:
     (``control.LQG``) takes the LQR's ``weights``, ``reading``, ``design``, ``r`` and its
     ``sensors`` (output names), ``noise`` (standard deviation per sample of each sensor, its unit;
     empty: the defaults) and ``noise_seed``, its road model from ``[road]``; the
-    hook laws (``control.Hook``): ``c_sky``, ``c_ground`` (N s/m), ``mode`` (``semi-active``: a
+    hook laws (``control.Hook``; one per suspension of any vehicle with an actuator along each):
+    ``c_sky``, ``c_ground`` (N s/m), ``mode`` (``semi-active``: a
     controllable damper, or ``active``), ``c_min``, ``c_max`` (the damper's range, N s/m);
     ``force_limit`` (N) for every active kind. ``c_sky`` and ``c_ground`` default to the chosen
     law's own defaults (``control.Skyhook`` ...). A real actuator (``system.Actuator``):
