@@ -49,6 +49,7 @@ from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
 from .lanes_feedback import run_lanes_feedback
+from .general_control import MDampers, run_actuated_cases, run_damper_cases
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator
 from .preview import PreviewFilter, run_preview_cases
@@ -1367,7 +1368,8 @@ def simulate(
         implicit treatment in the compiled loop; a ``system.PreviewFeedback``
         runs the controller's wheelbase-preview filter in the loop too, on
         plans of several contact points), a semi-active damper
-        (:mod:`.semiactive`), output feedback through a state estimator
+        (:mod:`.semiactive`; one per actuator on general plans,
+        :mod:`.general_control`, as a real actuator is), output feedback through a state estimator
         (LQG, :mod:`.estimator`; one-wheel plans), or any callable
         ``F_a = f(z, x_c, r_c)`` taking the states ``z`` (B, nz), the contact
         position (m) and the road elevation under the wheel ``r_c`` (B,) and
@@ -1397,10 +1399,15 @@ def simulate(
         raise ParameterError(f"simulation kernel = {kernel!r} must be one of {', '.join(KERNELS)}")
     nw = min(2, os.cpu_count() or 1) if workers is None else workers
     if plan.general is not None:
-        if isinstance(feedback, (DamperFeedback, EstimatorFeedback)) or (
-                isinstance(feedback, Feedback) and feedback.actuator is not None and not feedback.actuator.ideal):
-            raise ParameterError("a semi-active damper, an estimator (LQG) or a real actuator (lag, rate limit, "
-                                 "sampling) runs on a one-wheel crossing without lift-off (for now)")
+        if isinstance(feedback, EstimatorFeedback):
+            raise ParameterError("an estimator (LQG) runs on a one-wheel crossing without lift-off (for now)")
+        if isinstance(feedback, DamperFeedback):
+            return _simulate_general_damper(plan, road, feedback, store, chunk, nw, outputs)
+        if isinstance(feedback, Feedback) and feedback.actuator is not None and not feedback.actuator.ideal:
+            if isinstance(feedback, PreviewFeedback):
+                raise ParameterError("wheelbase preview runs with an ideal actuator (no bandwidth, rate limit, "
+                                     "sampling or delay)")
+            return _simulate_general_actuated(plan, road, feedback, store, chunk, nw, outputs)
         return _simulate_general(plan, road, feedback, store, chunk, nw, outputs)
     if isinstance(feedback, PreviewFeedback):
         raise ParameterError("wheelbase preview needs a vehicle with two or more contact points (a general plan)")
@@ -1664,10 +1671,12 @@ def _dense_general(plan: Plan, sel: list):
 
 
 def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: int, outputs,
-                      dense: bool = False, trace: np.ndarray | None = None) -> Results:
+                      dense: bool = False, trace: np.ndarray | None = None, runner=None) -> Results:
     """:func:`simulate` on a general plan (:func:`_prepare_general`): the kernels of :mod:`.compressed`
-    (``dense``: the reference kernel of :mod:`.general` on the dense maps, the same numbers to rounding)."""
-    if feedback is not None and not isinstance(feedback, Feedback):
+    (``dense``: the reference kernel of :mod:`.general` on the dense maps, the same numbers to rounding;
+    ``runner(st, oy, ct, g, rec, E, acc, lo, hi)``: another kernel on the cases ``lo:hi``, as
+    :func:`_simulate_general_damper` and :func:`_simulate_general_actuated` pass)."""
+    if runner is None and feedback is not None and not isinstance(feedback, Feedback):
         raise ParameterError("a vehicle with several contact points or actuators (or lift-off) takes a "
                              "system.Feedback or no feedback; callable controllers need a one-wheel linear crossing")
     E_all = _road_inputs_general(plan, road, workers)
@@ -1678,7 +1687,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     B = max(Br, Bc)
     if Br == 1 and B > 1:
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, E_all.shape[:2] + (B,)))
-    g = _general_gains(plan, feedback, B)
+    g = _general_gains(plan, feedback if isinstance(feedback, Feedback) else None, B)
     pv = _preview_filter(plan, feedback, B) if isinstance(feedback, PreviewFeedback) else None
     if pv is not None and dense:
         raise ParameterError("the dense reference kernel runs no preview filter")
@@ -1704,8 +1713,8 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
         st, oy, ct = _dense_general(plan, sel)
     else:
         st, oy, ct = _compressed_steps(plan), _compressed_outputs(plan, sel), _compressed_contact(plan)
-    lanes = (not dense and not g.active and not plan.lift_off)
-    fb_lanes = (not dense and g.active and not plan.lift_off)  # linear feedback: the tuning swarm
+    lanes = (runner is None and not dense and not g.active and not plan.lift_off)
+    fb_lanes = (runner is None and not dense and g.active and not plan.lift_off)  # linear feedback: the tuning swarm
     accs = GAccumulators(hist=np.zeros((len(stored), B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
                          s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
                          s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
@@ -1717,7 +1726,9 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
                                np.zeros((a.shape[0], hi - lo, nt)) for i, a in enumerate(accs)))
         gc = g._replace(table=np.ascontiguousarray(g.table[..., sl])) if g.active else g
         Ec = np.ascontiguousarray(E_all[:, :, sl])
-        if pv is not None:
+        if runner is not None:
+            runner(st, oy, ct, gc, rec, Ec, part, lo, hi)
+        elif pv is not None:
             tr = np.zeros((0, 0, 0)) if trace is None else np.zeros((hi - lo,) + trace.shape[1:])
             run_preview_cases(st, oy, ct, gc, pv._replace(H=np.ascontiguousarray(pv.H[..., sl]), trace=tr), rec, Ec,
                               part)
@@ -1819,6 +1830,45 @@ def preview_trace(plan: Plan, road, feedback: PreviewFeedback, store=True, outpu
     tr = np.zeros((B, feedback.A_f.shape[0], plan.nt))
     res = _simulate_general(plan, E, feedback, store, 256, nw, outputs, trace=tr)
     return PreviewTrace(xi=tr, results=res)
+
+
+def _simulate_general_damper(plan: Plan, road, fb: DamperFeedback, store, chunk: int, workers: int,
+                             outputs) -> Results:
+    """:func:`simulate` on a general plan under one semi-active damper per actuator
+    (:func:`.general_control.run_damper_cases`; docs/model.md §19, "Several dampers")."""
+    vm, nz = plan.system.vehicle, plan.system.n_state
+    m = vm.actuators.shape[1]
+    g, sv = np.asarray(fb.g, dtype=float), np.asarray(fb.s, dtype=float)
+    if g.ndim == 2:  # a one-wheel law (quarter car) on a general plan
+        g, sv = g[:, None, :], sv[None, :]
+    if m == 0 or g.shape[1:] != (m, nz) or sv.shape != (m, nz):
+        raise ParameterError(f"damper gains must have shape (B, {m}, {nz}) and the velocity rows ({m}, {nz}) "
+                             f"(one damper per actuator); got {g.shape} and {sv.shape}")
+    lim = -1.0 if fb.force_limit is None else float(fb.force_limit)
+
+    def runner(st, oy, ct, g0, rec, Ec, part, lo, hi):
+        def cases(a):  # the law's rows of cases lo:hi (a batch of 1 serves every case)
+            return np.ascontiguousarray(np.broadcast_to(a, (max(a.shape[0], hi),) + a.shape[1:])[lo:hi])
+
+        dm = MDampers(g=cases(g), s=np.ascontiguousarray(sv), c_min=cases(fb.c_min), c_max=cases(fb.c_max), limit=lim)
+        run_damper_cases(st, oy, ct, dm, g0, rec, Ec, part)
+
+    return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
+
+
+def _simulate_general_actuated(plan: Plan, road, fb: Feedback, store, chunk: int, workers: int,
+                               outputs) -> Results:
+    """:func:`simulate` on a general plan of linear feedback through a real actuator per input
+    (:func:`.general_control.run_actuated_cases`; docs/model.md §20, "Several actuators")."""
+    ac = fb.actuator
+    a = 0.0 if ac.bandwidth is None else math.exp(-plan.dt * 2.0 * math.pi * ac.bandwidth)
+    act = Act(a=a, rate=-1.0 if ac.rate_limit is None else ac.rate_limit * plan.dt,
+              sample=sample_instants(plan, ac.sample_rate), delay=int(ac.delay))
+
+    def runner(st, oy, ct, g, rec, Ec, part, lo, hi):
+        run_actuated_cases(st, oy, ct, g, act, rec, Ec, part)
+
+    return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
 
 
 def sample_instants(plan: Plan, sample_rate: float | None) -> np.ndarray:
