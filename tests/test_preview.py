@@ -199,3 +199,12 @@ def test_preview_needs_several_axles():
     p = simulate.prepare(q, 5e-4)
     with pytest.raises(ParameterError, match="two or more axles"):
         control.LQR(design="vehicle", preview=4).feedback(p)
+
+
+def test_preview_behind_a_real_actuator_is_refused_before_any_work():
+    """The preview filter runs with the ideal actuator only: the config refuses the pair at load time."""
+    from vbikit import config
+    from vbikit.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="ideal actuator"):
+        config.from_dict({"controller": {"kind": "lqr", "preview": 8, "design": "vehicle", "bandwidth": 100.0}})

@@ -467,7 +467,9 @@ class ControllerConfig:
             self.hook()
         if self.kind == "lqg":
             self.lqg()
-        self.actuator()
+        if self.actuator() is not None and self.preview:
+            raise ParameterError(f"controller.preview = {self.preview!r} runs with an ideal actuator: leave out "
+                                 "bandwidth, rate_limit, sample_rate and delay (or set preview = 0)")
 
     def actuator(self):
         """The actuator model (``system.Actuator``) of these settings, or ``None`` for the ideal actuator.
