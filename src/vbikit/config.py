@@ -1293,7 +1293,7 @@ def build_system(s: Scenario, modes=None):
         raise ParameterError(re.sub(r"^vehicles\.", "vehicles: ", str(e))) from None
 
 
-def check_one_quarter_car(s: Scenario, what: str) -> None:
+def check_one_quarter_car(s: Scenario, what: str, actuator: bool = False) -> None:
     """Refuse a scenario that is not one quarter car on the linear model (what the LQR tuning designs for).
 
     Parameters
@@ -1301,6 +1301,9 @@ def check_one_quarter_car(s: Scenario, what: str) -> None:
     s : Scenario
     what : str
         What needs it, for the message (``"vbikit optimize"``).
+    actuator : bool
+        Whether a real actuator (``[controller]`` bandwidth, rate_limit, sample_rate, delay) is
+        allowed (the LQR tuning runs it in its loop); refused otherwise.
 
     Returns
     -------
@@ -1318,7 +1321,7 @@ def check_one_quarter_car(s: Scenario, what: str) -> None:
     if s.simulation.lift_off:
         raise ParameterError(f"{what} tunes the LQR on the linear model; simulation.lift_off = true is not "
                              "supported there: set it to false")
-    if s.controller.actuator() is not None:
+    if not actuator and s.controller.actuator() is not None:
         raise ParameterError(f"{what} tunes the LQR with the ideal actuator; controller.bandwidth, rate_limit, "
                              "sample_rate and delay are not supported there: remove them")
 

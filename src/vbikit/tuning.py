@@ -66,6 +66,7 @@ class TuningProblem:
     force_penalty: float = 0.0    # comfort fitness: cost per kN of RMS actuator force, 1/kN
     passive_wk: np.ndarray | None = None  # (S,) passive W_k-weighted body acceleration RMS, m/s^2 (comfort)
     lqg: object = None            # control.LQG template (controller="lqg"): the LQR weights act on its estimate
+    actuator: object = None       # system.Actuator between the LQR and its force ([controller] bandwidth, ...)
 
     @property
     def n_seeds(self) -> int:
@@ -116,7 +117,7 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
     errors.ParameterError
         An unknown fitness or controller, a bad force penalty, a schedule for the LQG.
     """
-    check_one_quarter_car(s, "the PSO tuning")
+    check_one_quarter_car(s, "the PSO tuning", actuator=controller == "lqr")
     _check_fitness(fitness, force_penalty)
     if controller not in TUNED_CONTROLLERS:
         raise ParameterError(f"controller = {controller!r} has no weight tuning; choose one of "
@@ -149,7 +150,7 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
                       design=lqr.design)
     return TuningProblem(plan=plan, passive=passive, road_inputs=E, lqr=lqr, seeds=seeds,
                          lower=s.pso.lower, upper=s.pso.upper, fitness=fitness, force_penalty=float(force_penalty),
-                         passive_wk=passive_wk, lqg=lqg)
+                         passive_wk=passive_wk, lqg=lqg, actuator=None if lqg is not None else s.controller.actuator())
 
 
 #: The fitnesses of every tuning: the paper's H, or ISO 2631-1 comfort under travel and tire limits.
@@ -314,6 +315,8 @@ def evaluate(problem: TuningProblem, theta) -> Evaluation:
         if S > 1:
             fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
                           force_limit=fb.force_limit)
+        if problem.actuator is not None:  # the real actuator of [controller], as vbikit simulate runs it
+            fb = replace(fb, actuator=problem.actuator)
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: particle p on road s
     outputs, store = _fitness_run(problem.fitness)
     res = simulate(problem.plan, E, fb, store=store, outputs=outputs)
