@@ -20,6 +20,7 @@ The paper's quarter car (5 bridge modes, 20 m/s, dt = 2.5e-4 s), the paper's bas
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -215,9 +216,11 @@ def test_bad_input(paper, sysm):
         control.LQG(discretisation="euler")
     with pytest.raises(ParameterError, match="names a sensor twice"):
         control.LQG(sensors=("suspension_travel", "suspension_travel"))
-    with pytest.raises(ParameterError, match="no actuator model"):
-        control.Actuated(control.LQG(weights=WEIGHTS), system.Actuator(bandwidth=10.0)).feedback(plan)
     fb = control.LQG(weights=WEIGHTS).feedback(plan)
+    with pytest.raises(ParameterError, match="must be a system.Actuator"):
+        replace(fb, actuator=10.0)
+    with pytest.raises(ParameterError, match="faster than the time step"):
+        simulate.simulate(plan, E, _act(fb, sample_rate=2.0 / DT))
     with pytest.raises(ParameterError, match="build the feedback on the plan"):
         simulate.simulate(plan.head(100), E[:100], fb)
     general = simulate.prepare(sysm, DT, lift_off=True)
@@ -246,3 +249,87 @@ def test_lqg_through_the_config_and_cli(tmp_path, capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["rms"]["actuator_force"] > 0.0 and d["controller"].startswith("LQG")
     assert tuple(control.CONTROLLERS) == config.CONTROLLER_KINDS
+
+
+# --------------------------------------------------------------------------- LQG through a real actuator
+
+
+def _act(fb, **kw):
+    return replace(fb, actuator=system.Actuator(**kw))
+
+
+def test_lqg_through_an_actuator_tends_to_the_ideal_one(paper):
+    """Sampled at the simulation rate without lag it is the LQG's crossing bit for bit; as the bandwidth
+    grows the lag's error falls (300 Hz -> 3 kHz: 0.12 -> 6e-4 of the peak force) to rounding (30 kHz:
+    a = exp(-2 pi f_c dt) = 4e-21, below 1e-12)."""
+    plan, E = paper
+    fb = control.LQG().feedback(plan)
+    ref = simulate.simulate(plan, E, fb, store=["actuator_force", "body_acceleration"])
+    same = simulate.simulate(plan, E, _act(fb, sample_rate=1.0 / DT), store=["actuator_force", "body_acceleration"])
+    for k in ref.histories:
+        np.testing.assert_array_equal(same.histories[k], ref.histories[k])
+    err = []
+    for f_c in (300.0, 3000.0, 30000.0):
+        r = simulate.simulate(plan, E, _act(fb, bandwidth=f_c), store=["actuator_force"], outputs=["actuator_force"])
+        F, F0 = r.histories["actuator_force"], ref.histories["actuator_force"]
+        err.append(float(np.max(np.abs(F - F0)) / np.max(np.abs(F0))))
+    assert err[0] > 0.05 and err[1] < err[0] / 100 and err[2] < 1e-12, err
+
+
+def test_lqg_command_sampled_held_and_delayed(paper):
+    """At 1 kHz (every 4th step) with zero-order hold the force is constant between sample instants; with
+    a one-sample delay the force applied at a sample is the command -K x_hat read at the previous one."""
+    plan, E = paper
+    fb = control.LQG().feedback(plan)
+    s = simulate.sample_instants(plan, 1000.0)
+    first = np.flatnonzero(s)
+    held = np.maximum.accumulate(np.where(s, np.arange(plan.nt), 0))  # the last sample at or before each step
+    r = simulate.simulate(plan, E, _act(fb, sample_rate=1000.0), store=["actuator_force"], outputs=["actuator_force"])
+    F = r.histories["actuator_force"][0]
+    np.testing.assert_array_equal(F, F[held])
+    tr = simulate.estimator_trace(plan, E, _act(fb, sample_rate=1000.0, delay=1), store=["actuator_force"],
+                                  outputs=["actuator_force"])
+    F = tr.results.histories["actuator_force"][0]
+    u = -(fb.K[0] @ tr.x_hat[0])  # the command of the estimate at every step
+    np.testing.assert_allclose(F[first[1:]], u[first[:-1]], rtol=1e-12, atol=1e-9)
+    assert np.max(np.abs(F - u)) > 0.1 * np.max(np.abs(u))  # not the command of the same step
+
+
+def test_the_filter_is_told_the_force_delivered(approach):
+    """The filter's input is the force the actuator delivers, so on the approach road (the filter's model is
+    the plant) its error obeys e' = A_f e + G_w w - L v whatever the actuator does: the same error history
+    with a 100 Hz actuator sampled at 1 kHz with a one-sample delay as with the ideal actuator (to 1e-5 of
+    its RMS), while the force differs by about half its peak."""
+    plan, E = approach
+    fb = control.LQG().feedback(plan)
+    err, force = [], []
+    for f in (fb, _act(fb, bandwidth=100.0, sample_rate=1000.0, delay=1)):
+        tr = simulate.estimator_trace(plan, E, f, store=["suspension_velocity", "actuator_force"],
+                                      outputs=["suspension_velocity", "actuator_force"])
+        v = tr.results.histories["suspension_velocity"][0]
+        err.append(v - (tr.x_hat[0, 2] - tr.x_hat[0, 3]))  # filter states u_s, u_u, u_s', u_u', r
+        force.append(tr.results.histories["actuator_force"][0])
+    assert tuple(fb.index[2:4]) == (plan.system.state_index("u_s'"), plan.system.state_index("u_u'"))
+    rms = np.sqrt(np.mean(err[0] ** 2))
+    assert np.max(np.abs(err[1] - err[0])) < 1e-5 * rms  # 3e-6 measured: rounding, the force being larger
+    assert np.max(np.abs(force[1] - force[0])) > 0.3 * np.max(np.abs(force[0]))
+
+
+def test_lqg_with_a_100_hz_actuator_through_the_cli(tmp_path, capsys):
+    """[controller] kind = "lqg" with bandwidth = 100: the LQG through the actuator, run by the CLI, which
+    reports the actuator force's RMS and peak and the mean power; the lag costs force (29.5 kN RMS ideal)."""
+    import json
+
+    from vbikit import cli, config
+
+    s = config.loads('[controller]\nkind = "lqg"\ndesign = "vehicle"\nbandwidth = 100.0\n')
+    law = config.build_controller(s)
+    assert isinstance(law, control.Actuated) and isinstance(law.controller, control.LQG)
+    assert "100 Hz lag" in law.describe()
+    f = tmp_path / "lqg_act.toml"
+    f.write_text(config.to_toml(s))
+    assert cli.main(["simulate", "--config", str(f), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["controller"].startswith("LQG") and "100 Hz lag" in d["controller"]
+    assert 35e3 < d["rms"]["actuator_force"] < 50e3 and d["peak"]["actuator_force"] > d["rms"]["actuator_force"]
+    assert d["mean_abs_actuator_power"] > abs(d["mean_actuator_power"]) > 0.0

@@ -1415,10 +1415,9 @@ def build_controller(s: Scenario, weights=None):
         if model != "quarter-car" or len(s.fleet) > 1:
             key = "vehicles.1.model" if s.vehicles else "vehicle.model"
             raise ParameterError(f"controller.kind = 'lqg' needs one quarter car; {key} = {model!r}")
-        if s.controller.actuator() is not None:
-            raise ParameterError("controller.kind = 'lqg' runs with the ideal actuator; remove controller.bandwidth, "
-                                 "rate_limit, sample_rate and delay")
-        return s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
+        lqg = s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
+        act = s.controller.actuator()
+        return lqg if act is None else control.Actuated(lqg, act)
     if s.controller.kind in _HOOKS and weights is None:
         if model != "quarter-car" or len(s.fleet) > 1:
             key = "vehicles.1.model" if s.vehicles else "vehicle.model"

@@ -1106,6 +1106,10 @@ class EstimatorFeedback:
         Seed of the sensor noise: case ``b`` of a batch draws its own sequence from ``(seed, b)``.
     force_limit : float or None
         ``|F| <= force_limit`` (N).
+    actuator : Actuator, optional
+        A real actuator between the regulator's command ``u = -K x_hat`` and the force (lag, rate
+        limit, sampling with zero-order hold and delay, docs/model.md §21); the filter is told the
+        force the actuator delivers. ``None``: the ideal actuator.
     """
 
     Phi: np.ndarray
@@ -1123,8 +1127,12 @@ class EstimatorFeedback:
     noise_std: np.ndarray
     seed: int = 0
     force_limit: float | None = None
+    actuator: Actuator | None = None
 
     def __post_init__(self):
+        if self.actuator is not None and not isinstance(self.actuator, Actuator):
+            raise ParameterError(f"estimator feedback actuator must be a system.Actuator or None; "
+                                 f"got {self.actuator!r}")
         arr = {k: np.asarray(getattr(self, k), dtype=float)
                for k in ("Phi", "Gamma0", "Gamma1", "K", "C_f", "d_f", "C_y", "D_y", "d_y", "d_0y", "noise_std")}
         arr["K"] = np.atleast_2d(arr["K"])

@@ -5,14 +5,17 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from ..errors import ParameterError
-from ..system import Actuator, DamperFeedback, EstimatorFeedback
+from ..system import Actuator, DamperFeedback
 
 __all__ = ["Actuated"]
 
 
 @dataclass(frozen=True, eq=False)
 class Actuated:
-    """Any linear-feedback controller (``LQR``, an active hook law) applied through ``actuator``.
+    """Any linear-feedback controller (``LQR``, an active hook law, ``LQG``) applied through ``actuator``.
+
+    An LQG's regulator command ``-K x_hat`` goes through the actuator and its filter is told the force
+    delivered (docs/model.md §21).
 
     Parameters
     ----------
@@ -44,9 +47,6 @@ class Actuated:
         if isinstance(fb, DamperFeedback):
             raise ParameterError("a semi-active damper has no actuator model here: use mode = 'active' for an "
                                  "actuator with bandwidth, rate limit or sampling")
-        if isinstance(fb, EstimatorFeedback):
-            raise ParameterError("an LQG (estimator feedback) has no actuator model yet: its force is the "
-                                 "law's, exactly at every step (force_limit clips it)")
         return replace(fb, actuator=self.actuator)
 
     def describe(self) -> str:

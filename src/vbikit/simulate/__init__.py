@@ -48,10 +48,10 @@ from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
 from .actuator import Act, run_actuated
-from .estimator import Estimator, run_estimator
+from .estimator import Estimator, run_estimator, run_estimator_actuated
 from .semiactive import Damper, run_damper, run_damper_blocks
-from .kernels import (KERNELS, Accumulators, Gains, OutputRows, Record, Steps, batch_kernel, run_blocks, run_cases,
-                      window_stats)
+from .kernels import (KERNELS, Accumulators, Gains, OutputRows, Record, Steps, batch_kernel, columns, run_blocks,
+                      run_cases, window_stats)
 
 __all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "KERNELS", "check_dt", "default_dt", "highest_frequency", "phase_error",
            "time_grid", "crossing_window", "road_inputs", "sample_instants", "Plan", "PlanCache", "prepare", "Feedback",
@@ -80,6 +80,11 @@ PREPARE_BLOCK = 2048
 #: Minimum number of steps per period of the highest frequency in the model.
 MIN_STEPS_PER_PERIOD = 8
 
+_CPUS = os.cpu_count() or 1  # asked once: the call costs tens of microseconds
+
+#: Cases of a batch whose LQG sensor noise a plan keeps (``PlanCache.noise``).
+NOISE_CACHE_CASES = 64
+
 
 @dataclass(eq=False)
 class PlanCache:
@@ -98,6 +103,12 @@ class PlanCache:
     designs : dict
         The weight-independent data of ``control.design_gains`` (design models, eigenbases) for
         this plan's system, which ``control.LQR`` keeps between the evaluations of a swarm.
+    columns : dict
+        Output selection -> the ``kernels.Columns`` of its rows (the case kernels skip the zero columns).
+    noise : dict
+        ``(seed, case, sensors)`` -> the standard normal samples (nt, p) of an LQG's sensor noise
+        (``system.EstimatorFeedback.noise``), for the first :data:`NOISE_CACHE_CASES` cases: the
+        evaluations of a swarm draw the same noise.
     """
 
     outputs: dict = field(default_factory=dict)
@@ -105,6 +116,8 @@ class PlanCache:
     per_step: dict = field(default_factory=dict)
     stencil: tuple | None = None
     designs: dict = field(default_factory=dict)
+    noise: dict = field(default_factory=dict)
+    columns: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -1070,15 +1083,20 @@ class Results:
 
 #: Peaks no vehicle on a road reaches: beyond them a response is taken as diverging (m/s^2, m).
 IMPLAUSIBLE_PEAKS = {"body_acceleration": 1e3, "suspension_travel": 10.0, "tire_deflection": 10.0}
+_FLOAT_MAX = float(np.finfo(float).max)
 
 
 def _warn_if_diverging(names, s_min, s_max) -> None:
     """Warn (``AccuracyWarning``) when a response is not finite or beyond :data:`IMPLAUSIBLE_PEAKS`:
     an unstable closed loop (a feedback of the wrong sign) grows without bound."""
+    peaks = np.maximum(np.abs(s_min[1]), np.abs(s_max[1]))  # (ny, B)
+    lims = np.array([IMPLAUSIBLE_PEAKS.get(quantity(k), _FLOAT_MAX) for k in names])
+    if peaks.size == 0 or np.all(peaks <= lims.reshape((-1,) + (1,) * (peaks.ndim - 1))):
+        return  # every peak finite (inf and NaN fail <=) and within its limit: one test for the whole batch
     bad = []
     for i, k in enumerate(names):
         k = quantity(k)  # a numbered output (tire_deflection_2) has its quantity's limit
-        peak = np.maximum(np.abs(s_min[1, i]), np.abs(s_max[1, i]))
+        peak = peaks[i]
         if not np.all(np.isfinite(peak)) or (k in IMPLAUSIBLE_PEAKS and np.any(peak > IMPLAUSIBLE_PEAKS[k])):
             bad.append(f"{k} (peak {np.max(peak):.3g} in {int(np.sum(~(peak <= IMPLAUSIBLE_PEAKS.get(k, np.inf))))} "
                        f"of {peak.size} cases)")
@@ -1385,7 +1403,7 @@ def simulate(
     """
     if kernel not in KERNELS:
         raise ParameterError(f"simulation kernel = {kernel!r} must be one of {', '.join(KERNELS)}")
-    nw = min(2, os.cpu_count() or 1) if workers is None else workers
+    nw = min(2, _CPUS) if workers is None else workers
     if plan.general is not None:
         if isinstance(feedback, (DamperFeedback, EstimatorFeedback)) or (
                 isinstance(feedback, Feedback) and feedback.actuator is not None and not feedback.actuator.ideal):
@@ -1756,34 +1774,35 @@ def sample_instants(plan: Plan, sample_rate: float | None) -> np.ndarray:
 
 
 def _run_case_kernel(plan: Plan, E: np.ndarray, B: int, store, outputs, workers: int, kernel) -> Results:
-    """Run ``kernel(st, oy, lo, hi, E_chunk, Y, sat)`` over chunks of cases, statistics by ``window_stats``."""
-    sel, names, units, stored, _, i_act, i_vel = _outputs_of_run(plan.outputs, outputs, store)
-    E = np.ascontiguousarray(np.broadcast_to(E, (plan.nt, 2, B)))
+    """Run ``kernel(st, oy, cy, rec, lo, hi, E_chunk, acc)`` over chunks of cases (statistics in the kernel's loop)."""
+    sel, names, units, stored, store_idx, i_act, i_vel = _outputs_of_run(plan.outputs, outputs, store)
+    if E.shape[2] != B:
+        E = np.ascontiguousarray(np.broadcast_to(E, (plan.nt, 2, B)))
     oy = plan.output_arrays(tuple(sel))
+    cy = plan.cache.columns.get(tuple(sel))
+    if cy is None:
+        cy = plan.cache.columns[tuple(sel)] = columns(oy.C)
     st = plan.steps
     ny, nt = len(names), plan.nt
-    s_sum, s_sq = np.zeros((2, ny, B)), np.zeros((2, ny, B))
-    s_min, s_max = np.full((2, ny, B), np.inf), np.full((2, ny, B), -np.inf)
-    s_neg, s_pow = np.zeros((2, ny, B), dtype=np.int64), np.zeros((2, 2, B))
-    sat = np.zeros(B, dtype=np.int64)
-    hist = np.empty((len(stored), B, nt))
-    rec = Record(win=plan.on_bridge.astype(np.bool_), store=np.full(ny, -1, dtype=np.int64), i_act=i_act, i_vel=i_vel)
+    acc = Accumulators(hist=np.empty((len(stored), B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
+                       s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
+                       s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
+                       sat=np.zeros(B, dtype=np.int64), road_ok=np.zeros(B))
+    rec = Record(win=np.ascontiguousarray(plan.on_bridge, dtype=np.bool_), store=store_idx, i_act=i_act, i_vel=i_vel)
 
     def run(lo, hi):
+        if (lo, hi) == (0, B):
+            kernel(st, oy, cy, rec, lo, hi, E, acc)
+            return
         sl = slice(lo, hi)
-        Y = np.empty((ny, hi - lo, nt))
-        part_sat = np.zeros(hi - lo, dtype=np.int64)
-        kernel(st, oy, lo, hi, np.ascontiguousarray(E[:, :, sl]), Y, part_sat)
-        acc = Accumulators(hist=np.zeros((0, hi - lo, nt)), s_sum=np.zeros((2, ny, hi - lo)),
-                           s_sq=np.zeros((2, ny, hi - lo)), s_min=np.full((2, ny, hi - lo), np.inf),
-                           s_max=np.full((2, ny, hi - lo), -np.inf), s_neg=np.zeros((2, ny, hi - lo), dtype=np.int64),
-                           s_pow=np.zeros((2, 2, hi - lo)), sat=part_sat, road_ok=np.zeros(hi - lo))
-        window_stats(Y, rec, acc)
-        for a, p in zip((s_sum, s_sq, s_min, s_max, s_neg, s_pow), acc[1:7]):
-            a[..., sl] = p
-        sat[sl] = part_sat
-        for j, s_ in enumerate(stored):
-            hist[j, sl] = Y[names.index(s_)]
+        part = Accumulators(*(np.ascontiguousarray(a[..., sl]) if i else np.empty((len(stored), hi - lo, nt))
+                              for i, a in enumerate(acc)))
+        kernel(st, oy, cy, rec, lo, hi, np.ascontiguousarray(E[:, :, sl]), part)
+        for i, (a, p) in enumerate(zip(acc, part)):
+            if i:
+                a[..., sl] = p
+            else:
+                a[:, sl] = p
 
     chunk = max(1, min(64, -(-B // max(workers, 1))))
     bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
@@ -1793,12 +1812,12 @@ def _run_case_kernel(plan: Plan, E: np.ndarray, B: int, store, outputs, workers:
     else:
         with ThreadPoolExecutor(max_workers=workers) as ex:
             list(ex.map(lambda b: run(*b), bounds))
-    stats = Statistics(sum=s_sum, sumsq=s_sq, min=s_min, max=s_max, neg=s_neg,
-                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=s_pow)
-    _warn_if_diverging(names, s_min, s_max)
+    stats = Statistics(sum=acc.s_sum, sumsq=acc.s_sq, min=acc.s_min, max=acc.s_max, neg=acc.s_neg,
+                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=acc.s_pow)
+    _warn_if_diverging(names, acc.s_min, acc.s_max)
     return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names,
-                   units=units, histories={s_: hist[j] for j, s_ in enumerate(stored)},
-                   stats=stats, saturated=sat, dt=plan.dt)
+                   units=units, histories={s_: acc.hist[j] for j, s_ in enumerate(stored)},
+                   stats=stats, saturated=acc.sat, dt=plan.dt)
 
 
 def _batch(E: np.ndarray, Bc: int) -> int:
@@ -1822,9 +1841,9 @@ def _simulate_damper(plan: Plan, E: np.ndarray, fb: DamperFeedback, store, outpu
     cols = np.flatnonzero(np.any(g != 0.0, axis=0) | (fb.s != 0.0)).astype(np.int64)
 
     if B < SMALL_BATCH:
-        def kernel(st, oy, lo, hi, Ec, Y, sat):
-            run_damper(st, oy, Damper(g=g[lo:hi], s=fb.s, c_min=cmin[lo:hi], c_max=cmax[lo:hi], limit=lim, cols=cols),
-                       Ec, Y, sat)
+        def kernel(st, oy, cy, rec, lo, hi, Ec, acc):
+            run_damper(st, oy, cy, Damper(g=g[lo:hi], s=fb.s, c_min=cmin[lo:hi], c_max=cmax[lo:hi], limit=lim,
+                                          cols=cols), rec, Ec, acc)
 
         return _run_case_kernel(plan, E, B, store, outputs, workers, kernel)
     return _damper_blocks(plan, np.ascontiguousarray(np.broadcast_to(E, (plan.nt, 2, B))),
@@ -1871,18 +1890,22 @@ def _damper_blocks(plan: Plan, E: np.ndarray, dm: Damper, store, outputs, worker
                    stats=stats, saturated=acc.sat, dt=plan.dt)
 
 
+def _act(plan: Plan, ac) -> Act:
+    """The kernels' :class:`~.actuator.Act` of a ``system.Actuator`` on the plan's step."""
+    a = 0.0 if ac.bandwidth is None else math.exp(-plan.dt * 2.0 * math.pi * ac.bandwidth)
+    return Act(a=a, rate=-1.0 if ac.rate_limit is None else ac.rate_limit * plan.dt,
+               sample=sample_instants(plan, ac.sample_rate), delay=int(ac.delay))
+
+
 def _simulate_actuated(plan: Plan, E: np.ndarray, fb: Feedback, store, outputs, workers: int) -> Results:
     """:func:`simulate` of linear feedback through a real actuator (:mod:`.actuator`)."""
     B = _batch(E, fb.batch)
     Kg, kidx, kw, _, flim = _gain_table(plan, fb, B)
-    ac = fb.actuator
-    a = 0.0 if ac.bandwidth is None else math.exp(-plan.dt * 2.0 * math.pi * ac.bandwidth)
-    act = Act(a=a, rate=-1.0 if ac.rate_limit is None else ac.rate_limit * plan.dt,
-              sample=sample_instants(plan, ac.sample_rate), delay=int(ac.delay))
+    act = _act(plan, fb.actuator)
 
-    def kernel(st, oy, lo, hi, Ec, Y, sat):
+    def kernel(st, oy, cy, rec, lo, hi, Ec, acc):
         g = Gains(table=np.ascontiguousarray(Kg[:, :, lo:hi]), idx=kidx, wts=kw, active=True, limit=flim)
-        run_actuated(st, oy, g, act, Ec, Y, sat)
+        run_actuated(st, oy, cy, g, act, rec, Ec, acc)
 
     return _run_case_kernel(plan, E, B, store, outputs, workers, kernel)
 
@@ -1895,22 +1918,47 @@ def _estimator_bundle(plan: Plan, fb: EstimatorFeedback, B: int) -> tuple:
                              f"({plan.nt}, p, {nz}): build the feedback on the plan it runs on")
     K = np.ascontiguousarray(np.broadcast_to(fb.K, (B, fb.K.shape[1])))
     sensors = OutputRows(C=fb.C_y, D_r=fb.D_y, d_a=fb.d_y, d_0=fb.d_0y)
+    cached = plan.cache.columns.get("sensors")  # (rows, their columns): the last feedback's
+    if cached is None or cached[0] is not fb.C_y:
+        cached = plan.cache.columns["sensors"] = (fb.C_y, columns(fb.C_y))
     lim = -1.0 if fb.force_limit is None else float(fb.force_limit)
-    return K, sensors, lim
+    return K, sensors, cached[1], lim
+
+
+def _sensor_noise(plan: Plan, fb: EstimatorFeedback, lo: int, hi: int) -> np.ndarray:
+    """``fb.noise(range(lo, hi), plan.nt)``, the same numbers, the standard normal draws of the first
+    :data:`NOISE_CACHE_CASES` cases kept in the plan's cache."""
+    p = fb.noise_std.size
+    out = np.empty((hi - lo, plan.nt, p))
+    for j, b in enumerate(range(lo, hi)):
+        key = (int(fb.seed), b, p)
+        v = plan.cache.noise.get(key)
+        if v is None:
+            v = np.empty((plan.nt, p))
+            np.random.default_rng((int(fb.seed), int(b))).standard_normal(out=v)
+            if b < NOISE_CACHE_CASES:
+                plan.cache.noise[key] = v
+        np.multiply(v, fb.noise_std, out=out[j])
+    return out
 
 
 def _simulate_estimator(plan: Plan, E: np.ndarray, fb: EstimatorFeedback, store, outputs, workers: int,
                         trace: np.ndarray | None = None) -> Results:
-    """:func:`simulate` under output feedback through a state estimator (:mod:`.estimator`)."""
+    """:func:`simulate` under output feedback through a state estimator (:mod:`.estimator`), through a real
+    actuator if it has one."""
     B = _batch(E, fb.batch)
-    K, sensors, lim = _estimator_bundle(plan, fb, B)
+    K, sensors, scols, lim = _estimator_bundle(plan, fb, B)
+    act = None if fb.actuator is None or fb.actuator.ideal else _act(plan, fb.actuator)
 
-    def kernel(st, oy, lo, hi, Ec, Y, sat):
+    def kernel(st, oy, cy, rec, lo, hi, Ec, acc):
         tr = np.zeros((0, 0, 0)) if trace is None else np.zeros((hi - lo, trace.shape[1], plan.nt))
-        es = Estimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K[lo:hi], sensors=sensors,
-                       noise=fb.noise(range(lo, hi), plan.nt), index=fb.index, C_f=fb.C_f, d_f=fb.d_f, limit=lim,
+        es = Estimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K[lo:hi], sensors=sensors, scols=scols,
+                       noise=_sensor_noise(plan, fb, lo, hi), index=fb.index, C_f=fb.C_f, d_f=fb.d_f, limit=lim,
                        trace=tr)
-        run_estimator(st, oy, es, Ec, Y, sat)
+        if act is None:
+            run_estimator(st, oy, cy, es, rec, Ec, acc)
+        else:
+            run_estimator_actuated(st, oy, cy, es, act, rec, Ec, acc)
         if trace is not None:
             trace[lo:hi] = tr
 
@@ -1955,7 +2003,7 @@ def estimator_trace(plan: Plan, road, feedback: EstimatorFeedback, store=True, o
         raise ParameterError("an estimator (LQG) runs on a one-wheel crossing without lift-off (for now)")
     if not isinstance(feedback, EstimatorFeedback):
         raise ParameterError("estimator_trace needs a system.EstimatorFeedback (control.LQG(...).feedback(plan))")
-    nw = min(2, os.cpu_count() or 1) if workers is None else workers
+    nw = min(2, _CPUS) if workers is None else workers
     E = _road_inputs(plan, road, nw)
     B = _batch(E, feedback.batch)
     m, p = feedback.Phi.shape[0], len(feedback.sensors)

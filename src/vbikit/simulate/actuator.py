@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .kernels import case_outputs, case_predict, case_state0
+from .kernels import case_finish, case_predict, case_state0, case_y
 
 __all__ = ["Act", "run_actuated"]
 
@@ -95,22 +95,24 @@ def _new_force(g, act, k, b, P, wf, r, F, held):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def run_actuated(st, oy, g, act, E, hist, sat):  # pragma: no cover - compiled
-    """Step every case of ``E`` under its feedback through the actuator ``act``.
+def run_actuated(st, oy, cy, g, act, rec, E, acc):  # pragma: no cover - compiled
+    """Step every case of ``E`` under its feedback through the actuator ``act`` (statistics in the loop).
 
     Parameters
     ----------
     st : kernels.Steps
     oy : kernels.OutputRows
+    cy : kernels.Columns
+        The non-zero columns of ``oy.C``.
     g : kernels.Gains
         Its ``table`` holds exactly the cases of ``E``.
     act : Act
+    rec : kernels.Record
     E : ndarray (nt, 2, B)
         Road elevation (m) and slope under the wheel.
-    hist : ndarray (ny, B, nt)
-        Written: every output's history.
-    sat : ndarray (B,) of int64
-        Steps at which the force was rate- or size-limited, added to.
+    acc : kernels.Accumulators
+        Written (statistics of both windows, stored histories; ``sat``, the steps at which the force
+        was rate- or size-limited, added to).
 
     Returns
     -------
@@ -122,6 +124,7 @@ def run_actuated(st, oy, g, act, E, hist, sat):  # pragma: no cover - compiled
     z = np.zeros(nz)
     P = np.zeros(nz)
     wf = np.zeros(nz)
+    Y = np.empty((oy.C.shape[1], nt))
     for b in range(B):
         case_state0(s0, E, b, z)
         # the crossing starts in equilibrium with the controller already running: command, held command
@@ -131,10 +134,10 @@ def run_actuated(st, oy, g, act, E, hist, sat):  # pragma: no cover - compiled
         pending = u0  # the command read at the last sample (delay 1)
         F, c0 = _limit(u0, u0, act, g.limit)
         if c0:
-            sat[b] += 1
+            acc.sat[b] += 1
         for k in range(nt):
             e0, e1 = E[k, 0, b], E[k, 1, b]
-            case_outputs(oy, k, b, e0, e1, F, z, hist)
+            case_y(oy, cy, k, e0, e1, F, z, Y)
             if k == nt - 1:
                 break
             n0, n1 = E[k + 1, 0, b], E[k + 1, 1, b]
@@ -144,9 +147,10 @@ def run_actuated(st, oy, g, act, E, hist, sat):  # pragma: no cover - compiled
             Fu, held = _new_force(g, act, k, b, P, wf, n0, F, held)
             Fn, clipped = _limit(Fu, F, act, g.limit)
             if clipped:
-                sat[b] += 1
+                acc.sat[b] += 1
             F = Fn
             for i in range(nz):
                 z[i] = P[i] + wf[i] * F
             if act.sample[k + 1] and act.delay == 1:  # the command read now is applied at the next sample
                 pending = _command(g, k + 1, b, z, n0)
+        case_finish(Y, rec, acc, b)

@@ -18,7 +18,10 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["Estimator", "run_estimator"]
+from .actuator import _limit
+from .kernels import case_finish, case_state0, case_y
+
+__all__ = ["Estimator", "run_estimator", "run_estimator_actuated"]
 
 
 class Estimator(NamedTuple):
@@ -33,6 +36,8 @@ class Estimator(NamedTuple):
         Regulator rows, one per case.
     sensors : kernels.OutputRows
         Sensor rows ``C`` (nt, p, nz), ``D_r`` (nt, p, 2), ``d_a`` (p,), ``d_0`` (nt, p).
+    scols : kernels.Columns
+        The non-zero columns of the sensor rows.
     noise : ndarray (B, nt, p)
         Sensor noise per case.
     index : ndarray (m,) of int64
@@ -51,6 +56,7 @@ class Estimator(NamedTuple):
     G1: np.ndarray
     K: np.ndarray
     sensors: tuple
+    scols: tuple
     noise: np.ndarray
     index: np.ndarray
     C_f: np.ndarray
@@ -71,14 +77,15 @@ def _sense(sy, k, x, e0, e1, F, noise, b, y):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _sense_new(sy, k, P, wf, e0, e1, noise, b, y0, y1):  # pragma: no cover - compiled
+def _sense_new(sy, sc, k, P, wf, e0, e1, noise, b, y0, y1):  # pragma: no cover - compiled
     """The sensors at the new time level, ``y = y0 + y1 F``: ``y0 = C[k] P + D_r[k] e + d_0[k] + noise``,
-    ``y1 = C[k] w + d_a``."""
+    ``y1 = C[k] w + d_a`` (the terms of the non-zero columns ``sc``)."""
     C, D_r, d_a, d_0 = sy
     for i in range(y0.size):
         acc = d_0[k, i] + D_r[k, i, 0] * e0 + D_r[k, i, 1] * e1 + noise[b, k, i]
         acc1 = d_a[i]
-        for j in range(P.size):
+        for jj in range(sc.n[i]):
+            j = sc.idx[i, jj]
             c = C[k, i, j]
             acc += c * P[j]
             acc1 += c * wf[j]
@@ -117,14 +124,22 @@ def _force(K, b, c0, c1, limit):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _start(es, b, z, r0, xh):  # pragma: no cover - compiled
-    """The estimate at the start: the true state of the filter's states (the filter has converged)."""
+def _estimate0(es, b, z, r0, xh):  # pragma: no cover - compiled
+    """The estimate at the start, the true state of the filter's states (the filter has converged), and its
+    unclipped command ``-K x_hat_0``."""
     for i in range(xh.size):
         j = es.index[i]
         xh[i] = r0 if j < 0 else z[j]
     F = 0.0
     for i in range(xh.size):
         F -= es.K[b, i] * xh[i]
+    return F
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _start(es, b, z, r0, xh):  # pragma: no cover - compiled
+    """The estimate at the start (:func:`_estimate0`) and its force, clipped."""
+    F = _estimate0(es, b, z, r0, xh)
     if es.limit > 0.0 and abs(F) > es.limit:
         return (es.limit if F > 0.0 else -es.limit), True
     return F, False
@@ -161,63 +176,158 @@ def _predict(st, k, z, F, e0, e1, n0, n1, P, wf):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def run_estimator(st, oy, es, E, hist, sat):  # pragma: no cover - compiled
-    """Step every case of ``E`` under its estimator feedback (one case after the other).
+def run_estimator(st, oy, cy, es, rec, E, acc):  # pragma: no cover - compiled
+    """Step every case of ``E`` under its estimator feedback (one case after the other, statistics in the loop).
 
     Parameters
     ----------
     st : kernels.Steps
         The plan's step matrices (one contact point, one actuator).
     oy : kernels.OutputRows
+    cy : kernels.Columns
+        The non-zero columns of ``oy.C``.
     es : Estimator
         Its ``K`` and ``noise`` hold exactly the cases of ``E``.
+    rec : kernels.Record
     E : ndarray (nt, 2, B)
         Road elevation (m) and slope under the wheel.
-    hist : ndarray (ny, B, nt)
-        Written: every output's history.
-    sat : ndarray (B,) of int64
-        Steps at which the force was clipped to the limit, added to.
+    acc : kernels.Accumulators
+        Written (statistics of both windows, stored histories; ``sat``, the steps at which the force
+        was clipped to the limit, added to).
 
     Returns
     -------
     None
     """
-    C, D_r, d_a, d_0 = oy
     nt, _, B = E.shape
     nz = st.T.shape[2]
     m, p = es.Phi.shape[0], es.G0.shape[1] - 1
     z, P, wf = np.zeros(nz), np.zeros(nz), np.zeros(nz)
     xh, c0, c1 = np.zeros(m), np.zeros(m), np.zeros(m)
     yk, y0, y1 = np.zeros(p), np.zeros(p), np.zeros(p)
+    Y = np.empty((oy.C.shape[1], nt))
     tr = es.trace.shape[0] > 0
     for b in range(B):
-        for i in range(nz):
-            z[i] = st.s0[i] * E[0, 0, b] if st.s0[i] != 0.0 else 0.0
+        case_state0(st.s0, E, b, z)
         F, clipped = _start(es, b, z, E[0, 0, b], xh)
         if clipped:
-            sat[b] += 1
+            acc.sat[b] += 1
         _sense(es.sensors, 0, z, E[0, 0, b], E[0, 1, b], F, es.noise, b, yk)
         for k in range(nt):
             e0, e1 = E[k, 0, b], E[k, 1, b]
-            for i in range(C.shape[1]):
-                yb = d_0[k, i] + D_r[k, i, 0] * e0 + D_r[k, i, 1] * e1 + d_a[i] * F
-                for j in range(nz):
-                    yb += C[k, i, j] * z[j]
-                hist[i, b, k] = yb
+            case_y(oy, cy, k, e0, e1, F, z, Y)
             if tr:
                 _trace(es, b, k, xh, yk, F)
             if k == nt - 1:
                 break
             n0, n1 = E[k + 1, 0, b], E[k + 1, 1, b]
             _predict(st, k, z, F, e0, e1, n0, n1, P, wf)
-            _sense_new(es.sensors, k + 1, P, wf, n0, n1, es.noise, b, y0, y1)
+            _sense_new(es.sensors, es.scols, k + 1, P, wf, n0, n1, es.noise, b, y0, y1)
             _filter_affine(es, xh, F, yk, y0, y1, c0, c1)
             F, clipped = _force(es.K, b, c0, c1, es.limit)
             if clipped:
-                sat[b] += 1
+                acc.sat[b] += 1
             for i in range(m):
                 xh[i] = c0[i] + c1[i] * F
             for i in range(p):
                 yk[i] = y0[i] + y1[i] * F
             for i in range(nz):
                 z[i] = P[i] + wf[i] * F
+        case_finish(Y, rec, acc, b)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _lagged(es, act, k, b, c0, c1, F, held):  # pragma: no cover - compiled
+    """The unlimited force of step ``k + 1`` through the actuator, and the command held from then on: the
+    lag from the held command, or, at a sample instant without delay, from the command of the new estimate
+    ``u = -K (c0 + c1 F_{k+1})`` itself (exact, as :func:`vbikit.simulate.actuator._new_force`)."""
+    a = act.a
+    if act.sample[k + 1] and act.delay == 0:
+        uP = 0.0
+        Kw = 0.0
+        for i in range(c0.size):
+            uP -= es.K[b, i] * c0[i]
+            Kw += es.K[b, i] * c1[i]
+        Fn = (a * F + (1.0 - a) * uP) / (1.0 + (1.0 - a) * Kw)
+        return Fn, (Fn if a == 0.0 else uP - Kw * Fn)
+    return a * F + (1.0 - a) * held, held
+
+
+@numba.njit(cache=True, nogil=True)
+def run_estimator_actuated(st, oy, cy, es, act, rec, E, acc):  # pragma: no cover - compiled
+    """:func:`run_estimator` with the regulator's command ``u = -K x_hat`` through a real actuator ``act``.
+
+    The command is read at the sample instants and held (zero-order hold), applied at once or one sample
+    later, and the force follows it through the lag ``F_{k+1} = a F_k + (1 - a) u``, then the rate and force
+    limits (:mod:`vbikit.simulate.actuator`). The filter is told the force delivered, ``F_{k+1}``: with
+    ``x_hat_{k+1} = c0 + c1 F_{k+1}``, at a sample instant without delay
+    ``F_{k+1} = (a F_k - (1 - a) K c0) / (1 + (1 - a) K c1)`` is exact.
+
+    Parameters
+    ----------
+    st : kernels.Steps
+    oy : kernels.OutputRows
+    cy : kernels.Columns
+        The non-zero columns of ``oy.C``.
+    es : Estimator
+        Its ``K`` and ``noise`` hold exactly the cases of ``E``; its ``limit`` is the force limit.
+    act : actuator.Act
+    rec : kernels.Record
+    E : ndarray (nt, 2, B)
+        Road elevation (m) and slope under the wheel.
+    acc : kernels.Accumulators
+        Written (statistics of both windows, stored histories; ``sat``, the steps at which the force
+        was rate- or size-limited, added to).
+
+    Returns
+    -------
+    None
+    """
+    nt, _, B = E.shape
+    nz = st.T.shape[2]
+    m, p = es.Phi.shape[0], es.G0.shape[1] - 1
+    z, P, wf = np.zeros(nz), np.zeros(nz), np.zeros(nz)
+    xh, c0, c1 = np.zeros(m), np.zeros(m), np.zeros(m)
+    yk, y0, y1 = np.zeros(p), np.zeros(p), np.zeros(p)
+    Y = np.empty((oy.C.shape[1], nt))
+    tr = es.trace.shape[0] > 0
+    for b in range(B):
+        case_state0(st.s0, E, b, z)
+        # the crossing starts in equilibrium with the controller already running (the filter converged):
+        # command, held command and force all u_0 = -K x_hat_0
+        u0 = _estimate0(es, b, z, E[0, 0, b], xh)
+        held = u0
+        pending = u0
+        F, clipped = _limit(u0, u0, act, es.limit)
+        if clipped:
+            acc.sat[b] += 1
+        _sense(es.sensors, 0, z, E[0, 0, b], E[0, 1, b], F, es.noise, b, yk)
+        for k in range(nt):
+            e0, e1 = E[k, 0, b], E[k, 1, b]
+            case_y(oy, cy, k, e0, e1, F, z, Y)
+            if tr:
+                _trace(es, b, k, xh, yk, F)
+            if k == nt - 1:
+                break
+            n0, n1 = E[k + 1, 0, b], E[k + 1, 1, b]
+            _predict(st, k, z, F, e0, e1, n0, n1, P, wf)
+            _sense_new(es.sensors, es.scols, k + 1, P, wf, n0, n1, es.noise, b, y0, y1)
+            _filter_affine(es, xh, F, yk, y0, y1, c0, c1)
+            if act.sample[k + 1] and act.delay == 1:
+                held = pending
+            Fu, held = _lagged(es, act, k, b, c0, c1, F, held)
+            F, clipped = _limit(Fu, F, act, es.limit)
+            if clipped:
+                acc.sat[b] += 1
+            for i in range(m):
+                xh[i] = c0[i] + c1[i] * F
+            for i in range(p):
+                yk[i] = y0[i] + y1[i] * F
+            for i in range(nz):
+                z[i] = P[i] + wf[i] * F
+            if act.sample[k + 1] and act.delay == 1:  # the command read now is applied at the next sample
+                u = 0.0
+                for i in range(m):
+                    u -= es.K[b, i] * xh[i]
+                pending = u
+        case_finish(Y, rec, acc, b)

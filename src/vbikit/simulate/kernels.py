@@ -27,8 +27,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["KERNELS", "Steps", "OutputRows", "Gains", "Record", "Accumulators", "KernelCheck", "simd_status",
-           "batch_kernel", "run_blocks", "run_cases", "window_stats"]
+__all__ = ["KERNELS", "Steps", "OutputRows", "Columns", "columns", "Gains", "Record", "Accumulators", "KernelCheck",
+           "simd_status", "batch_kernel", "run_blocks", "run_cases", "window_stats"]
 
 #: The ``kernel`` choices of :func:`vbikit.simulate.simulate`: ``"auto"`` (the SIMD-lane kernel where it
 #: compiles and passes its self-check, else the portable one), ``"simd"`` (the same, but an error if it
@@ -598,6 +598,111 @@ def case_predict(st, k, e0, e1, n0, n1, F, z, P, wf):  # pragma: no cover - comp
         P[i] = z[i] + h2 * (z[n + i] + P[n + i])
         wf[i] = h2 * w[r, i]
         wf[n + i] = w[r, i]
+
+
+class Columns(NamedTuple):
+    """The columns of a map of rows ``C`` (nt, ny, nz) that are non-zero at some step (:func:`columns`):
+    the case kernels' dot products run over these only (a zero term changes no sum).
+
+    Attributes
+    ----------
+    idx : ndarray (ny, nz) of int64
+        Row ``i``'s columns in ascending order, in ``idx[i, :n[i]]``.
+    n : ndarray (ny,) of int64
+    """
+
+    idx: np.ndarray
+    n: np.ndarray
+
+
+def columns(C: np.ndarray) -> Columns:
+    """The :class:`Columns` of ``C`` (nt, ny, nz).
+
+    Parameters
+    ----------
+    C : ndarray (nt, ny, nz)
+
+    Returns
+    -------
+    Columns
+    """
+    nz_ = np.any(C != 0.0, axis=0)
+    ny, nz = nz_.shape
+    idx = np.zeros((ny, nz), dtype=np.int64)
+    n = np.zeros(ny, dtype=np.int64)
+    for i in range(ny):
+        c = np.flatnonzero(nz_[i])
+        idx[i, :c.size] = c
+        n[i] = c.size
+    return Columns(idx=idx, n=n)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def case_y(oy, cy, k, e0, e1, F, z, Y):  # pragma: no cover - compiled
+    """``Y[:, k] = d_0 + D_r e_k + d_a F_k + C_k z`` of one case at step ``k`` (as :func:`case_outputs`, the
+    terms of the columns ``cy`` only)."""
+    C, D_r, d_a, d_0 = oy
+    for i in range(C.shape[1]):
+        yb = d_0[k, i] + D_r[k, i, 0] * e0 + D_r[k, i, 1] * e1 + d_a[i] * F
+        for jj in range(cy.n[i]):
+            j = cy.idx[i, jj]
+            yb += C[k, i, j] * z[j]
+        Y[i, k] = yb
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _add_sample(yb, s, sq, mn, mx, ng):  # pragma: no cover - compiled
+    return s + yb, sq + yb * yb, (yb if yb < mn else mn), (yb if mx < yb else mx), ng + (1 if yb < 0.0 else 0)
+
+
+@numba.njit(cache=True, nogil=True)
+def case_finish(Y, rec, acc, b):  # pragma: no cover - compiled
+    """The statistics of one case's outputs ``Y`` (ny, nt) into case ``b`` of ``acc`` (assigned), its stored
+    histories and its actuator power.
+
+    In step order, as :func:`run_blocks` accumulates them (and :func:`window_stats`): up to the first step
+    off window 0 both windows hold the same sums, so window 1 starts from window 0's there.
+    """
+    ny, nt = Y.shape
+    win = rec.win
+    k_off = _first_off(win)
+    for i in range(ny):
+        Yi = Y[i]
+        s = sq = 0.0
+        mn = np.inf
+        mx = -np.inf
+        ng = 0
+        for k in range(k_off):
+            s, sq, mn, mx, ng = _add_sample(Yi[k], s, sq, mn, mx, ng)
+        s1, sq1, mn1, mx1, ng1 = s, sq, mn, mx, ng
+        for k in range(k_off, nt):
+            yb = Yi[k]
+            s1, sq1, mn1, mx1, ng1 = _add_sample(yb, s1, sq1, mn1, mx1, ng1)
+            if win[k]:
+                s, sq, mn, mx, ng = _add_sample(yb, s, sq, mn, mx, ng)
+        acc.s_sum[0, i, b], acc.s_sq[0, i, b], acc.s_min[0, i, b], acc.s_max[0, i, b] = s, sq, mn, mx
+        acc.s_sum[1, i, b], acc.s_sq[1, i, b], acc.s_min[1, i, b], acc.s_max[1, i, b] = s1, sq1, mn1, mx1
+        acc.s_neg[0, i, b] = ng
+        acc.s_neg[1, i, b] = ng1
+        si = rec.store[i]
+        if si >= 0:
+            acc.hist[si, b, :] = Yi
+    if rec.i_act >= 0 and rec.i_vel >= 0:
+        ya, yv = Y[rec.i_act], Y[rec.i_vel]
+        p0 = p1 = 0.0
+        for k in range(k_off):
+            pw = ya[k] * yv[k]
+            p0 += pw
+            p1 += abs(pw)
+        q0, q1 = p0, p1
+        for k in range(k_off, nt):
+            pw = ya[k] * yv[k]
+            q0 += pw
+            q1 += abs(pw)
+            if win[k]:
+                p0 += pw
+                p1 += abs(pw)
+        acc.s_pow[0, 0, b], acc.s_pow[0, 1, b], acc.s_pow[1, 0, b], acc.s_pow[1, 1, b] = p0, p1, q0, q1
 
 
 # --------------------------------------------------------------------------- choice of the batch kernel

@@ -19,7 +19,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .kernels import _accumulate, _first_off, _outputs, _pad, _predict, _record, case_outputs, case_predict, case_state0
+from .kernels import (_accumulate, _first_off, _outputs, _pad, _predict, _record, case_finish, case_predict,
+                      case_state0, case_y)
 
 __all__ = ["Damper", "run_damper", "run_damper_blocks"]
 
@@ -76,22 +77,24 @@ def _damper_force(a0, a1, b0, b1, cmin, cmax):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def run_damper(st, oy, dm, E, hist, sat):  # pragma: no cover - compiled
-    """Step every case of ``E`` under its damper law (one case after the other).
+def run_damper(st, oy, cy, dm, rec, E, acc):  # pragma: no cover - compiled
+    """Step every case of ``E`` under its damper law (one case after the other, statistics in the loop).
 
     Parameters
     ----------
     st : kernels.Steps
         The plan's step matrices (one contact point, one actuator).
     oy : kernels.OutputRows
+    cy : kernels.Columns
+        The non-zero columns of ``oy.C``.
     dm : Damper
         One law per case (its ``g``, ``c_min``, ``c_max`` hold exactly the cases of ``E``).
+    rec : kernels.Record
     E : ndarray (nt, 2, B)
         Road elevation (m) and slope under the wheel.
-    hist : ndarray (ny, B, nt)
-        Written: every output's history.
-    sat : ndarray (B,) of int64
-        Steps at which the force was clipped to the limit, added to.
+    acc : kernels.Accumulators
+        Written (statistics of both windows, stored histories; ``sat``, the steps at which the force
+        was clipped to the limit, added to), as :func:`run_damper_blocks` writes them.
 
     Returns
     -------
@@ -103,6 +106,7 @@ def run_damper(st, oy, dm, E, hist, sat):  # pragma: no cover - compiled
     z = np.zeros(nz)
     P = np.zeros(nz)
     wf = np.zeros(nz)
+    Y = np.empty((oy.C.shape[1], nt))
     for b in range(B):
         case_state0(s0, E, b, z)
         g = dm.g[b]
@@ -110,7 +114,7 @@ def run_damper(st, oy, dm, E, hist, sat):  # pragma: no cover - compiled
         F = _damper_force(-_dot(g, z, dm.cols), 0.0, _dot(dm.s, z, dm.cols), 0.0, cmin, cmax)
         for k in range(nt):
             e0, e1 = E[k, 0, b], E[k, 1, b]
-            case_outputs(oy, k, b, e0, e1, F, z, hist)
+            case_y(oy, cy, k, e0, e1, F, z, Y)
             if k == nt - 1:
                 break
             n0, n1 = E[k + 1, 0, b], E[k + 1, 1, b]
@@ -119,10 +123,11 @@ def run_damper(st, oy, dm, E, hist, sat):  # pragma: no cover - compiled
                                _dot(dm.s, wf, dm.cols), cmin, cmax)
             if dm.limit > 0.0 and abs(Fn) > dm.limit:
                 Fn = dm.limit if Fn > 0.0 else -dm.limit
-                sat[b] += 1
+                acc.sat[b] += 1
             F = Fn
             for i in range(nz):
                 z[i] = P[i] + wf[i] * F
+        case_finish(Y, rec, acc, b)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
