@@ -106,9 +106,9 @@ class PlanCache:
     columns : dict
         Output selection -> the ``kernels.Columns`` of its rows (the case kernels skip the zero columns).
     noise : dict
-        ``(seed, case, sensors)`` -> the standard normal samples (nt, p) of an LQG's sensor noise
+        ``(seed, case, noise levels)`` -> the sensor noise (nt, p) of an LQG's crossing of that case
         (``system.EstimatorFeedback.noise``), for the first :data:`NOISE_CACHE_CASES` cases: the
-        evaluations of a swarm draw the same noise.
+        evaluations of a swarm draw the same noise once.
     """
 
     outputs: dict = field(default_factory=dict)
@@ -1926,20 +1926,23 @@ def _estimator_bundle(plan: Plan, fb: EstimatorFeedback, B: int) -> tuple:
 
 
 def _sensor_noise(plan: Plan, fb: EstimatorFeedback, lo: int, hi: int) -> np.ndarray:
-    """``fb.noise(range(lo, hi), plan.nt)``, the same numbers, the standard normal draws of the first
-    :data:`NOISE_CACHE_CASES` cases kept in the plan's cache."""
-    p = fb.noise_std.size
-    out = np.empty((hi - lo, plan.nt, p))
-    for j, b in enumerate(range(lo, hi)):
-        key = (int(fb.seed), b, p)
+    """``fb.noise(range(lo, hi), plan.nt)``, the same numbers; the noise of the first :data:`NOISE_CACHE_CASES`
+    cases is kept in the plan's cache (shared by the crossings of a swarm; the kernels only read it)."""
+    std = fb.noise_std
+    parts = []
+    for b in range(lo, hi):
+        key = (int(fb.seed), b, std.tobytes())
         v = plan.cache.noise.get(key)
         if v is None:
-            v = np.empty((plan.nt, p))
+            v = np.empty((plan.nt, std.size))
             np.random.default_rng((int(fb.seed), int(b))).standard_normal(out=v)
+            v *= std
             if b < NOISE_CACHE_CASES:
+                if len(plan.cache.noise) >= 4 * NOISE_CACHE_CASES:  # noise levels change (a study): keep it bounded
+                    plan.cache.noise.clear()
                 plan.cache.noise[key] = v
-        np.multiply(v, fb.noise_std, out=out[j])
-    return out
+        parts.append(v)
+    return parts[0][None] if len(parts) == 1 else np.stack(parts)
 
 
 def _simulate_estimator(plan: Plan, E: np.ndarray, fb: EstimatorFeedback, store, outputs, workers: int,

@@ -609,10 +609,16 @@ class Columns(NamedTuple):
     idx : ndarray (ny, nz) of int64
         Row ``i``'s columns in ascending order, in ``idx[i, :n[i]]``.
     n : ndarray (ny,) of int64
+    gidx : ndarray (ny // 4, nz) of int64
+        The columns of rows ``4 g .. 4 g + 3`` together (the union, ascending), in ``gidx[g, :gn[g]]``:
+        :func:`case_y` sums four rows at once (four independent sums, each in its own order).
+    gn : ndarray (ny // 4,) of int64
     """
 
     idx: np.ndarray
     n: np.ndarray
+    gidx: np.ndarray
+    gn: np.ndarray
 
 
 def columns(C: np.ndarray) -> Columns:
@@ -628,21 +634,45 @@ def columns(C: np.ndarray) -> Columns:
     """
     nz_ = np.any(C != 0.0, axis=0)
     ny, nz = nz_.shape
-    idx = np.zeros((ny, nz), dtype=np.int64)
-    n = np.zeros(ny, dtype=np.int64)
-    for i in range(ny):
-        c = np.flatnonzero(nz_[i])
-        idx[i, :c.size] = c
-        n[i] = c.size
-    return Columns(idx=idx, n=n)
+
+    def packed(masks):
+        idx = np.zeros((len(masks), nz), dtype=np.int64)
+        n = np.zeros(len(masks), dtype=np.int64)
+        for i, m in enumerate(masks):
+            c = np.flatnonzero(m)
+            idx[i, :c.size] = c
+            n[i] = c.size
+        return idx, n
+
+    idx, n = packed(list(nz_))
+    gidx, gn = packed([np.any(nz_[4 * g:4 * g + 4], axis=0) for g in range(ny // 4)])
+    return Columns(idx=idx, n=n, gidx=gidx, gn=gn)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def case_y(oy, cy, k, e0, e1, F, z, Y):  # pragma: no cover - compiled
     """``Y[:, k] = d_0 + D_r e_k + d_a F_k + C_k z`` of one case at step ``k`` (as :func:`case_outputs`, the
-    terms of the columns ``cy`` only)."""
+    terms of the columns ``cy`` only; four rows at a time, each summed in the same order)."""
     C, D_r, d_a, d_0 = oy
-    for i in range(C.shape[1]):
+    ny = C.shape[1]
+    for g in range(cy.gn.size):
+        i = 4 * g
+        a0 = d_0[k, i] + D_r[k, i, 0] * e0 + D_r[k, i, 1] * e1 + d_a[i] * F
+        a1 = d_0[k, i + 1] + D_r[k, i + 1, 0] * e0 + D_r[k, i + 1, 1] * e1 + d_a[i + 1] * F
+        a2 = d_0[k, i + 2] + D_r[k, i + 2, 0] * e0 + D_r[k, i + 2, 1] * e1 + d_a[i + 2] * F
+        a3 = d_0[k, i + 3] + D_r[k, i + 3, 0] * e0 + D_r[k, i + 3, 1] * e1 + d_a[i + 3] * F
+        for jj in range(cy.gn[g]):
+            j = cy.gidx[g, jj]
+            zj = z[j]
+            a0 += C[k, i, j] * zj
+            a1 += C[k, i + 1, j] * zj
+            a2 += C[k, i + 2, j] * zj
+            a3 += C[k, i + 3, j] * zj
+        Y[i, k] = a0
+        Y[i + 1, k] = a1
+        Y[i + 2, k] = a2
+        Y[i + 3, k] = a3
+    for i in range(4 * cy.gn.size, ny):
         yb = d_0[k, i] + D_r[k, i, 0] * e0 + D_r[k, i, 1] * e1 + d_a[i] * F
         for jj in range(cy.n[i]):
             j = cy.idx[i, jj]
