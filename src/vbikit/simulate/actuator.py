@@ -81,12 +81,11 @@ def _limit(Fn, F, act, flim):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _new_force(g, act, k, b, P, wf, r, F, held):  # pragma: no cover - compiled
-    """The unlimited force of step ``k + 1`` and the command held from then on: through the lag from the
-    held command, or, at a sample instant without delay, from the command of the new state itself (exact
-    with the column ``w``)."""
-    a = act.a
-    if act.sample[k + 1] and act.delay == 0:
+def _new_force(g, a, now, k, b, P, wf, r, F, held):  # pragma: no cover - compiled
+    """The unlimited force of step ``k + 1`` (lag factor ``a``) and the command held from then on: through the
+    lag from the held command, or, at a sample instant without delay (``now``), from the command of the new
+    state itself (exact with the column ``w``)."""
+    if now:
         uP = _command(g, k + 1, b, P, r)
         Kw = -_command(g, k + 1, b, wf, 0.0)
         Fn = (a * F + (1.0 - a) * uP) / (1.0 + (1.0 - a) * Kw)
@@ -144,7 +143,7 @@ def run_actuated(st, oy, cy, g, act, rec, E, acc):  # pragma: no cover - compile
             case_predict(st, k, e0, e1, n0, n1, F, z, P, wf)
             if act.sample[k + 1] and act.delay == 1:
                 held = pending
-            Fu, held = _new_force(g, act, k, b, P, wf, n0, F, held)
+            Fu, held = _new_force(g, act.a, act.sample[k + 1] and act.delay == 0, k, b, P, wf, n0, F, held)
             Fn, clipped = _limit(Fu, F, act, g.limit)
             if clipped:
                 acc.sat[b] += 1

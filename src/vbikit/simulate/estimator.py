@@ -237,17 +237,18 @@ def run_estimator(st, oy, cy, es, rec, E, acc):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _lagged(es, act, k, b, c0, c1, F, held):  # pragma: no cover - compiled
-    """The unlimited force of step ``k + 1`` through the actuator, and the command held from then on: the
-    lag from the held command, or, at a sample instant without delay, from the command of the new estimate
-    ``u = -K (c0 + c1 F_{k+1})`` itself (exact, as :func:`vbikit.simulate.actuator._new_force`)."""
-    a = act.a
-    if act.sample[k + 1] and act.delay == 0:
+def _lagged(K, b, a, c0, c1, F, held, now):  # pragma: no cover - compiled
+    """The unlimited force of the new step through the actuator (lag factor ``a``), and the command held from
+    then on: the lag from the held command, or, at a sample instant without delay (``now``), from the
+    command of the new estimate ``u = -K (c0 + c1 F_{k+1})`` itself (exact, as
+    :func:`vbikit.simulate.actuator._new_force`). (Plain arguments, not the bundles: passing those to this
+    function made the loop 1.7x slower.)"""
+    if now:
         uP = 0.0
         Kw = 0.0
         for i in range(c0.size):
-            uP -= es.K[b, i] * c0[i]
-            Kw += es.K[b, i] * c1[i]
+            uP -= K[b, i] * c0[i]
+            Kw += K[b, i] * c1[i]
         Fn = (a * F + (1.0 - a) * uP) / (1.0 + (1.0 - a) * Kw)
         return Fn, (Fn if a == 0.0 else uP - Kw * Fn)
     return a * F + (1.0 - a) * held, held
@@ -315,7 +316,7 @@ def run_estimator_actuated(st, oy, cy, es, act, rec, E, acc):  # pragma: no cove
             _filter_affine(es, xh, F, yk, y0, y1, c0, c1)
             if act.sample[k + 1] and act.delay == 1:
                 held = pending
-            Fu, held = _lagged(es, act, k, b, c0, c1, F, held)
+            Fu, held = _lagged(es.K, b, act.a, c0, c1, F, held, act.sample[k + 1] and act.delay == 0)
             F, clipped = _limit(Fu, F, act, es.limit)
             if clipped:
                 acc.sat[b] += 1
