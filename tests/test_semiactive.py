@@ -177,3 +177,45 @@ def test_optimize_a_skyhook_through_the_cli(tmp_path, capsys):
                      "--out", str(tmp_path / "o2")]) == 2
     assert "--reading is an LQR option" in capsys.readouterr().err
     assert cli.main(["optimize", "--config", str(cfg), "--fitness", "comfort", "--out", str(tmp_path / "o3")]) == 2
+
+
+@pytest.mark.parametrize("x_start", [0.0, -10.0])
+def test_case_kernel_statistics_are_window_stats_and_zero_columns_change_nothing(case, x_start):
+    """The case kernels' statistics (one tight pass per case, window 1 continuing window 0's sums,
+    kernels.case_finish) are window_stats' of the stored histories bit for bit, whether the record starts
+    on the bridge (x_start = 0) or on the approach road; and the dot products over the non-zero columns
+    only (kernels.Columns, four rows at a time) give the bits of the dense rows."""
+    from vbikit.simulate import kernels, semiactive
+
+    beam, md, prof = case
+    plan = simulate.prepare(system.coupled_system(beam, vehicle.QuarterCar(b_s=0.0, c_s=0.0), 20.0, modes=md), DT,
+                            x_start=x_start)
+    fb = control.Skyhook(c_sky=4000.0, c_min=200.0, c_max=6000.0).feedback(plan)
+    r = simulate.simulate(plan, prof, fb)
+    Y = np.stack([r.histories[k] for k in r.names])
+    ny, B, nt = Y.shape
+    i_act, i_vel = r.names.index("actuator_force"), r.names.index("suspension_velocity")
+    rec = kernels.Record(win=plan.on_bridge, store=np.full(ny, -1, dtype=np.int64), i_act=i_act, i_vel=i_vel)
+
+    def empty(B):
+        return kernels._accumulators(B, ny, ny, nt)
+
+    ref = empty(B)
+    kernels.window_stats(Y, rec, ref)
+    for f, a in zip(("sum", "sumsq", "min", "max", "neg", "power"), ref[1:7]):
+        assert np.array_equal(r.stats[f], a), f
+    oy = plan.output_arrays(tuple(range(ny)))
+    cy = kernels.columns(oy.C)
+    assert cy.n.sum() < ny * plan.system.n_state  # there are zero columns to skip
+    nz = plan.system.n_state
+    dense = kernels.columns(np.ones((1, ny, nz)))
+    dm = semiactive.Damper(g=fb.g, s=fb.s, c_min=fb.c_min, c_max=fb.c_max, limit=-1.0,
+                           cols=np.arange(nz, dtype=np.int64))
+    E = np.ascontiguousarray(simulate.road_inputs(plan, prof)[:, :, :1])
+    rec = rec._replace(store=np.arange(ny, dtype=np.int64))
+    got = [empty(1), empty(1)]
+    for c, acc in zip((cy, dense), got):
+        semiactive.run_damper(plan.steps, oy, c, dm._replace(g=fb.g[:1]), rec, E, acc)
+    for a, b in zip(*got):
+        assert np.array_equal(a, b)
+    assert np.array_equal(got[0].hist[:, 0], Y[:, 0])
