@@ -9,6 +9,9 @@ trapezoidal rule or a first-order hold on ``u = [F, y]``)
 
 is affine in it too, so ``F_{k+1} = -K x_hat_{k+1} = -K c0 / (1 + K c1)`` is exact (no lag of
 the sampled controller), then clipped to the force limit; the filter is told the force applied.
+:func:`run_estimator_actuated` puts a real actuator (lag, rate limit, sampled command with zero-order hold
+and delay, :mod:`vbikit.simulate.actuator`) between the command ``-K x_hat`` and the force; the filter is
+told the force delivered.
 """
 
 from __future__ import annotations
