@@ -27,8 +27,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-__all__ = ["KERNELS", "Steps", "OutputRows", "Gains", "Record", "Accumulators", "KernelCheck", "simd_status",
-           "batch_kernel", "run_blocks", "run_cases", "window_stats"]
+__all__ = ["KERNELS", "Steps", "OutputRows", "Columns", "columns", "Gains", "Record", "Accumulators", "KernelCheck",
+           "simd_status", "batch_kernel", "run_blocks", "run_cases", "window_stats"]
 
 #: The ``kernel`` choices of :func:`vbikit.simulate.simulate`: ``"auto"`` (the SIMD-lane kernel where it
 #: compiles and passes its self-check, else the portable one), ``"simd"`` (the same, but an error if it
@@ -598,6 +598,141 @@ def case_predict(st, k, e0, e1, n0, n1, F, z, P, wf):  # pragma: no cover - comp
         P[i] = z[i] + h2 * (z[n + i] + P[n + i])
         wf[i] = h2 * w[r, i]
         wf[n + i] = w[r, i]
+
+
+class Columns(NamedTuple):
+    """The columns of a map of rows ``C`` (nt, ny, nz) that are non-zero at some step (:func:`columns`):
+    the case kernels' dot products run over these only (a zero term changes no sum).
+
+    Attributes
+    ----------
+    idx : ndarray (ny, nz) of int64
+        Row ``i``'s columns in ascending order, in ``idx[i, :n[i]]``.
+    n : ndarray (ny,) of int64
+    gidx : ndarray (ny // 4, nz) of int64
+        The columns of rows ``4 g .. 4 g + 3`` together (the union, ascending), in ``gidx[g, :gn[g]]``:
+        :func:`case_y` sums four rows at once (four independent sums, each in its own order).
+    gn : ndarray (ny // 4,) of int64
+    """
+
+    idx: np.ndarray
+    n: np.ndarray
+    gidx: np.ndarray
+    gn: np.ndarray
+
+
+def columns(C: np.ndarray) -> Columns:
+    """The :class:`Columns` of ``C`` (nt, ny, nz).
+
+    Parameters
+    ----------
+    C : ndarray (nt, ny, nz)
+
+    Returns
+    -------
+    Columns
+    """
+    nz_ = np.any(C != 0.0, axis=0)
+    ny, nz = nz_.shape
+
+    def packed(masks):
+        idx = np.zeros((len(masks), nz), dtype=np.int64)
+        n = np.zeros(len(masks), dtype=np.int64)
+        for i, m in enumerate(masks):
+            c = np.flatnonzero(m)
+            idx[i, :c.size] = c
+            n[i] = c.size
+        return idx, n
+
+    idx, n = packed(list(nz_))
+    gidx, gn = packed([np.any(nz_[4 * g:4 * g + 4], axis=0) for g in range(ny // 4)])
+    return Columns(idx=idx, n=n, gidx=gidx, gn=gn)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def case_y(oy, cy, k, e0, e1, F, z, Y):  # pragma: no cover - compiled
+    """``Y[:, k] = d_0 + D_r e_k + d_a F_k + C_k z`` of one case at step ``k`` (as :func:`case_outputs`, the
+    terms of the columns ``cy`` only; four rows at a time, each summed in the same order)."""
+    C, D_r, d_a, d_0 = oy
+    ny = C.shape[1]
+    for g in range(cy.gn.size):
+        i = 4 * g
+        a0 = d_0[k, i] + D_r[k, i, 0] * e0 + D_r[k, i, 1] * e1 + d_a[i] * F
+        a1 = d_0[k, i + 1] + D_r[k, i + 1, 0] * e0 + D_r[k, i + 1, 1] * e1 + d_a[i + 1] * F
+        a2 = d_0[k, i + 2] + D_r[k, i + 2, 0] * e0 + D_r[k, i + 2, 1] * e1 + d_a[i + 2] * F
+        a3 = d_0[k, i + 3] + D_r[k, i + 3, 0] * e0 + D_r[k, i + 3, 1] * e1 + d_a[i + 3] * F
+        for jj in range(cy.gn[g]):
+            j = cy.gidx[g, jj]
+            zj = z[j]
+            a0 += C[k, i, j] * zj
+            a1 += C[k, i + 1, j] * zj
+            a2 += C[k, i + 2, j] * zj
+            a3 += C[k, i + 3, j] * zj
+        Y[i, k] = a0
+        Y[i + 1, k] = a1
+        Y[i + 2, k] = a2
+        Y[i + 3, k] = a3
+    for i in range(4 * cy.gn.size, ny):
+        yb = d_0[k, i] + D_r[k, i, 0] * e0 + D_r[k, i, 1] * e1 + d_a[i] * F
+        for jj in range(cy.n[i]):
+            j = cy.idx[i, jj]
+            yb += C[k, i, j] * z[j]
+        Y[i, k] = yb
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _add_sample(yb, s, sq, mn, mx, ng):  # pragma: no cover - compiled
+    return s + yb, sq + yb * yb, (yb if yb < mn else mn), (yb if mx < yb else mx), ng + (1 if yb < 0.0 else 0)
+
+
+@numba.njit(cache=True, nogil=True)
+def case_finish(Y, rec, acc, b):  # pragma: no cover - compiled
+    """The statistics of one case's outputs ``Y`` (ny, nt) into case ``b`` of ``acc`` (assigned), its stored
+    histories and its actuator power.
+
+    In step order, as :func:`run_blocks` accumulates them (and :func:`window_stats`): up to the first step
+    off window 0 both windows hold the same sums, so window 1 starts from window 0's there.
+    """
+    ny, nt = Y.shape
+    win = rec.win
+    k_off = _first_off(win)
+    for i in range(ny):
+        Yi = Y[i]
+        s = sq = 0.0
+        mn = np.inf
+        mx = -np.inf
+        ng = 0
+        for k in range(k_off):
+            s, sq, mn, mx, ng = _add_sample(Yi[k], s, sq, mn, mx, ng)
+        s1, sq1, mn1, mx1, ng1 = s, sq, mn, mx, ng
+        for k in range(k_off, nt):
+            yb = Yi[k]
+            s1, sq1, mn1, mx1, ng1 = _add_sample(yb, s1, sq1, mn1, mx1, ng1)
+            if win[k]:
+                s, sq, mn, mx, ng = _add_sample(yb, s, sq, mn, mx, ng)
+        acc.s_sum[0, i, b], acc.s_sq[0, i, b], acc.s_min[0, i, b], acc.s_max[0, i, b] = s, sq, mn, mx
+        acc.s_sum[1, i, b], acc.s_sq[1, i, b], acc.s_min[1, i, b], acc.s_max[1, i, b] = s1, sq1, mn1, mx1
+        acc.s_neg[0, i, b] = ng
+        acc.s_neg[1, i, b] = ng1
+        si = rec.store[i]
+        if si >= 0:
+            acc.hist[si, b, :] = Yi
+    if rec.i_act >= 0 and rec.i_vel >= 0:
+        ya, yv = Y[rec.i_act], Y[rec.i_vel]
+        p0 = p1 = 0.0
+        for k in range(k_off):
+            pw = ya[k] * yv[k]
+            p0 += pw
+            p1 += abs(pw)
+        q0, q1 = p0, p1
+        for k in range(k_off, nt):
+            pw = ya[k] * yv[k]
+            q0 += pw
+            q1 += abs(pw)
+            if win[k]:
+                p0 += pw
+                p1 += abs(pw)
+        acc.s_pow[0, 0, b], acc.s_pow[0, 1, b], acc.s_pow[1, 0, b], acc.s_pow[1, 1, b] = p0, p1, q0, q1
 
 
 # --------------------------------------------------------------------------- choice of the batch kernel
