@@ -1215,6 +1215,21 @@ class EstimatorFeedback:
     def batch(self) -> int:
         return self.K.shape[0]
 
+    def noise_case(self, b: int) -> int:
+        """The case whose noise realisation case ``b`` of a batch draws (``b`` itself; a tuning that
+        compares controllers on common noise maps its cases onto the roads').
+
+        Parameters
+        ----------
+        b : int
+            Case number in the batch.
+
+        Returns
+        -------
+        int
+        """
+        return int(b)
+
     def noise(self, cases, nt: int) -> np.ndarray:
         """The sensor noise of the given cases: seeded, the same for a case whatever the batch around it.
 
@@ -1232,6 +1247,6 @@ class EstimatorFeedback:
         """
         out = np.empty((len(cases), nt, self.noise_std.size))
         for j, b in enumerate(cases):
-            np.random.default_rng((int(self.seed), int(b))).standard_normal(out=out[j])
+            np.random.default_rng((int(self.seed), self.noise_case(b))).standard_normal(out=out[j])
         out *= self.noise_std
         return out

@@ -336,9 +336,9 @@ class _CommonNoise(EstimatorFeedback):
 
     roads: int = 1
 
-    def noise(self, cases, nt: int) -> np.ndarray:
-        """The sensor noise of ``cases``: that of case ``b % roads``, (len(cases), nt, p)."""
-        return EstimatorFeedback.noise(self, [int(b) % self.roads for b in cases], nt)
+    def noise_case(self, b: int) -> int:
+        """Case ``b`` draws the noise of case ``b % roads``."""
+        return int(b) % self.roads
 
 
 def _lqg_feedback(problem: TuningProblem, theta: np.ndarray):

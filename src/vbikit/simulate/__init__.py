@@ -2075,13 +2075,14 @@ def _sensor_noise(plan: Plan, fb: EstimatorFeedback, lo: int, hi: int) -> np.nda
     std = fb.noise_std
     parts = []
     for b in range(lo, hi):
-        key = (int(fb.seed), b, std.tobytes())
+        c = fb.noise_case(b)
+        key = (int(fb.seed), c, std.tobytes())
         v = plan.cache.noise.get(key)
         if v is None:
             v = np.empty((plan.nt, std.size))
-            np.random.default_rng((int(fb.seed), int(b))).standard_normal(out=v)
+            np.random.default_rng((int(fb.seed), c)).standard_normal(out=v)
             v *= std
-            if b < NOISE_CACHE_CASES:
+            if c < NOISE_CACHE_CASES:
                 if len(plan.cache.noise) >= 4 * NOISE_CACHE_CASES:  # noise levels change (a study): keep it bounded
                     plan.cache.noise.clear()
                 plan.cache.noise[key] = v
