@@ -51,19 +51,22 @@ def test_comfort_fitness_equals_simulate_plus_wk(scenario, controller):
     assert np.all(ev.H > plain.H)
 
 
-def test_lqr_tuning_runs_the_configured_actuator(scenario):
-    """[controller] bandwidth/sample_rate put the real actuator in the tuning's loop: the H ratios of
-    two weight vectors equal those of `vbikit simulate`'s controller (config.build_controller, the
-    actuator included) within rtol 1e-9, and differ from the ideal actuator's by more than 1e-3."""
+@pytest.mark.parametrize("controller", ["lqr", "lqg"])
+def test_tuning_runs_the_configured_actuator(scenario, controller):
+    """[controller] bandwidth/sample_rate put the real actuator in the tuning's loop (LQR and LQG):
+    the H ratios of two weight vectors equal those of `vbikit simulate`'s controller
+    (config.build_controller, the actuator included) within rtol 1e-9, and differ from the ideal
+    actuator's by more than 1e-3."""
     s = config.with_values(scenario, {"controller.bandwidth": 100.0, "controller.sample_rate": 1000.0})
-    prob = tuning.tuning_problem(s)
+    prob = tuning.tuning_problem(s, controller=controller)
     ev = tuning.evaluate(prob, THETA[:2])
-    ideal = tuning.evaluate(tuning.tuning_problem(scenario), THETA[:2])
+    ideal = tuning.evaluate(tuning.tuning_problem(scenario, controller=controller), THETA[:2])
     plan = config.build_plan(s, config.build_system(s), controlled=True)
     E = simulate.road_inputs(plan, config.build_road(s, plan))
     pas = simulate.simulate(plan, E, None, store=False).rms()
     for i, th in enumerate(THETA[:2]):
-        ctl = config.build_controller(config.with_values(s, {"controller.kind": "lqr", "controller.weights": list(th)}))
+        ctl = config.build_controller(config.with_values(s, {"controller.kind": controller,
+                                                             "controller.weights": list(th)}))
         act = simulate.simulate(plan, E, ctl.feedback(plan), store=False).rms()
         want = [act[k][0] / pas[k][0] for k in tuning.RATIO_KEYS]
         np.testing.assert_allclose(ev.ratios[i], want, rtol=1e-9)

@@ -741,7 +741,7 @@ def cmd_optimize(args) -> int:
     else:
         tuned = _tuning_choice(args)
         s = _scenario(args)
-        config.check_one_quarter_car(s, "vbikit optimize", actuator=tuned["controller"] == "lqr")
+        config.check_one_quarter_car(s, "vbikit optimize", actuator=True)
         _check_pso_flags(args, s)
         opts = s.pso.options(args.particles, args.iterations)
         options = {"particles": opts.particles, "iterations": opts.iterations,

@@ -66,7 +66,7 @@ class TuningProblem:
     force_penalty: float = 0.0    # comfort fitness: cost per kN of RMS actuator force, 1/kN
     passive_wk: np.ndarray | None = None  # (S,) passive W_k-weighted body acceleration RMS, m/s^2 (comfort)
     lqg: object = None            # control.LQG template (controller="lqg"): the LQR weights act on its estimate
-    actuator: object = None       # system.Actuator between the LQR and its force ([controller] bandwidth, ...)
+    actuator: object = None       # system.Actuator between the controller and its force ([controller] bandwidth, ...)
 
     @property
     def n_seeds(self) -> int:
@@ -117,7 +117,7 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
     errors.ParameterError
         An unknown fitness or controller, a bad force penalty, a schedule for the LQG.
     """
-    check_one_quarter_car(s, "the PSO tuning", actuator=controller == "lqr")
+    check_one_quarter_car(s, "the PSO tuning", actuator=True)
     _check_fitness(fitness, force_penalty)
     if controller not in TUNED_CONTROLLERS:
         raise ParameterError(f"controller = {controller!r} has no weight tuning; choose one of "
@@ -150,7 +150,7 @@ def tuning_problem(s: Scenario, road_seeds=None, reading=None, design=None, sche
                       design=lqr.design)
     return TuningProblem(plan=plan, passive=passive, road_inputs=E, lqr=lqr, seeds=seeds,
                          lower=s.pso.lower, upper=s.pso.upper, fitness=fitness, force_penalty=float(force_penalty),
-                         passive_wk=passive_wk, lqg=lqg, actuator=None if lqg is not None else s.controller.actuator())
+                         passive_wk=passive_wk, lqg=lqg, actuator=s.controller.actuator())
 
 
 #: The fitnesses of every tuning: the paper's H, or ISO 2631-1 comfort under travel and tire limits.
@@ -172,13 +172,10 @@ def _check_fitness(fitness: str, force_penalty: float) -> None:
 
 
 def _check_lqg(s: Scenario, schedule) -> None:
-    """What the LQG in the loop cannot do: a gain schedule (its gains are frozen), a real actuator."""
+    """What the LQG in the loop cannot do: a gain schedule (its gains are frozen)."""
     if schedule is not None:
         raise ParameterError(f"schedule = {schedule!r}: the LQG's gains and filter are designed at one position "
                              "(frozen); the schedule is an LQR option")
-    if s.controller.actuator() is not None:
-        raise ParameterError("the LQG runs with the ideal actuator; remove controller.bandwidth, rate_limit, "
-                             "sample_rate and delay")
 
 
 def _passive_of(plan: Plan, E: np.ndarray):
@@ -364,6 +361,7 @@ def _lqg_feedback(problem: TuningProblem, theta: np.ndarray):
     fb = replace(lqg, weights=th).feedback(plan)
     parts = {f.name: getattr(fb, f.name) for f in fields(EstimatorFeedback)}
     parts["K"] = np.repeat(fb.K, problem.n_seeds, axis=0)
+    parts["actuator"] = problem.actuator  # the real actuator of [controller], as vbikit simulate runs it
     return _CommonNoise(**parts, roads=problem.n_seeds), designed
 
 
