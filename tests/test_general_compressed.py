@@ -145,3 +145,16 @@ def test_equal_rows_share_their_entries():
     shared = compressed.share_equal_rows(rows)
     assert np.array_equal(simulate._expand(shared, A.shape), A)
     assert shared.idx.size < rows.idx.size
+
+
+def test_dense_outputs_of_a_plan_head_are_the_first_rows():
+    """Plan.head on a general plan keeps the whole crossing's compressed output rows; its dense output map
+    is the first nt rows of the whole plan's, bit for bit (it used to fail on the length)."""
+    from vbikit import bridge, simulate, system, vehicle
+
+    s = system.coupled_system(bridge.paper_beam(), vehicle.HalfCar(), 20.0, n_modes=3)
+    p = simulate.prepare(s, 1e-3)
+    a, b = p.dense_outputs(), p.head(500).dense_outputs()
+    assert b.C.shape[0] == 500
+    for k in ("C", "D_r", "d_0", "D_c"):
+        assert np.array_equal(getattr(a, k)[:500], getattr(b, k)), k

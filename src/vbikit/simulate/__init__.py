@@ -206,8 +206,9 @@ class Plan:
         go = self.general_outputs
         nt, ny, nz = self.nt, len(out.names), self.system.n_state
         ne = 2 * self.system.vehicle.n_wheels
-        M = _expand(go.rows, (nt, ny, nz + ne + out.D_a.shape[1] + 1))
-        D_c = _expand(go.dc, (nt, ne // 2, ny)).transpose(0, 2, 1)
+        n0 = go.rows.start.size // ny  # the rows of the whole crossing (a head keeps them)
+        M = _expand(go.rows, (n0, ny, nz + ne + out.D_a.shape[1] + 1))[:nt]
+        D_c = _expand(go.dc, (n0, ne // 2, ny)).transpose(0, 2, 1)[:nt]
         return replace(out, C=M[:, :, :nz], D_r=M[:, :, nz:nz + ne], d_0=M[:, :, -1], D_c=np.ascontiguousarray(D_c))
 
     def _dense_steps(self):
