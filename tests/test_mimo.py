@@ -325,3 +325,36 @@ def test_wheelbase_preview_lowers_the_design_cost(half):
     print(f"\npreview (chain 8, sampled): cost {cost(base):.4f} -> {cost(prev):.4f}, body acceleration "
           f"{base['body_acceleration']:.4f} -> {prev['body_acceleration']:.4f} m/s^2")
     assert cost(prev) < cost(base)
+
+
+# 50-digit references (mpmath, dps = 50): the stable invariant subspace of the Hamiltonian of the
+# road-aware design at midspan (half car, 3 modes, 20 m/s, weights (1e8, 1e10, 1e12, 1e14) per kind),
+# built from the same design model, gains on [zeta | road state per wheel]. Regenerate if the paper's
+# beam or vehicle.HalfCar change (tests/make_reference_mimo50.py).
+_REF_50 = {'coupled': [[407.4395173506089, 64.76862569706626, -314.60841011296924, 33810.21229903792, -15559.311396088047,
+              -227855.7012505827, -151549.54167986903, 1.2041839845197877, 0.3714321870074944, -3.551606346137667,
+              9051.64100169083, 2047.6427318349697, -1672.557144846158, -2177.1802501817588, 219242.9734005947,
+              131576.023166652],
+             [359.4214718487906, 63.46434883757858, -276.78057905199563, 23594.291798577913, 23625.605757255842,
+              -202777.9452724385, -126040.7858191997, 1.2049956775924129, 0.749338564312757, -3.0964052830488207,
+              7825.468552788558, -834.309192911386, -1607.0133629288152, -1792.2811166784481, 184135.63220347272,
+              125485.2815843337]],
+ 'vehicle': [[33810.104497437416, -15558.4599679585, -227865.0784704202, -151540.78951933343, 9052.63151432993,
+              2047.8495851564771, -1672.4323532498115, -2177.2309708260814, 219252.93703052093,
+              131567.98935359757],
+             [23594.331655426096, 23626.341564051087, -202786.719173995, -126033.73791882765, 7826.361299321394,
+              -834.1313558854124, -1606.9083203192833, -1792.3212004715429, 184144.85943469746,
+              125478.81739371685]]}
+
+
+@pytest.mark.parametrize("design", ["coupled", "vehicle"])
+def test_multi_input_gains_match_50_digit_reference(design):
+    """care_batch's multi-input gains against the 50-digit solution: measured normwise 1.4e-15
+    (coupled) and 1.8e-15 (vehicle), elementwise 5.7e-15 / 2.7e-15; asserted 1e-11 normwise."""
+    s = system.coupled_system(bridge.paper_beam(), vehicle.HalfCar(), 20.0, n_modes=3)
+    x = [s.length / 2]
+    dm = control.multi_design_model(s, x, "road-aware", design)
+    g = control.multi_design_gains(s, (1e8, 1e10, 1e12, 1e14), x, "road-aware", design)
+    got = np.hstack([g.K[0, 0][:, dm.index], g.h[0, 0]])
+    ref = np.array(_REF_50[design])
+    assert np.max(np.abs(got - ref)) / np.max(np.abs(ref)) < 1e-11
