@@ -675,7 +675,7 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
     seed = s.pso.seed if seed is None else seed
     res = tuning.tune_hook(prob, opts, seed=seed, callback=None if quiet else _Progress(opts.iterations))
     params = {k: float(v) for k, v in zip(prob.parameters, res.theta)}
-    ratio_names = (("weighted_body_acceleration",) + tuning.RATIO_KEYS[1:]) if fitness == "comfort" else tuning.RATIO_KEYS
+    ratio_names = (("weighted_body_acceleration",) + tuning.RATIO_KEYS[1:]) if fitness == "comfort" else prob.keys
     best = {"controller": kind, "mode": prob.law.mode, "fitness_kind": fitness, "force_penalty": float(force_penalty),
             "parameters": params,
             "fitness": float(res.H), "feasible": bool(res.feasible),
@@ -779,18 +779,18 @@ def cmd_optimize(args) -> int:
 
 
 def _cmd_optimize_hook(args) -> int:
-    from . import config
-
     if args.resume is not None:
         raise VbikitError(f"--resume: only the LQR tuning resumes; run --controller {args.controller} again with --out")
     for flag, attr in (("--reading", "reading"), ("--design", "design"), ("--schedule", "schedule")):
         if getattr(args, attr, None) is not None:
             raise VbikitError(f"{flag} is an LQR option; --controller {args.controller} has none")
+    from .tuning import check_hook_scenario
+
     out = _out_path(args.out)
     s = _scenario(args)
-    config.check_one_quarter_car(s, "vbikit optimize")
-    _check_pso_flags(args, s)
     fitness = args.fitness or "H"
+    check_hook_scenario(s, "vbikit optimize", fitness)
+    _check_pso_flags(args, s)
     if args.force_penalty and fitness != "comfort":
         raise VbikitError(f"--force-penalty {args.force_penalty:g}: a term of the comfort fitness; give --fitness comfort")
     if args.force_penalty is not None and not (math.isfinite(args.force_penalty) and args.force_penalty >= 0):

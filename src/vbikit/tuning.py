@@ -40,7 +40,7 @@ from .system import EstimatorFeedback, Feedback
 
 __all__ = ["TuningProblem", "tuning_problem", "Evaluation", "evaluate", "fitness", "tune", "TuningResult", "RATIO_KEYS",
            "Landscape", "landscape", "TuningError", "HOOK_FITNESS", "HOOK_PARAMETERS", "HookProblem", "hook_problem",
-           "evaluate_hook", "tune_hook", "FITNESSES", "TUNED_CONTROLLERS", "MULTI_WEIGHTINGS",
+           "evaluate_hook", "tune_hook", "check_hook_scenario", "FITNESSES", "TUNED_CONTROLLERS", "MULTI_WEIGHTINGS",
            "MultiTuningProblem", "check_multi_input", "multi_problem", "evaluate_multi", "fitness_multi", "tune_multi"]
 
 
@@ -366,8 +366,9 @@ def _lqg_feedback(problem: TuningProblem, theta: np.ndarray):
 
 
 def _cost(ev: Evaluation) -> np.ndarray:
-    """The PSO cost of evaluated particles: ``H`` if feasible, ``3 + H`` if not, ``inf`` where no design exists."""
-    return np.where(ev.ok, np.where(ev.feasible, ev.H, 3.0 + ev.H), np.inf)
+    """The PSO cost of evaluated particles: ``H`` if feasible, ``n + H`` if not (``n`` ratios: 3 on a
+    quarter car), ``inf`` where no design exists."""
+    return np.where(ev.ok, np.where(ev.feasible, ev.H, float(ev.ratios.shape[1]) + ev.H), np.inf)
 
 
 def fitness(problem: TuningProblem, log_theta) -> np.ndarray:
@@ -565,6 +566,36 @@ class HookProblem:
     lower: float
     upper: float
     force_penalty: float = 0.0
+    keys: tuple = RATIO_KEYS  # the outputs of the H fitness (control.cost_outputs on several axles)
+
+
+def check_hook_scenario(s: Scenario, what: str, fitness: str = "H") -> bool:
+    """Refuse a scenario the hook-law tuning does not take; say whether it has several axles.
+
+    One quarter car (any fitness), or one vehicle with an actuator along each suspension (a half
+    car, a truck: the law at every suspension, the generalised H of :func:`multi_problem` only).
+
+    Parameters
+    ----------
+    s : config.Scenario
+    what : str
+        What needs it, for the message.
+    fitness : {"H", "comfort"}
+
+    Returns
+    -------
+    bool
+        True for a vehicle with several axles.
+    """
+    model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
+    if len(s.fleet) == 1 and model != "quarter-car":
+        check_multi_input(s, what)
+        if fitness != "H":
+            raise ParameterError(f"fitness = {fitness!r}: {what} of a vehicle with several axles uses the "
+                                 "generalised H (every cost output's RMS over passive); comfort is for one quarter car")
+        return True
+    check_one_quarter_car(s, what)
+    return False
 
 
 def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_seeds=None, lower: float = 1e2,
@@ -597,7 +628,7 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
     """
     from . import control
 
-    check_one_quarter_car(s, "the hook-law tuning")
+    several = check_hook_scenario(s, "the hook-law tuning", fitness)
     if kind not in HOOK_PARAMETERS:
         raise ParameterError(f"controller.kind = {kind!r} has no hook-law tuning; choose one of "
                              f"{', '.join(HOOK_PARAMETERS)}")
@@ -613,14 +644,19 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
     smooth_or_file = s.road.file is not None or s.road.smooth
     prof = build_road(s, plan) if smooth_or_file else build_road(s, plan, seeds=list(seeds))
     E = road_inputs(plan, prof)
-    passive, passive_wk = _passive_of(plan, E)
-    _check_passive(passive, seeds, s)
+    keys = RATIO_KEYS
+    if several:
+        keys, passive = _passive_rms(plan, E, seeds)
+        passive_wk = None
+    else:
+        passive, passive_wk = _passive_of(plan, E)
+        _check_passive(passive, seeds, s)
     c = s.controller
     cls = {"skyhook": control.Skyhook, "groundhook": control.Groundhook, "hybrid": control.Hybrid}[kind]
     law = cls(mode=c.mode, c_min=c.c_min, c_max=c.c_max, force_limit=c.force_limit)
     return HookProblem(plan=plan, passive=passive, passive_wk=passive_wk, road_inputs=E, law=law,
                        parameters=HOOK_PARAMETERS[kind], fitness=fitness, lower=lower, upper=upper,
-                       force_penalty=force_penalty)
+                       force_penalty=force_penalty, keys=keys)
 
 
 def _hook_feedback(problem: HookProblem, params: np.ndarray, S: int):
@@ -633,7 +669,8 @@ def _hook_feedback(problem: HookProblem, params: np.ndarray, S: int):
         return DamperFeedback(g=g, s=fbs[0].s, c_min=problem.law.c_min, c_max=problem.law.c_max,
                               force_limit=problem.law.force_limit)
     K = np.repeat(np.concatenate([f.K for f in fbs]), S, axis=0)
-    return Feedback(K=K, h=np.zeros(K.shape[:2]), grid=fbs[0].grid, force_limit=problem.law.force_limit)
+    h = np.repeat(np.concatenate([f.h for f in fbs]), S, axis=0)
+    return Feedback(K=K, h=h, grid=fbs[0].grid, force_limit=problem.law.force_limit)
 
 
 def evaluate_hook(problem: HookProblem, params) -> Evaluation:
@@ -654,8 +691,11 @@ def evaluate_hook(problem: HookProblem, params) -> Evaluation:
     params = np.atleast_2d(np.asarray(params, dtype=float))
     P, S = params.shape[0], problem.road_inputs.shape[2]
     E = np.tile(problem.road_inputs, (1, 1, P))
-    outputs, store = _fitness_run(problem.fitness)
     fb = _hook_feedback(problem, params, S)
+    if problem.keys != RATIO_KEYS:  # several axles: the generalised H
+        res = simulate(problem.plan, E, fb, store=False, outputs=problem.keys)
+        return _ratio_fitness(res, P, S, problem.keys, problem.passive, np.ones(P, dtype=bool))
+    outputs, store = _fitness_run(problem.fitness)
     res = simulate(problem.plan, E, fb, store=store, outputs=outputs)
     return _constrained_fitness(res, P, S, problem.passive, problem.passive_wk, problem.fitness,
                                 problem.force_penalty)
@@ -773,8 +813,8 @@ def check_multi_input(s: Scenario, what: str) -> None:
     """
     fleet = s.fleet
     if len(fleet) > 1:
-        raise ParameterError(f"{what} tunes the LQR of one vehicle; this scenario has {len(fleet)} vehicles "
-                             "([[vehicles]])")
+        raise ParameterError(f"{what} tunes the controller of one vehicle; this scenario has {len(fleet)} "
+                             "vehicles ([[vehicles]])")
     key = "vehicles.1.model" if s.vehicles else "vehicle.model"
     model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
     if model == "quarter-car":
@@ -783,10 +823,10 @@ def check_multi_input(s: Scenario, what: str) -> None:
     if fleet[0].vehicle.matrices().actuators.shape[1] == 0:
         raise ParameterError(f"{what} tunes suspension actuators; {key} = {model!r} has none")
     if s.simulation.lift_off:
-        raise ParameterError(f"{what} tunes the LQR on the linear model; simulation.lift_off = true is not "
+        raise ParameterError(f"{what} runs on the linear model; simulation.lift_off = true is not "
                              "supported there: set it to false")
     if s.controller.actuator() is not None:
-        raise ParameterError(f"{what} tunes the LQR with the ideal actuator; controller.bandwidth, rate_limit, "
+        raise ParameterError(f"{what} runs with the ideal actuator; controller.bandwidth, rate_limit, "
                              "sample_rate and delay are not supported there: remove them")
 
 
@@ -846,14 +886,8 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
     else:
         prof = build_road(s, plan, seeds=list(seeds))
     E = road_inputs(plan, prof)
-    keys, kinds = cost_outputs(plan.system)
-    rms = simulate(plan, E, None, store=False, outputs=keys).rms()
-    passive = np.stack([rms[k] for k in keys], axis=1)
-    bad = np.argwhere(~(np.isfinite(passive) & (passive > 0.0)))
-    if bad.size:
-        j, i = int(bad[0][0]), int(bad[0][1])
-        raise TuningError(f"the passive RMS {keys[i]} is {float(passive[j, i])!r} on road seed {seeds[j]}: the "
-                          "fitness M/P is undefined (a smooth road, or a diverging passive crossing?)")
+    keys, passive = _passive_rms(plan, E, seeds)
+    kinds = cost_outputs(plan.system)[1]
     c = s.controller
     given = np.asarray(c.weights, dtype=float)
     # the scenario's weights as per-kind weights: the paper's theta (LQR.multi), or four per kind
@@ -913,17 +947,39 @@ def evaluate_multi(problem: MultiTuningProblem, weights) -> Evaluation:
     if W.ndim != 2 or W.shape[1] != problem.n_weights:
         raise ParameterError(f"weights must have shape (P, {problem.n_weights}) ({', '.join(problem.names)}); "
                              f"got {np.shape(weights)}")
-    P, S, ny = W.shape[0], problem.n_seeds, len(problem.keys)
+    P, S = W.shape[0], problem.n_seeds
     fb, info = _multi_feedback(problem, W, S)
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: weight vector p on road s
-    rms = simulate(problem.plan, E, fb, store=False, outputs=problem.keys).rms()
-    M = np.stack([rms[k] for k in problem.keys], axis=1).reshape(P, S, ny)
-    per_seed = M / problem.passive[None, :, :]
+    res = simulate(problem.plan, E, fb, store=False, outputs=problem.keys)
+    return _ratio_fitness(res, P, S, problem.keys, problem.passive, info.ok)
+
+
+def _ratio_fitness(res, P: int, S: int, keys, passive: np.ndarray, designed) -> Evaluation:
+    """The generalised H of ``P`` controllers on ``S`` roads (case ``p * S + s``): ``sum_i M_i / P_i``
+    over ``keys`` (ratios averaged over the roads), feasible when every ratio is below 1."""
+    rms = res.rms()
+    M = np.stack([rms[k] for k in keys], axis=1).reshape(P, S, len(keys))
+    per_seed = M / passive[None, :, :]
     ratios = per_seed.mean(axis=1)
-    ok = info.ok & np.all(np.isfinite(ratios), axis=1)
-    H = ratios.sum(axis=1)
+    ok = designed & np.all(np.isfinite(ratios), axis=1)
     feasible = ok & np.all(ratios < 1.0, axis=1)
-    return Evaluation(ratios=ratios, per_seed=per_seed, H=H, feasible=feasible, ok=ok, M=M)
+    return Evaluation(ratios=ratios, per_seed=per_seed, H=ratios.sum(axis=1), feasible=feasible, ok=ok, M=M)
+
+
+def _passive_rms(plan: Plan, E: np.ndarray, seeds):
+    """``(keys, passive)``: the cost outputs of the plan's vehicle (``control.cost_outputs``) and their
+    passive RMS (S, ny), finite and > 0 (the generalised H divides by them)."""
+    from .control import cost_outputs
+
+    keys = cost_outputs(plan.system)[0]
+    rms = simulate(plan, E, None, store=False, outputs=keys).rms()
+    passive = np.stack([rms[k] for k in keys], axis=1)
+    bad = np.argwhere(~(np.isfinite(passive) & (passive > 0.0)))
+    if bad.size:
+        j, i = int(bad[0][0]), int(bad[0][1])
+        raise TuningError(f"the passive RMS {keys[i]} is {float(passive[j, i])!r} on road seed {seeds[j]}: the "
+                          "fitness M/P is undefined (a smooth road, or a diverging passive crossing?)")
+    return keys, passive
 
 
 def fitness_multi(problem: MultiTuningProblem, log_weights) -> np.ndarray:
@@ -942,7 +998,7 @@ def fitness_multi(problem: MultiTuningProblem, log_weights) -> np.ndarray:
     numpy.ndarray (P,)
     """
     ev = evaluate_multi(problem, 10.0 ** np.asarray(log_weights, dtype=float))
-    return np.where(ev.ok, np.where(ev.feasible, ev.H, len(problem.keys) + ev.H), np.inf)
+    return _cost(ev)
 
 
 def tune_multi(problem: MultiTuningProblem, options: _pso.PSOOptions, seed: int = 0, callback=None) -> TuningResult:
