@@ -699,26 +699,36 @@ HALF_CAR_WEIGHTS = (1e8, 1e10, 1e12)
 
 
 def _practical_half_car(run: PaperRun, prof_mc, n_seeds: int) -> dict:
-    """The passive half car (vehicle.HalfCar defaults) and its multi-input LQR, ideal and force-limited."""
-    from .control import LQR
+    """The passive half car (vehicle.HalfCar defaults), its multi-input LQR (ideal and force-limited) and the
+    skyhook at both axles (semi-active: a 0..c_s damper in parallel with each passive one, as on the quarter car;
+    active), each within the force limit."""
+    from .control import LQR, Skyhook
     from .simulate import prepare as _prepare
     from .system import coupled_system
     from .vehicle import HalfCar
 
     p = run.plan
-    sys_h = coupled_system(p.system.modes.beam, HalfCar(), p.system.speed, modes=p.system.modes)
+    car = HalfCar()
+    sys_h = coupled_system(p.system.modes.beam, car, p.system.speed, modes=p.system.modes)
     plan_h = _prepare(sys_h, p.dt, p.x_start, p.t_after)
+    lim = PRACTICAL_FORCE_LIMIT
     out = {}
     for name, ctl in (("passive", Passive()), ("lqr, ideal actuator", LQR(weights=HALF_CAR_WEIGHTS)),
-                      ("lqr, force limit", LQR(weights=HALF_CAR_WEIGHTS, force_limit=PRACTICAL_FORCE_LIMIT))):
+                      ("lqr, force limit", LQR(weights=HALF_CAR_WEIGHTS, force_limit=lim)),
+                      ("skyhook, semi-active", Skyhook(c_sky=4000.0, c_min=0.0, c_max=float(max(car.c_s)),
+                                                       force_limit=lim)),
+                      ("skyhook, active", Skyhook(c_sky=4000.0, mode="active", force_limit=lim))):
         res = simulate(plan_h, run.profile, ctl.feedback(plan_h), store=False)
         rms, peak = res.rms(), res.peak()
         e = {"rms": {k: float(v[0]) for k, v in rms.items()}, "peak": {k: float(v[0]) for k, v in peak.items()},
              "controller": ctl.describe()}
+        if any(k.startswith("actuator_force") for k in rms):
+            e["mean_actuator_power"] = float(res.actuator_power()[0][0])
         if prof_mc is not None:
-            mc = simulate(plan_h, prof_mc, ctl.feedback(plan_h), store=False).rms()["body_acceleration"]
+            mc = simulate(plan_h, prof_mc, ctl.feedback(plan_h), store=False).rms()
             ddof = 1 if n_seeds > 1 else 0
-            e["monte_carlo_body_acceleration"] = {"mean": float(np.mean(mc)), "std": float(np.std(mc, ddof=ddof))}
+            for key in ("body_acceleration", "pitch_acceleration"):
+                e[f"monte_carlo_{key}"] = {"mean": float(np.mean(mc[key])), "std": float(np.std(mc[key], ddof=ddof))}
         out[name] = e
     return out
 
@@ -1377,8 +1387,13 @@ def _practical_md(summary, num) -> list[str]:
         L.append(f"The half car (vehicle.HalfCar defaults, docs/model.md §17) on the same road and bridge, its multi-"
                  f"input LQR (one actuator per axle, untuned weights ({', '.join(f'{w:.0e}' for w in HALF_CAR_WEIGHTS)}) "
                  "on body acceleration, suspension travel and tire deflection, pitch from the wheelbase), ideal "
-                 f"and within the same force limit:\n")
-        L.append(num("Table", "Half car: RMS over the on-bridge window.") + "\n")
+                 "and within the same force limit, beside the skyhook at both axles (docs/model.md §19, \"Several "
+                 "dampers\": c_sky = 4000 N s/m on the body velocity at each axle; semi-active: a damper in parallel "
+                 "with each passive one, 0..c_s N s/m as on the quarter car; active), each within the same force "
+                 "limit per actuator. The LQG is not run on the half car: its estimator runs on one-wheel plans only. "
+                 "The last rows are the Monte Carlo mean +/- standard deviation over the roads of section 7:\n")
+        L.append(num("Table", "Half car: RMS over the on-bridge window, actuator force RMS and peak per axle, mean "
+                              "actuator power (both axles).") + "\n")
         L.append("| | unit | " + " | ".join(hn) + " |")
         L.append("|---|---|" + "---:|" * len(hn))
         for key, label, unit, sc in (("body_acceleration", "Body acceleration", "m/s^2", 1.0),
@@ -1389,10 +1404,17 @@ def _practical_md(summary, num) -> list[str]:
                                      ("actuator_force_1", "Actuator force RMS, front", "kN", 1e-3),
                                      ("actuator_force_2", "Actuator force RMS, rear", "kN", 1e-3)):
             L.append(f"| {label} | {unit} | " + " | ".join(_sig(hc[n]["rms"].get(key), sc) for n in hn) + " |")
-        if all("monte_carlo_body_acceleration" in hc[n] for n in hn):
-            L.append("| Body acceleration, Monte Carlo | m/s^2 | " + " | ".join(
-                f"{_sig(hc[n]['monte_carlo_body_acceleration']['mean'], 1.0)} +/- "
-                f"{_sig(hc[n]['monte_carlo_body_acceleration']['std'], 1.0, 2)}" for n in hn) + " |")
+        for key, label in (("actuator_force_1", "Actuator force peak, front"),
+                           ("actuator_force_2", "Actuator force peak, rear")):
+            L.append(f"| {label} | kN | " + " | ".join(_sig(hc[n]["peak"].get(key), 1e-3) for n in hn) + " |")
+        L.append("| Mean actuator power | W | " + " | ".join(_sig(hc[n].get("mean_actuator_power"), 1.0)
+                                                         for n in hn) + " |")
+        for key, label, unit in (("body_acceleration", "Body acceleration, Monte Carlo", "m/s^2"),
+                                 ("pitch_acceleration", "Pitch acceleration, Monte Carlo", "rad/s^2")):
+            if all(f"monte_carlo_{key}" in hc[n] for n in hn):
+                L.append(f"| {label} | {unit} | " + " | ".join(
+                    f"{_sig(hc[n][f'monte_carlo_{key}']['mean'], 1.0)} +/- "
+                    f"{_sig(hc[n][f'monte_carlo_{key}']['std'], 1.0, 2)}" for n in hn) + " |")
         L.append("")
     return L
 
