@@ -1416,6 +1416,10 @@ def _practical_md(summary, num) -> list[str]:
                     f"{_sig(hc[n][f'monte_carlo_{key}']['mean'], 1.0)} +/- "
                     f"{_sig(hc[n][f'monte_carlo_{key}']['std'], 1.0, 2)}" for n in hn) + " |")
         L.append("")
+        top = max((v for n in hn for k, v in hc[n]["peak"].items() if k.startswith("actuator_force")), default=0.0)
+        if top < pr["force_limit_N"]:
+            L.append(f"No half-car actuator reaches the limit on this road (largest peak {_sig(top, 1e-3)} kN): on "
+                     "the light half car the limit does not bind.\n")
     return L
 
 
