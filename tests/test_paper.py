@@ -347,6 +347,19 @@ def test_controllers_a_car_can_run(quick):
     assert cs["pso-lqr, ideal actuator"]["peak"]["actuator_force"] > lim  # why the limit matters
     hc = pr["half_car"]
     assert hc["lqr, ideal actuator"]["rms"]["body_acceleration"] < hc["passive"]["rms"]["body_acceleration"]
+    # the skyhook at both axles (measured on the full run: body 0.698 semi-active, 0.519 active against 0.767
+    # passive m/s^2); the semi-active dampers only dissipate, every half-car actuator within the limit
+    assert {"skyhook, semi-active", "skyhook, active"} <= set(hc)
+    for name in ("skyhook, semi-active", "skyhook, active"):
+        e = hc[name]
+        assert e["rms"]["body_acceleration"] < hc["passive"]["rms"]["body_acceleration"], name
+        assert max(e["peak"]["actuator_force_1"], e["peak"]["actuator_force_2"]) <= lim * (1 + 1e-12), name
+        assert e["monte_carlo_body_acceleration"]["std"] > 0.0 and "monte_carlo_pitch_acceleration" in e, name
+    assert hc["skyhook, semi-active"]["mean_actuator_power"] <= 0.0
     md = (quick / "report.md").read_text()
     sec = md.split("## 8. Controllers a car can run", 1)[1].split("## 9.", 1)[0]
-    assert "Half car: RMS over the on-bridge window." in sec and "skyhook, semi-active" in sec
+    assert "Half car: RMS over the on-bridge window" in sec and "skyhook, semi-active" in sec
+    half = sec.split("Half car: RMS over the on-bridge window", 1)[1]
+    assert "| skyhook, semi-active | skyhook, active |" in half and "| Actuator force peak, rear | kN |" in half
+    assert "| Pitch acceleration, Monte Carlo | rad/s^2 |" in half
+    assert "The LQG is not run on the half car" in sec
