@@ -57,6 +57,7 @@ __all__ = [
     "Feedback",
     "DamperFeedback",
     "EstimatorFeedback",
+    "GeneralEstimatorFeedback",
     "PreviewFeedback",
     "Actuator",
 ]
@@ -1250,3 +1251,80 @@ class EstimatorFeedback:
             np.random.default_rng((int(self.seed), self.noise_case(b))).standard_normal(out=out[j])
         out *= self.noise_std
         return out
+
+
+@dataclass(frozen=True, eq=False)
+class GeneralEstimatorFeedback(EstimatorFeedback):
+    """Output feedback through a state estimator on a general plan: several actuators, several contact
+    points, lift-off (LQG, docs/model.md §21, "Several actuators").
+
+    As :class:`EstimatorFeedback` with ``m`` actuators and ``n_w`` contact points: the sensors read
+    ``y_k = C_y[k] z_k + D_y[k] e_k + d_y F_k + D_c[k] c_k + d_0y[k] + v_k`` (``e`` the road elevation and
+    slope under every contact point, ``F`` (m,) the actuator forces, ``c`` the lift-off corrections of the
+    tire forces, docs/model.md §18), the filter's input is ``u = [F, y]`` and ``F_{k+1} = -K x_hat_{k+1}``
+    (K (B, m, n_f)), solved at the new level together with the corrections.
+
+    Attributes
+    ----------
+    Phi : ndarray (n_f, n_f)
+    Gamma0, Gamma1 : ndarray (n_f, m + p)
+        Input columns of ``u_k`` and ``u_{k+1}``.
+    K : ndarray (B, m, n_f)
+        Regulator rows of every actuator on the estimate, one set per controller.
+    C_f : ndarray (p, n_f)
+    d_f : ndarray (p, m)
+        The filter's sensor model (its actuator feedthrough).
+    index : ndarray (n_f,) of int
+        Column of ``z`` of each filter state; ``-(w + 1)``: the road under contact point ``w``.
+    sensors : tuple of str
+        The sensor rows' names (kinds expanded to the numbered outputs).
+    C_y : ndarray (nt, p, nz)
+    D_y : ndarray (nt, p, 2 n_w)
+    d_y : ndarray (p, m)
+    d_0y : ndarray (nt, p)
+    noise_std : ndarray (p,)
+    seed : int
+    force_limit : float or None
+        ``|F_a| <= force_limit`` for every actuator (N).
+    actuator : None
+        The ideal actuator only (for now).
+    D_c : ndarray (nt, p, n_w)
+        Sensor coefficients of the lift-off corrections.
+    """
+
+    D_c: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.actuator is not None and not (isinstance(self.actuator, Actuator) and self.actuator.ideal):
+            raise ParameterError("an LQG on a general plan runs with an ideal actuator (for now): no bandwidth, "
+                                 "rate limit, sampling or delay")
+        arr = {k: np.asarray(getattr(self, k), dtype=float)
+               for k in ("Phi", "Gamma0", "Gamma1", "K", "C_f", "d_f", "C_y", "D_y", "d_y", "d_0y", "noise_std")}
+        if arr["K"].ndim == 2:
+            arr["K"] = arr["K"][None]
+        nf, p = arr["Phi"].shape[0], len(self.sensors)
+        nt, nz = arr["C_y"].shape[0], arr["C_y"].shape[-1]
+        m = arr["K"].shape[1] if arr["K"].ndim == 3 else -1
+        ne = arr["D_y"].shape[-1]
+        nw = ne // 2
+        arr["D_c"] = np.zeros((nt, p, nw)) if self.D_c is None else np.asarray(self.D_c, dtype=float)
+        want = {"Phi": (nf, nf), "Gamma0": (nf, m + p), "Gamma1": (nf, m + p), "K": (arr["K"].shape[0], m, nf),
+                "C_f": (p, nf), "d_f": (p, m), "C_y": (nt, p, nz), "D_y": (nt, p, 2 * nw), "d_y": (p, m),
+                "d_0y": (nt, p), "noise_std": (p,), "D_c": (nt, p, nw)}
+        for k, shape in want.items():
+            if arr[k].shape != shape:
+                raise ParameterError(f"estimator feedback {k} has shape {arr[k].shape}; expected {shape} "
+                                     f"(n_f = {nf} filter states, m = {m} actuators, p = {p} sensors)")
+            if not np.all(np.isfinite(arr[k])):
+                raise ParameterError(f"estimator feedback {k} contains NaN or infinite values")
+        if np.any(arr["noise_std"] < 0.0):
+            raise ParameterError(f"sensor noise = {arr['noise_std'].tolist()!r} must be >= 0")
+        index = np.asarray(self.index, dtype=np.int64)
+        if index.shape != (nf,) or np.any(index < -nw) or np.any(index >= nz):
+            raise ParameterError(f"estimator feedback index must be {nf} state columns in [-{nw}, {nz})")
+        if self.force_limit is not None:
+            check_positive("controller.force_limit", self.force_limit, "N")
+        for k, a in arr.items():
+            object.__setattr__(self, k, np.ascontiguousarray(a))
+        object.__setattr__(self, "index", index)
+        object.__setattr__(self, "sensors", tuple(self.sensors))

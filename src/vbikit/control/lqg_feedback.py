@@ -39,7 +39,7 @@ from .estimation import KalmanFilter, LQGCompensator, kalman, lqg
 from .lqr import DesignGains, _check_weights, design_gains
 from .model import DEFAULT_N_MIN, DESIGNS, READINGS, decoupled_modes, design_model
 
-__all__ = ["LQG", "LQGDesign", "SENSORS", "IDEAL_SENSORS", "DISCRETISATIONS", "sensor_rows", "trapezoidal", "foh"]
+__all__ = ["LQG", "LQGDesign", "SENSORS", "IDEAL_SENSORS", "GENERAL_SENSORS", "DISCRETISATIONS", "sensor_rows", "trapezoidal", "foh"]
 
 #: How the filter is discretised for the time loop: the trapezoidal rule of the plant's own step
 #: (default), or exactly for inputs linear over each step (first-order hold).
@@ -231,17 +231,30 @@ class LQGDesign(NamedTuple):
     gains: DesignGains
 
 
+#: Sensors of vehicles with several axles (general plans, docs/model.md §21 "Several actuators"): the body's
+#: pitch accelerometer (rad/s^2) and, idealised, every vehicle state (m or rad, m/s or rad/s; default noise
+#: 1e-4 on the displacements, 1e-3 on the velocities).
+GENERAL_SENSORS = {"pitch_acceleration": 0.05, "vehicle_states": 1e-4}
+
+
+def _sensor_kind(name: str) -> str:
+    """The kind of a sensor name: the name less a trailing ``_<number>`` (``suspension_travel_2``)."""
+    base, _, num = name.rpartition("_")
+    return base if num.isdigit() and base else name
+
+
 def _check_sensors(sensors, noise):
     if isinstance(sensors, str) or not sensors:
         raise ParameterError(f"controller.sensors = {sensors!r} must be a non-empty list of sensor names")
-    allowed = {**SENSORS, **IDEAL_SENSORS}
+    allowed = {**SENSORS, **IDEAL_SENSORS, **GENERAL_SENSORS}
     for s in sensors:
-        if s not in allowed:
-            raise ParameterError(f"controller sensor {s!r} is not available; choose from {', '.join(allowed)}")
+        if _sensor_kind(s) not in allowed:
+            raise ParameterError(f"controller sensor {s!r} is not available; choose from {', '.join(allowed)} "
+                                 "(on several axles also numbered, e.g. suspension_travel_2)")
     if len(set(sensors)) != len(sensors):
         raise ParameterError(f"controller.sensors = {list(sensors)!r} names a sensor twice")
     if noise is None:
-        return np.array([allowed[s] for s in sensors])
+        return np.array([allowed[_sensor_kind(s)] for s in sensors])
     sig = np.atleast_1d(np.asarray(noise, dtype=float))
     if sig.shape != (len(sensors),) or not np.all(np.isfinite(sig)) or np.any(sig <= 0):
         raise ParameterError(f"controller.noise = {noise!r} must be one finite number > 0 per sensor "
@@ -352,7 +365,9 @@ class LQG:
         Parameters
         ----------
         plan : simulate.Plan
-            A one-wheel crossing of a quarter car (its system, step and design cache).
+            A crossing of a quarter car (its system, step and design cache), or of a vehicle with several
+            actuators (:func:`vbikit.control.lqg_general.design_general`: the multi-input vehicle design,
+            ``K`` (B, m, n_f)).
 
         Returns
         -------
@@ -360,9 +375,10 @@ class LQG:
         """
         system = plan.system
         vm = system.vehicle
-        if not system.single or vm.suspension is None or vm.actuators.shape[1] != 1 or plan.general is not None:
-            raise ParameterError("LQG needs a one-wheel crossing of a vehicle with one suspension actuator "
-                                 "(vehicle.model = 'quarter-car', no lift-off)")
+        if not system.single or vm.suspension is None or vm.actuators.shape[1] != 1:
+            from .lqg_general import design_general  # several actuators (docs/model.md §21, "Several actuators")
+
+            return design_general(self, plan)
         x_d = -1.0 if self.design == "vehicle" else system.length / 2
         A, b, C_f, d_f, G_w, d_w, idx, W = self._model(system, x_d)
         dg = design_gains(system, self.weights, [x_d], self.reading, self.design, self.r, self.n_min,
@@ -389,12 +405,16 @@ class LQG:
         Parameters
         ----------
         plan : simulate.Plan
-            The crossing.
+            The crossing (a general plan gives a ``system.GeneralEstimatorFeedback``).
 
         Returns
         -------
         system.EstimatorFeedback
         """
+        if plan.general is not None:  # several contact points or actuators, or lift-off
+            from .lqg_general import feedback_general
+
+            return feedback_general(self, plan)
         d = self.design_on(plan)
         C, D_r, d_a, d_0 = sensor_rows(plan.system, plan.outputs, self.sensors)
         return EstimatorFeedback(Phi=d.Phi, Gamma0=d.Gamma0, Gamma1=d.Gamma1, K=d.K, C_f=d.C_y, d_f=d.D_y[:, 0],

@@ -45,6 +45,7 @@ from ..errors import AccuracyWarning, ParameterError, check_finite, check_nonneg
 from ..system import (CoupledSystem, DamperFeedback, EstimatorFeedback, Feedback, OutputMap, StateSpace, numbered,
                       output_map, quantity, state_space)
 from ..system import PreviewFeedback
+from ..system import GeneralEstimatorFeedback
 from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
@@ -52,6 +53,7 @@ from .lanes_feedback import run_lanes_feedback
 from .general_control import MDampers, run_actuated_cases, run_damper_cases
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator, run_estimator_actuated
+from .general_estimator import GEstimator, run_estimator_cases
 from .preview import PreviewFilter, run_preview_cases
 from .semiactive import Damper, run_damper, run_damper_blocks
 from .kernels import (KERNELS, Accumulators, Gains, OutputRows, Record, Steps, batch_kernel, columns, run_blocks,
@@ -1418,7 +1420,7 @@ def simulate(
     nw = min(2, _CPUS) if workers is None else workers
     if plan.general is not None:
         if isinstance(feedback, EstimatorFeedback):
-            raise ParameterError("an estimator (LQG) runs on a one-wheel crossing without lift-off (for now)")
+            return _simulate_general_estimator(plan, road, feedback, store, chunk, nw, outputs)
         if isinstance(feedback, DamperFeedback):
             return _simulate_general_damper(plan, road, feedback, store, chunk, nw, outputs)
         if isinstance(feedback, Feedback) and feedback.actuator is not None and not feedback.actuator.ideal:
@@ -1885,6 +1887,28 @@ def _simulate_general_actuated(plan: Plan, road, fb: Feedback, store, chunk: int
 
     def runner(st, oy, ct, g, rec, Ec, part, lo, hi):
         run_actuated_cases(st, oy, ct, g, act, rec, Ec, part)
+
+    return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
+
+
+def _simulate_general_estimator(plan: Plan, road, fb: EstimatorFeedback, store, chunk: int, workers: int,
+                                outputs) -> Results:
+    """:func:`simulate` on a general plan under output feedback through a state estimator
+    (:func:`.general_estimator.run_estimator_cases`; docs/model.md §21, "Several actuators")."""
+    if not isinstance(fb, GeneralEstimatorFeedback):
+        raise ParameterError("this estimator (LQG) feedback was built for a one-wheel plan without lift-off; "
+                             "build it on the plan it runs on (control.LQG(...).feedback(plan))")
+    nz, m = plan.system.n_state, plan.system.vehicle.actuators.shape[1]
+    if fb.C_y.shape[0] != plan.nt or fb.C_y.shape[2] != nz or fb.K.shape[1] != m:
+        raise ParameterError(f"estimator feedback sensor rows have shape {fb.C_y.shape} and gains {fb.K.shape}; this "
+                             f"plan needs ({plan.nt}, p, {nz}) and (B, {m}, n_f): build the feedback on the plan it runs on")
+    lim = -1.0 if fb.force_limit is None else float(fb.force_limit)
+
+    def runner(st, oy, ct, g0, rec, Ec, part, lo, hi):
+        K = np.ascontiguousarray(np.broadcast_to(fb.K, (max(fb.K.shape[0], hi),) + fb.K.shape[1:])[lo:hi])
+        es = GEstimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K, C=fb.C_y, D_r=fb.D_y, D_a=fb.d_y, D_c=fb.D_c,
+                        d_0=fb.d_0y, noise=_sensor_noise(plan, fb, lo, hi), index=fb.index, limit=lim)
+        run_estimator_cases(st, oy, ct, es, g0, rec, Ec, part)
 
     return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
 
