@@ -223,10 +223,8 @@ def test_bad_input(paper, sysm):
         simulate.simulate(plan, E, _act(fb, sample_rate=2.0 / DT))
     with pytest.raises(ParameterError, match="build the feedback on the plan"):
         simulate.simulate(plan.head(100), E[:100], fb)
-    general = simulate.prepare(sysm, DT, lift_off=True)
-    with pytest.raises(ParameterError, match="one-wheel"):
-        control.LQG().feedback(general)
-    with pytest.raises(ParameterError, match="estimator"):
+    general = simulate.prepare(sysm, DT, lift_off=True)  # (an LQG built on it runs: tests/test_lqg_general.py)
+    with pytest.raises(ParameterError, match="estimator.*one-wheel plan"):
         simulate.simulate(general, None, fb)
 
 

@@ -1458,9 +1458,14 @@ def build_controller(s: Scenario, weights=None):
         return control.Passive()
     model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
     if s.controller.kind == "lqg" and weights is None:
-        if model != "quarter-car" or len(s.fleet) > 1:
-            key = "vehicles.1.model" if s.vehicles else "vehicle.model"
-            raise ParameterError(f"controller.kind = 'lqg' needs one quarter car; {key} = {model!r}")
+        if len(s.fleet) > 1:
+            raise ParameterError(f"controller.kind = 'lqg' needs one vehicle; the scenario has {len(s.fleet)}")
+        if model != "quarter-car":  # several axles: the multi-input vehicle design (docs/model.md §21)
+            _check_hook_vehicles(s)
+            if s.controller.design != "vehicle":
+                key = "vehicles.1.model" if s.vehicles else "vehicle.model"
+                raise ParameterError(f"controller.kind = 'lqg' on {key} = {model!r} needs controller.design = "
+                                     f"'vehicle' (the vehicle-only design; got {s.controller.design!r})")
         lqg = s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
         act = s.controller.actuator()
         return lqg if act is None else control.Actuated(lqg, act)
