@@ -108,10 +108,9 @@ def _estimate_start(es, b, z, E, xh, F, m):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _affine_parts(k, b, es, E, P, Waf, Wcf, xh, F, yk, y0, YF, Yc, c0, CF, Cc, KF, Kc, Kc0, m):  # pragma: no cover
-    """The new level's sensors ``y0, Y_F, Y_c`` and estimate ``c0, C_F, C_c`` (every contact point's correction
-    column), and the regulator's ``K C_F``, ``K C_c``, ``K c0``."""
-    p, nz, ne, nf = y0.size, P.size, es.D_r.shape[2], xh.size
+def _sensor_parts(k, b, es, E, P, Waf, Wcf, y0, YF, Yc, m):  # pragma: no cover - compiled
+    """The new level's sensors ``y = y0 + Y_F F + Y_c c`` (every contact point's correction column)."""
+    p, nz, ne = y0.size, P.size, es.D_r.shape[2]
     nw = Wcf.shape[1]
     kn = k + 1
     for i in range(p):
@@ -131,6 +130,12 @@ def _affine_parts(k, b, es, E, P, Waf, Wcf, xh, F, yk, y0, YF, Yc, c0, CF, Cc, K
                 for w in range(nw):
                     Yc[i, w] += cij * Wcf[j, w]
         y0[i] = acc
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _filter_parts(b, es, xh, F, yk, y0, YF, Yc, c0, CF, Cc, m):  # pragma: no cover - compiled
+    """The new level's estimate ``x_hat = c0 + C_F F + C_c c``."""
+    p, nf, nw = y0.size, xh.size, Yc.shape[1]
     for r in range(nf):
         acc = 0.0
         for j in range(nf):
@@ -148,6 +153,12 @@ def _affine_parts(k, b, es, E, P, Waf, Wcf, xh, F, yk, y0, YF, Yc, c0, CF, Cc, K
             for w in range(nw):
                 Cc[r, w] += g1 * Yc[i, w]
         c0[r] = acc
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _regulator_parts(b, es, c0, CF, Cc, KF, Kc, Kc0, m):  # pragma: no cover - compiled
+    """The regulator's ``K C_F``, ``K C_c`` and ``K c0``."""
+    nf, nw = c0.size, Cc.shape[1]
     for a in range(m):
         s0 = 0.0
         for r in range(nf):
@@ -174,7 +185,9 @@ def _estimator_level(k, b, st, ct, es, E, P, z, F, c, ws, ew, xh, yk, m):  # pra
     nw = ct.W.size
     na = _airborne_at_prediction(k, b, E, ct, P, isair, A, fP, m)
     _full_columns(st, k, Waf, Wcf)
-    _affine_parts(k, b, es, E, P, Waf, Wcf, xh, F, yk, y0, YF, Yc, c0, CF, Cc, KF, Kc, Kc0, m)
+    _sensor_parts(k, b, es, E, P, Waf, Wcf, y0, YF, Yc, m)
+    _filter_parts(b, es, xh, F, yk, y0, YF, Yc, c0, CF, Cc, m)
+    _regulator_parts(b, es, c0, CF, Cc, KF, Kc, Kc0, m)
     Kk[:, :] = 0.0
     clipped = False
     for _it in range(2 * nw + 4):
