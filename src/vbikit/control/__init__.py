@@ -62,6 +62,8 @@ from .riccati import CareBatch, CareSolution, care, care_batch
 from .semiactive import HOOK_MODES, Groundhook, Hook, Hybrid, Skyhook, hook_rows
 from .actuation import Actuated
 from .lqg_feedback import DISCRETISATIONS, IDEAL_SENSORS, LQG, SENSORS, LQGDesign, foh, sensor_rows, trapezoidal
+from .lqg_feedback import GENERAL_SENSORS
+from .lqg_general import general_sensor_rows
 
 # Tolerances and the internal design routes, reachable as before (tests, benchmarks)
 from .family import FAMILY_RESIDUAL_TOL as FAMILY_RESIDUAL_TOL
@@ -126,6 +128,8 @@ __all__ = [
     "LQGDesign",
     "SENSORS",
     "IDEAL_SENSORS",
+    "GENERAL_SENSORS",
+    "general_sensor_rows",
     "sensor_rows",
     "foh",
     "trapezoidal",

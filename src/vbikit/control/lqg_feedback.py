@@ -271,7 +271,10 @@ class LQG:
     weights : (3,) or (B, 3) array
         LQR weights ``theta`` as :class:`LQR` (body acceleration, suspension travel, tire deflection).
     sensors : tuple of str
-        What the car measures (:data:`SENSORS`; :data:`IDEAL_SENSORS` for studies).
+        What the car measures (:data:`SENSORS`; :data:`IDEAL_SENSORS` for studies). On a vehicle with
+        several axles a kind is its row on every axle, a numbered name (``suspension_travel_2``) one axle's,
+        and :data:`GENERAL_SENSORS` adds the body's pitch accelerometer and ``vehicle_states``
+        (:func:`vbikit.control.lqg_general.general_sensor_rows`).
     noise : sequence of float, optional
         Sensor noise, standard deviation per sample (per time step of the plan) in each sensor's
         unit (m/s^2, m, m/s); default :data:`SENSORS`' values. The filter's intensity is
