@@ -1390,7 +1390,7 @@ def simulate(
         plans of several contact points), a semi-active damper
         (:mod:`.semiactive`; one per actuator on general plans,
         :mod:`.general_control`, as a real actuator is), output feedback through a state estimator
-        (LQG, :mod:`.estimator`; one-wheel plans), or any callable
+        (LQG, :mod:`.estimator`; on general plans :mod:`.general_estimator`), or any callable
         ``F_a = f(z, x_c, r_c)`` taking the states ``z`` (B, nz), the contact
         position (m) and the road elevation under the wheel ``r_c`` (B,) and
         returning ``F_a`` (B,) in N (a Python time loop, much
