@@ -350,7 +350,10 @@ def test_controllers_a_car_can_run(quick):
     # the skyhook at both axles (measured on the full run: body 0.698 semi-active, 0.519 active against 0.767
     # passive m/s^2); the semi-active dampers only dissipate, every half-car actuator within the limit
     assert {"skyhook, semi-active", "skyhook, active"} <= set(hc)
-    for name in ("skyhook, semi-active", "skyhook, active"):
+    # the LQG from onboard sensors on the half car (full run: 0.396, the full-state LQR's 0.396 m/s^2)
+    lqg = hc["lqg, onboard sensors, force limit"]["rms"]["body_acceleration"]
+    assert abs(lqg / hc["lqr, force limit"]["rms"]["body_acceleration"] - 1.0) < 0.05
+    for name in ("skyhook, semi-active", "skyhook, active", "lqg, onboard sensors, force limit"):
         e = hc[name]
         assert e["rms"]["body_acceleration"] < hc["passive"]["rms"]["body_acceleration"], name
         assert max(e["peak"]["actuator_force_1"], e["peak"]["actuator_force_2"]) <= lim * (1 + 1e-12), name
@@ -362,4 +365,4 @@ def test_controllers_a_car_can_run(quick):
     half = sec.split("Half car: RMS over the on-bridge window", 1)[1]
     assert "| skyhook, semi-active | skyhook, active |" in half and "| Actuator force peak, rear | kN |" in half
     assert "| Pitch acceleration, Monte Carlo | rad/s^2 |" in half
-    assert "The LQG is not run on the half car" in sec
+    assert "the LQG with the same weights from the default onboard sensors" in sec

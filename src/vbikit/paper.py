@@ -701,8 +701,8 @@ HALF_CAR_WEIGHTS = (1e8, 1e10, 1e12)
 def _practical_half_car(run: PaperRun, prof_mc, n_seeds: int) -> dict:
     """The passive half car (vehicle.HalfCar defaults), its multi-input LQR (ideal and force-limited) and the
     skyhook at both axles (semi-active: a 0..c_s damper in parallel with each passive one, as on the quarter car;
-    active), each within the force limit."""
-    from .control import LQR, Skyhook
+    active) and the LQG from onboard sensors (vehicle-only design), each within the force limit."""
+    from .control import LQG, LQR, Skyhook
     from .simulate import prepare as _prepare
     from .system import coupled_system
     from .vehicle import HalfCar
@@ -715,6 +715,8 @@ def _practical_half_car(run: PaperRun, prof_mc, n_seeds: int) -> dict:
     out = {}
     for name, ctl in (("passive", Passive()), ("lqr, ideal actuator", LQR(weights=HALF_CAR_WEIGHTS)),
                       ("lqr, force limit", LQR(weights=HALF_CAR_WEIGHTS, force_limit=lim)),
+                      ("lqg, onboard sensors, force limit", LQG(weights=HALF_CAR_WEIGHTS, design="vehicle",
+                                                                force_limit=lim)),
                       ("skyhook, semi-active", Skyhook(c_sky=4000.0, c_min=0.0, c_max=float(max(car.c_s)),
                                                        force_limit=lim)),
                       ("skyhook, active", Skyhook(c_sky=4000.0, mode="active", force_limit=lim))):
@@ -1390,7 +1392,9 @@ def _practical_md(summary, num) -> list[str]:
                  "and within the same force limit, beside the skyhook at both axles (docs/model.md §19, \"Several "
                  "dampers\": c_sky = 4000 N s/m on the body velocity at each axle; semi-active: a damper in parallel "
                  "with each passive one, 0..c_s N s/m as on the quarter car; active), each within the same force "
-                 "limit per actuator. The LQG is not run on the half car: its estimator runs on one-wheel plans only. "
+                 "limit per actuator, and the LQG with the same weights from the default onboard sensors (the body's vertical "
+                 "accelerometer and a suspension travel sensor at each axle, default noise; vehicle-only design, the "
+                 "filter's road a white-noise-driven state per wheel; docs/model.md §21, \"Several actuators\"). "
                  "The last rows are the Monte Carlo mean +/- standard deviation over the roads of section 7:\n")
         L.append(num("Table", "Half car: RMS over the on-bridge window, actuator force RMS and peak per axle, mean "
                               "actuator power (both axles).") + "\n")
