@@ -1472,7 +1472,7 @@ def simulate(
 
     st = plan.steps
     oy = plan.output_arrays(tuple(sel))
-    g = Gains(table=Kg, idx=kidx, wts=kw, active=has_fb, limit=flim)
+    g = _writable(Gains(table=Kg, idx=kidx, wts=kw, active=has_fb, limit=flim))
     rec = Record(win=win, store=store_idx, i_act=i_act, i_vel=i_vel)
 
     every = stored == list(names)  # all outputs stored, in order: the case kernel writes the histories in place
@@ -1484,7 +1484,7 @@ def simulate(
         acc = Accumulators(np.empty((len(stored), hi - lo, nt)), *res, np.zeros(hi - lo, dtype=np.int64),
                            np.zeros(hi - lo))  # the kernels write every history value
         if hi - lo < SMALL_BATCH:
-            gc = g._replace(table=np.ascontiguousarray(Kg[:, :, sl])) if has_fb else g
+            gc = g._replace(table=np.ascontiguousarray(g.table[:, :, sl])) if has_fb else g
             Ec = np.ascontiguousarray(E_all[:, :, sl])
             _check_road(Ec)
             Y = acc.hist if every else np.empty((ny, hi - lo, nt))
@@ -1601,7 +1601,8 @@ def _general_gains(plan: Plan, fb, B: int):
     if fb.K_off is None:
         idx[plan.x_c > L, 0] = grid.size - 1
     flim = -1.0 if fb.force_limit is None else float(fb.force_limit)
-    return GGains(table=np.ascontiguousarray(tab.transpose(1, 2, 3, 0)), idx=idx, wts=wts, active=True, limit=flim)
+    return _writable(GGains(table=np.ascontiguousarray(tab.transpose(1, 2, 3, 0)), idx=idx, wts=wts, active=True,
+                            limit=flim))
 
 
 #: Block width of the lane kernel of passive linear general crossings (:func:`.compressed.run_lanes`).
@@ -1806,9 +1807,9 @@ def _preview_filter(plan: Plan, fb: PreviewFeedback, B: int) -> PreviewFilter:
         Lm = I
     d = np.diag(Lm).copy()
     Hk = np.ascontiguousarray(np.broadcast_to(H, (B,) + H.shape[1:]).transpose(1, 2, 0))
-    return PreviewFilter(L=compressed.compress_parts([(np.tril(Lm, -1)[None], 0)]), d=d,
-                         N=compressed.compress_parts([(Nm[None], 0)]), gam=np.ascontiguousarray(gam),
-                         S0=np.ascontiguousarray(S), H=Hk, trace=np.zeros((0, 0, 0)))
+    return _writable(PreviewFilter(L=compressed.compress_parts([(np.tril(Lm, -1)[None], 0)]), d=d,
+                                   N=compressed.compress_parts([(Nm[None], 0)]), gam=np.ascontiguousarray(gam),
+                                   S0=np.ascontiguousarray(S), H=Hk, trace=np.zeros((0, 0, 0))))
 
 
 class PreviewTrace(NamedTuple):
@@ -1871,7 +1872,8 @@ def _simulate_general_damper(plan: Plan, road, fb: DamperFeedback, store, chunk:
         def cases(a):  # the law's rows of cases lo:hi (a batch of 1 serves every case)
             return np.ascontiguousarray(np.broadcast_to(a, (max(a.shape[0], hi),) + a.shape[1:])[lo:hi])
 
-        dm = MDampers(g=cases(g), s=np.ascontiguousarray(sv), c_min=cases(fb.c_min), c_max=cases(fb.c_max), limit=lim)
+        dm = _writable(MDampers(g=cases(g), s=np.ascontiguousarray(sv), c_min=cases(fb.c_min), c_max=cases(fb.c_max),
+                                limit=lim))
         run_damper_cases(st, oy, ct, dm, g0, rec, Ec, part)
 
     return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
@@ -1907,8 +1909,9 @@ def _simulate_general_estimator(plan: Plan, road, fb: EstimatorFeedback, store, 
 
     def runner(st, oy, ct, g0, rec, Ec, part, lo, hi):
         K = np.ascontiguousarray(np.broadcast_to(fb.K, (max(fb.K.shape[0], hi),) + fb.K.shape[1:])[lo:hi])
-        es = GEstimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K, C=fb.C_y, D_r=fb.D_y, D_a=fb.d_y, D_c=fb.D_c,
-                        d_0=fb.d_0y, noise=_sensor_noise(plan, fb, lo, hi), index=fb.index, limit=lim)
+        es = _writable(GEstimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K, C=fb.C_y, D_r=fb.D_y, D_a=fb.d_y,
+                                  D_c=fb.D_c, d_0=fb.d_0y, noise=_sensor_noise(plan, fb, lo, hi), index=fb.index,
+                                  limit=lim))
         run_estimator_cases(st, oy, ct, es, g0, rec, Ec, part)
 
     return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
@@ -1989,6 +1992,13 @@ def _run_case_kernel(plan: Plan, E: np.ndarray, B: int, store, outputs, workers:
                    stats=stats, saturated=acc.sat, dt=plan.dt)
 
 
+def _writable(bundle):
+    """``bundle`` (a kernel's NamedTuple) with every read-only array replaced by a writable copy: numba
+    compiles a kernel once per argument type, and a read-only view (``np.broadcast_to``) is another type."""
+    new = {k: np.array(v) for k, v in bundle._asdict().items() if isinstance(v, np.ndarray) and not v.flags.writeable}
+    return bundle._replace(**new) if new else bundle
+
+
 def _batch(E: np.ndarray, Bc: int) -> int:
     Br = E.shape[2]
     if Br != Bc and 1 not in (Br, Bc):
@@ -2003,20 +2013,22 @@ def _simulate_damper(plan: Plan, E: np.ndarray, fb: DamperFeedback, store, outpu
         raise ParameterError(f"damper gains must have shape (B, {nz}) and the velocity row ({nz},); "
                              f"got {fb.g.shape} and {fb.s.shape}")
     B = _batch(E, fb.batch)
-    g = np.ascontiguousarray(np.broadcast_to(fb.g, (B, nz)))
-    cmin = np.ascontiguousarray(np.broadcast_to(fb.c_min, (B,)))
-    cmax = np.ascontiguousarray(np.broadcast_to(fb.c_max, (B,)))
+    # writable copies: a read-only view would compile the kernels a second time (one signature each)
+    g = np.array(np.broadcast_to(fb.g, (B, nz)), dtype=float, order="C")
+    cmin = np.array(np.broadcast_to(fb.c_min, (B,)), dtype=float)
+    cmax = np.array(np.broadcast_to(fb.c_max, (B,)), dtype=float)
+    sv = np.array(fb.s, dtype=float)
     lim = -1.0 if fb.force_limit is None else float(fb.force_limit)
     cols = np.flatnonzero(np.any(g != 0.0, axis=0) | (fb.s != 0.0)).astype(np.int64)
 
     if B < SMALL_BATCH:
         def kernel(st, oy, cy, rec, lo, hi, Ec, acc):
-            run_damper(st, oy, cy, Damper(g=g[lo:hi], s=fb.s, c_min=cmin[lo:hi], c_max=cmax[lo:hi], limit=lim,
+            run_damper(st, oy, cy, Damper(g=g[lo:hi], s=sv, c_min=cmin[lo:hi], c_max=cmax[lo:hi], limit=lim,
                                           cols=cols), rec, Ec, acc)
 
         return _run_case_kernel(plan, E, B, store, outputs, workers, kernel)
     return _damper_blocks(plan, np.ascontiguousarray(np.broadcast_to(E, (plan.nt, 2, B))),
-                          Damper(g=g, s=fb.s, c_min=cmin, c_max=cmax, limit=lim, cols=cols), store, outputs, workers)
+                          Damper(g=g, s=sv, c_min=cmin, c_max=cmax, limit=lim, cols=cols), store, outputs, workers)
 
 
 def _damper_blocks(plan: Plan, E: np.ndarray, dm: Damper, store, outputs, workers: int) -> Results:
@@ -2073,7 +2085,7 @@ def _simulate_actuated(plan: Plan, E: np.ndarray, fb: Feedback, store, outputs, 
     act = _act(plan, fb.actuator)
 
     def kernel(st, oy, cy, rec, lo, hi, Ec, acc):
-        g = Gains(table=np.ascontiguousarray(Kg[:, :, lo:hi]), idx=kidx, wts=kw, active=True, limit=flim)
+        g = _writable(Gains(table=np.ascontiguousarray(Kg[:, :, lo:hi]), idx=kidx, wts=kw, active=True, limit=flim))
         run_actuated(st, oy, cy, g, act, rec, Ec, acc)
 
     return _run_case_kernel(plan, E, B, store, outputs, workers, kernel)
@@ -2125,9 +2137,9 @@ def _simulate_estimator(plan: Plan, E: np.ndarray, fb: EstimatorFeedback, store,
 
     def kernel(st, oy, cy, rec, lo, hi, Ec, acc):
         tr = np.zeros((0, 0, 0)) if trace is None else np.zeros((hi - lo, trace.shape[1], plan.nt))
-        es = Estimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K[lo:hi], sensors=sensors, scols=scols,
-                       noise=_sensor_noise(plan, fb, lo, hi), index=fb.index, C_f=fb.C_f, d_f=fb.d_f, limit=lim,
-                       trace=tr)
+        es = _writable(Estimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K[lo:hi], sensors=sensors, scols=scols,
+                                 noise=_sensor_noise(plan, fb, lo, hi), index=fb.index, C_f=fb.C_f, d_f=fb.d_f,
+                                 limit=lim, trace=tr))
         if act is None:
             run_estimator(st, oy, cy, es, rec, Ec, acc)
         else:
