@@ -198,3 +198,30 @@ def test_bad_optimize_combinations_are_one_line(tmp_path, capsys, argv, words):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and words in err
     assert not (tmp_path / "o").exists()
+
+
+def test_examples_lqg_onboard_and_skyhook_comfort_run(tmp_path, capsys):
+    """examples/lqg_onboard.toml (LQG from onboard sensors behind a 100 Hz actuator at 1 kHz, 5 kN) and
+    examples/skyhook_comfort.toml (semi-active skyhook, the car's only damper) simulate; the LQG stays
+    within its force limit and improves on passive; the semi-active damper's mean power is < 0; and
+    optimize tunes what the config's kind names (a tiny swarm)."""
+    from pathlib import Path
+
+    ex = Path(__file__).resolve().parents[1] / "examples"
+    rms = {}
+    for name in ("lqg_onboard", "skyhook_comfort"):
+        capsys.readouterr()
+        assert cli.main(["simulate", "--config", str(ex / f"{name}.toml"), "--json"]) == 0
+        rms[name] = json.loads(capsys.readouterr().out)
+    lqg = rms["lqg_onboard"]
+    assert lqg["peak"]["actuator_force"] <= 5000.0 * (1 + 1e-12)
+    pas = config.with_values(config.load(ex / "lqg_onboard.toml"), {"controller.kind": "passive"})
+    plan = config.build_plan(pas, config.build_system(pas))
+    p = simulate.simulate(plan, config.build_road(pas, plan), None, store=False).rms()["body_acceleration"][0]
+    assert lqg["rms"]["body_acceleration"] < p
+    sky = rms["skyhook_comfort"]
+    assert sky["mean_abs_actuator_power"] > 0.0 and sky["mean_actuator_power"] < 0.0
+    out = tmp_path / "o"
+    assert cli.main(["optimize", "--config", str(ex / "skyhook_comfort.toml"), "--fitness", "comfort",
+                     "--particles", "4", "--iterations", "2", "--out", str(out)]) == 0
+    assert json.loads((out / "best.json").read_text())["controller"] == "skyhook"
