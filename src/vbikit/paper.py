@@ -33,7 +33,7 @@ import numpy as np
 from . import __version__, bridge, config, metrics, report, road as road_mod, tuning
 from .control import LQR, Passive
 from .errors import AccuracyWarning
-from .simulate import simulate
+from .simulate import road_inputs, simulate
 
 __all__ = ["run_paper", "PAPER_TABLE1", "PAPER_TABLE2", "CASE_KEYS", "INITIAL_STATE", "LARGE_DIFFERENCE",
            "PaperRun", "CasesPart", "TuningPart", "prepare_paper", "paper_modes", "paper_baseline", "paper_tuning",
@@ -713,6 +713,13 @@ def _practical_half_car(run: PaperRun, prof_mc, n_seeds: int) -> dict:
     plan_h = _prepare(sys_h, p.dt, p.x_start, p.t_after)
     lim = PRACTICAL_FORCE_LIMIT
     out = {}
+    # the case's road and the Monte Carlo roads in one batch: one kernel (and one compilation) per controller
+    E = road_inputs(plan_h, run.profile)
+    n_mc = 0
+    if prof_mc is not None:
+        E_mc = road_inputs(plan_h, prof_mc)
+        n_mc = E_mc.shape[2]
+        E = np.concatenate([E, E_mc], axis=2)
     for name, ctl in (("passive", Passive()), ("lqr, ideal actuator", LQR(weights=HALF_CAR_WEIGHTS)),
                       ("lqr, force limit", LQR(weights=HALF_CAR_WEIGHTS, force_limit=lim)),
                       ("lqg, onboard sensors, force limit", LQG(weights=HALF_CAR_WEIGHTS, design="vehicle",
@@ -720,17 +727,17 @@ def _practical_half_car(run: PaperRun, prof_mc, n_seeds: int) -> dict:
                       ("skyhook, semi-active", Skyhook(c_sky=4000.0, c_min=0.0, c_max=float(max(car.c_s)),
                                                        force_limit=lim)),
                       ("skyhook, active", Skyhook(c_sky=4000.0, mode="active", force_limit=lim))):
-        res = simulate(plan_h, run.profile, ctl.feedback(plan_h), store=False)
+        res = simulate(plan_h, E, ctl.feedback(plan_h), store=False)
         rms, peak = res.rms(), res.peak()
         e = {"rms": {k: float(v[0]) for k, v in rms.items()}, "peak": {k: float(v[0]) for k, v in peak.items()},
              "controller": ctl.describe()}
         if any(k.startswith("actuator_force") for k in rms):
             e["mean_actuator_power"] = float(res.actuator_power()[0][0])
-        if prof_mc is not None:
-            mc = simulate(plan_h, prof_mc, ctl.feedback(plan_h), store=False).rms()
+        if n_mc:
             ddof = 1 if n_seeds > 1 else 0
             for key in ("body_acceleration", "pitch_acceleration"):
-                e[f"monte_carlo_{key}"] = {"mean": float(np.mean(mc[key])), "std": float(np.std(mc[key], ddof=ddof))}
+                mc = rms[key][1:]
+                e[f"monte_carlo_{key}"] = {"mean": float(np.mean(mc)), "std": float(np.std(mc, ddof=ddof))}
         out[name] = e
     return out
 
