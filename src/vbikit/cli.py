@@ -667,7 +667,7 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
     dict
         What ``best.json`` holds.
     """
-    from . import config, tuning
+    from . import config, report, tuning
     from .files import FileSet
 
     prob = tuning.hook_problem(s, kind, fitness=fitness, force_penalty=force_penalty)
@@ -683,8 +683,7 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
             "particles": opts.particles, "iterations": int(res.pso.iterations), "pso_seed": seed,
             "elapsed_s": float(res.elapsed), "vbikit": __version__}
     best_s = config.with_values(s, {"controller.kind": kind, **{f"controller.{k}": v for k, v in params.items()}})
-    rows = ["iteration,best_fitness,mean_fitness"] + [f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in
-                                                     enumerate(zip(res.pso.best_cost, res.pso.mean_cost))]
+    rows = report.history_rows(res.pso)
     with FileSet(out) as fs:
         fs.write_json("best.json", best)
         fs.write_text("history.csv", "\n".join(rows) + "\n")
@@ -822,9 +821,10 @@ def _is_multi_input(args) -> bool:
             return False
     if args.out is None:
         return False
+    from . import config
+
     s = _scenario(args)
-    model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
-    return len(s.fleet) == 1 and model != "quarter-car"
+    return len(s.fleet) == 1 and config.vehicle_model(s)[1] != "quarter-car"
 
 
 def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None, quiet=False, run_info=None) -> dict:
@@ -848,7 +848,7 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
     dict
         What ``best.json`` holds.
     """
-    from . import config, tuning
+    from . import config, report, tuning
     from .files import FileSet
 
     prob = tuning.multi_problem(s)
@@ -870,8 +870,7 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
     best_s = config.with_values(s, {"controller.kind": "lqr", "controller.weights": weights,
                                     "controller.reading": c.reading, "controller.design": c.design,
                                     "controller.schedule": c.schedule})
-    rows = ["iteration,best_fitness,mean_fitness"] + [f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in
-                                                     enumerate(zip(res.pso.best_cost, res.pso.mean_cost))]
+    rows = report.history_rows(res.pso)
     with FileSet(out) as fs:
         fs.write_json("best.json", best)
         fs.write_text("history.csv", "\n".join(rows) + "\n")

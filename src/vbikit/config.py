@@ -1293,6 +1293,47 @@ def build_system(s: Scenario, modes=None):
         raise ParameterError(re.sub(r"^vehicles\.", "vehicles: ", str(e))) from None
 
 
+def vehicle_model(s: Scenario) -> tuple[str, str]:
+    """``(key, model)`` of the scenario's (first) vehicle: ``("vehicle.model", ...)`` or
+    ``("vehicles.1.model", ...)`` when it is written as ``[[vehicles]]``.
+
+    Parameters
+    ----------
+    s : Scenario
+
+    Returns
+    -------
+    (str, str)
+    """
+    if s.vehicles:
+        return "vehicles.1.model", s.vehicles[0].vehicle.model
+    return "vehicle.model", s.vehicle.model
+
+
+def check_linear_ideal(s: Scenario, what: str, actuator: bool = False) -> None:
+    """Refuse lift-off (the tunings run on the linear model) and, unless ``actuator``, a real actuator.
+
+    Parameters
+    ----------
+    s : Scenario
+    what : str
+        What needs it, for the message.
+    actuator : bool
+        Whether ``[controller]`` bandwidth, rate_limit, sample_rate, delay are allowed.
+
+    Returns
+    -------
+    None
+        Raises :class:`errors.ParameterError` naming the setting that is not supported.
+    """
+    if s.simulation.lift_off:
+        raise ParameterError(f"{what} runs on the linear model; simulation.lift_off = true is not "
+                             "supported there: set it to false")
+    if not actuator and s.controller.actuator() is not None:
+        raise ParameterError(f"{what} runs with the ideal actuator; controller.bandwidth, rate_limit, "
+                             "sample_rate and delay are not supported there: remove them")
+
+
 def check_one_quarter_car(s: Scenario, what: str, actuator: bool = False) -> None:
     """Refuse a scenario that is not one quarter car on the linear model (what the LQR tuning designs for).
 
@@ -1314,16 +1355,10 @@ def check_one_quarter_car(s: Scenario, what: str, actuator: bool = False) -> Non
     if len(fleet) > 1:
         raise ParameterError(f"{what} tunes the LQR of one quarter car; this scenario has {len(fleet)} vehicles "
                              "([[vehicles]]): LQR for several vehicles or actuators is not available yet")
-    model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
+    key, model = vehicle_model(s)
     if model != "quarter-car":
-        key = "vehicles.1.model" if s.vehicles else "vehicle.model"
         raise ParameterError(f"{what} tunes the LQR of a quarter car; {key} = {model!r} (use 'quarter-car')")
-    if s.simulation.lift_off:
-        raise ParameterError(f"{what} tunes the LQR on the linear model; simulation.lift_off = true is not "
-                             "supported there: set it to false")
-    if not actuator and s.controller.actuator() is not None:
-        raise ParameterError(f"{what} tunes the LQR with the ideal actuator; controller.bandwidth, rate_limit, "
-                             "sample_rate and delay are not supported there: remove them")
+    check_linear_ideal(s, what, actuator)
 
 
 def one_vehicle(s: Scenario) -> Scenario:
@@ -1456,7 +1491,7 @@ def build_controller(s: Scenario, weights=None):
 
     if s.controller.kind == "passive" and weights is None:
         return control.Passive()
-    model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
+    model = vehicle_model(s)[1]
     if s.controller.kind == "lqg" and weights is None:
         if len(s.fleet) > 1:
             raise ParameterError(f"controller.kind = 'lqg' needs one vehicle; the scenario has {len(s.fleet)}")

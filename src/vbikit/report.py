@@ -611,6 +611,23 @@ def _tuning_kind(problem, best: dict) -> dict:
     return kind
 
 
+def history_rows(pso_result) -> list[str]:
+    """The lines of a tuning's ``history.csv``: best and mean fitness of every PSO iteration.
+
+    Parameters
+    ----------
+    pso_result : pso.PSOResult
+        ``best_cost`` and ``mean_cost`` per iteration.
+
+    Returns
+    -------
+    list of str
+        The header and one line per iteration.
+    """
+    return ["iteration,best_fitness,mean_fitness"] + [
+        f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in enumerate(zip(pso_result.best_cost, pso_result.mean_cost))]
+
+
 def write_tuning_files(out, s, problem, result, options, seed: int, landscape_n: int = 25) -> TuningFiles:
     """Write the files of a tuning run, the same for ``vbikit optimize``, ``vbikit paper`` and API users.
 
@@ -647,8 +664,7 @@ def write_tuning_files(out, s, problem, result, options, seed: int, landscape_n:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     best = tuning_record(problem, result, options, seed)
-    rows = ["iteration,best_fitness,mean_fitness"] + [
-        f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in enumerate(zip(result.pso.best_cost, result.pso.mean_cost))]
+    rows = history_rows(result.pso)
     best_s = config.with_values(s, {"controller.kind": best["controller"],
                                     "controller.weights": [float(x) for x in result.theta],
                                     "controller.reading": problem.lqr.reading, "controller.design": problem.lqr.design,

@@ -1113,6 +1113,18 @@ class DamperFeedback:
         return self.g.shape[0]
 
 
+def _check_estimator_arrays(arr: dict, want: dict, sizes: str) -> None:
+    """An estimator feedback's arrays have the shapes ``want`` and finite values, its noise levels are >= 0
+    (``sizes`` names the dimensions for the message)."""
+    for k, shape in want.items():
+        if arr[k].shape != shape:
+            raise ParameterError(f"estimator feedback {k} has shape {arr[k].shape}; expected {shape} ({sizes})")
+        if not np.all(np.isfinite(arr[k])):
+            raise ParameterError(f"estimator feedback {k} contains NaN or infinite values")
+    if np.any(arr["noise_std"] < 0.0):
+        raise ParameterError(f"sensor noise = {arr['noise_std'].tolist()!r} must be >= 0")
+
+
 @dataclass(frozen=True, eq=False)
 class EstimatorFeedback:
     """Output feedback through a state estimator on a one-wheel vehicle (LQG, docs/model.md §21).
@@ -1194,14 +1206,7 @@ class EstimatorFeedback:
         want = {"Phi": (m, m), "Gamma0": (m, 1 + p), "Gamma1": (m, 1 + p), "K": (arr["K"].shape[0], m),
                 "C_f": (p, m), "d_f": (p,), "C_y": (nt, p, nz), "D_y": (nt, p, 2), "d_y": (p,), "d_0y": (nt, p),
                 "noise_std": (p,)}
-        for k, shape in want.items():
-            if arr[k].shape != shape:
-                raise ParameterError(f"estimator feedback {k} has shape {arr[k].shape}; expected {shape} "
-                                     f"(m = {m} filter states, p = {p} sensors)")
-            if not np.all(np.isfinite(arr[k])):
-                raise ParameterError(f"estimator feedback {k} contains NaN or infinite values")
-        if np.any(arr["noise_std"] < 0.0):
-            raise ParameterError(f"sensor noise = {arr['noise_std'].tolist()!r} must be >= 0")
+        _check_estimator_arrays(arr, want, f"m = {m} filter states, p = {p} sensors")
         index = np.asarray(self.index, dtype=np.int64)
         if index.shape != (m,) or np.any(index < -1) or np.any(index >= nz):
             raise ParameterError(f"estimator feedback index must be {m} state columns in [-1, {nz})")
@@ -1311,14 +1316,7 @@ class GeneralEstimatorFeedback(EstimatorFeedback):
         want = {"Phi": (nf, nf), "Gamma0": (nf, m + p), "Gamma1": (nf, m + p), "K": (arr["K"].shape[0], m, nf),
                 "C_f": (p, nf), "d_f": (p, m), "C_y": (nt, p, nz), "D_y": (nt, p, 2 * nw), "d_y": (p, m),
                 "d_0y": (nt, p), "noise_std": (p,), "D_c": (nt, p, nw)}
-        for k, shape in want.items():
-            if arr[k].shape != shape:
-                raise ParameterError(f"estimator feedback {k} has shape {arr[k].shape}; expected {shape} "
-                                     f"(n_f = {nf} filter states, m = {m} actuators, p = {p} sensors)")
-            if not np.all(np.isfinite(arr[k])):
-                raise ParameterError(f"estimator feedback {k} contains NaN or infinite values")
-        if np.any(arr["noise_std"] < 0.0):
-            raise ParameterError(f"sensor noise = {arr['noise_std'].tolist()!r} must be >= 0")
+        _check_estimator_arrays(arr, want, f"n_f = {nf} filter states, m = {m} actuators, p = {p} sensors")
         index = np.asarray(self.index, dtype=np.int64)
         if index.shape != (nf,) or np.any(index < -nw) or np.any(index >= nz):
             raise ParameterError(f"estimator feedback index must be {nf} state columns in [-{nw}, {nz})")

@@ -31,7 +31,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import pso as _pso
-from .config import BASELINE_WEIGHTS, Scenario, build_plan, build_road, build_system, check_one_quarter_car
+from .config import (BASELINE_WEIGHTS, Scenario, build_plan, build_road, build_system, check_linear_ideal,
+                     check_one_quarter_car, vehicle_model)
 from .control import LQR
 from .errors import ParameterError, VbikitError
 from .files import NonFiniteError
@@ -587,8 +588,7 @@ def check_hook_scenario(s: Scenario, what: str, fitness: str = "H") -> bool:
     bool
         True for a vehicle with several axles.
     """
-    model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
-    if len(s.fleet) == 1 and model != "quarter-car":
+    if len(s.fleet) == 1 and vehicle_model(s)[1] != "quarter-car":
         check_multi_input(s, what)
         if fitness != "H":
             raise ParameterError(f"fitness = {fitness!r}: {what} of a vehicle with several axles uses the "
@@ -720,15 +720,23 @@ def tune_hook(problem: HookProblem, options: _pso.PSOOptions, seed: int = 0, cal
     TuningResult
         ``theta`` holds the best parameters (N s/m, in the order of ``problem.parameters``).
     """
-    d = len(problem.parameters)
-    lo, hi = math.log10(problem.lower), math.log10(problem.upper)
+    return _tune_log_box(lambda p: evaluate_hook(problem, p), len(problem.parameters), problem.lower, problem.upper,
+                         options, seed, callback, "no hook-law parameters in the search box gave a finite fitness")
+
+
+def _tune_log_box(evaluate_fn, d: int, lower: float, upper: float, options: _pso.PSOOptions, seed: int, callback,
+                  failure: str) -> TuningResult:
+    """The PSO of ``d`` parameters searched as ``log10`` in ``[lower, upper]``, costed by :func:`_cost` of
+    ``evaluate_fn`` (a batch of parameter vectors -> :class:`Evaluation`); the best re-evaluated alone.
+    ``failure``: the message when no particle gave a finite cost."""
+    lo, hi = math.log10(lower), math.log10(upper)
     t0 = time.perf_counter()
-    res = _pso.minimize(lambda X: _cost(evaluate_hook(problem, 10.0 ** np.asarray(X))), [lo] * d, [hi] * d,
+    res = _pso.minimize(lambda X: _cost(evaluate_fn(10.0 ** np.asarray(X, dtype=float))), [lo] * d, [hi] * d,
                         options, seed=seed, callback=callback)
     if not np.isfinite(res.cost):
-        raise NonFiniteError("no hook-law parameters in the search box gave a finite fitness")
+        raise NonFiniteError(failure)
     best = 10.0 ** np.asarray(res.x, dtype=float)
-    ev = evaluate_hook(problem, best[None, :])
+    ev = evaluate_fn(best[None, :])
     return TuningResult(theta=best, H=float(ev.H[0]), ratios=ev.ratios[0], feasible=bool(ev.feasible[0]), pso=res,
                         elapsed=time.perf_counter() - t0)
 
@@ -815,19 +823,13 @@ def check_multi_input(s: Scenario, what: str) -> None:
     if len(fleet) > 1:
         raise ParameterError(f"{what} tunes the controller of one vehicle; this scenario has {len(fleet)} "
                              "vehicles ([[vehicles]])")
-    key = "vehicles.1.model" if s.vehicles else "vehicle.model"
-    model = s.vehicles[0].vehicle.model if s.vehicles else s.vehicle.model
+    key, model = vehicle_model(s)
     if model == "quarter-car":
         raise ParameterError(f"{what}: {key} = 'quarter-car' has one actuator: tune it with tuning.tuning_problem "
                              "(the paper's theta)")
     if fleet[0].vehicle.matrices().actuators.shape[1] == 0:
         raise ParameterError(f"{what} tunes suspension actuators; {key} = {model!r} has none")
-    if s.simulation.lift_off:
-        raise ParameterError(f"{what} runs on the linear model; simulation.lift_off = true is not "
-                             "supported there: set it to false")
-    if s.controller.actuator() is not None:
-        raise ParameterError(f"{what} runs with the ideal actuator; controller.bandwidth, rate_limit, "
-                             "sample_rate and delay are not supported there: remove them")
+    check_linear_ideal(s, what)
 
 
 def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None, weighting: str = "kind",
@@ -1030,16 +1032,8 @@ def tune_multi(problem: MultiTuningProblem, options: _pso.PSOOptions, seed: int 
         No weight vector of the box gave a finite fitness.
     """
     d = problem.n_weights
-    lo, hi = math.log10(problem.lower), math.log10(problem.upper)
     problem.starts.clear()
-    t0 = time.perf_counter()
-    res = _pso.minimize(lambda X: fitness_multi(problem, X), [lo] * d, [hi] * d, options, seed=seed,
-                        callback=callback)
-    if not np.isfinite(res.cost):
-        raise NonFiniteError(f"PSO fitness = {res.cost!r}: no weight vector in [{problem.lower:g}, {problem.upper:g}]"
-                             f"^{d} gave a stabilising multi-input LQR design with finite RMS; widen [pso] lower/upper "
-                             "or check the vehicle")
-    best = 10.0 ** np.asarray(res.x, dtype=float)
-    ev = evaluate_multi(problem, best[None, :])
-    return TuningResult(theta=best, H=float(ev.H[0]), ratios=ev.ratios[0], feasible=bool(ev.feasible[0]), pso=res,
-                        elapsed=time.perf_counter() - t0)
+    return _tune_log_box(lambda W: evaluate_multi(problem, W), d, problem.lower, problem.upper, options, seed, callback,
+                         f"no finite PSO fitness: no weight vector in [{problem.lower:g}, {problem.upper:g}]^{d} "
+                         "gave a stabilising multi-input LQR design with finite RMS; widen [pso] lower/upper or "
+                         "check the vehicle")

@@ -1505,18 +1505,12 @@ def simulate(
         sat[sl] = acc.sat
         road_ok[sl] = acc.road_ok
 
-    chunk = max(1, min(chunk, -(-B // max(nw, 1))))
-    bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
+    bounds = _chunks(B, chunk, nw)
     # the batch kernel of each block width, chosen (and self-checked) before any thread starts
     batch = {hi - lo: _batch_kernel(kernel, hi - lo) for lo, hi in bounds if hi - lo >= SMALL_BATCH}
     if len(bounds) > 1:
         hist[0] = np.empty((len(stored), B, nt))
-    if len(bounds) == 1 or nw <= 1:
-        for lo, hi in bounds:
-            run(lo, hi)
-    else:
-        with ThreadPoolExecutor(max_workers=nw) as ex:
-            list(ex.map(lambda b: run(*b), bounds))
+    _run_chunks(run, bounds, nw)
     _check_road(road_ok)
 
     count = np.array([win.sum(), nt], dtype=float)
@@ -1769,14 +1763,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
         for a, p in zip(accs[1:], part[1:]):
             a[..., sl] = p
 
-    chunk = max(1, min(chunk, -(-B // max(workers, 1))))
-    bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
-    if len(bounds) == 1 or workers <= 1:
-        for lo, hi in bounds:
-            run(lo, hi)
-    else:
-        with ThreadPoolExecutor(max_workers=workers) as ex:
-            list(ex.map(lambda b: run(*b), bounds))
+    _run_chunks(run, _chunks(B, chunk, workers), workers)
     count = np.array([plan.on_bridge.sum(), nt], dtype=float)
     stats = Statistics(sum=accs.s_sum, sumsq=accs.s_sq, min=accs.s_min, max=accs.s_max, neg=accs.s_neg, count=count,
                        power=accs.s_pow)
@@ -1976,16 +1963,30 @@ def _run_case_kernel(plan: Plan, E: np.ndarray, B: int, store, outputs, workers:
             else:
                 a[:, sl] = p
 
-    chunk = max(1, min(64, -(-B // max(workers, 1))))
-    bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
+    _run_chunks(run, _chunks(B, 64, workers), workers)
+    return _case_results(plan, names, units, stored, acc)
+
+
+def _chunks(B: int, cap: int, workers: int) -> list[tuple[int, int]]:
+    """``(lo, hi)`` of the chunks of a batch of ``B`` cases: one per worker, at most ``cap`` cases each."""
+    chunk = max(1, min(cap, -(-B // max(workers, 1))))
+    return [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
+
+
+def _run_chunks(run, bounds, workers: int) -> None:
+    """``run(lo, hi)`` of every chunk: in turn, or on ``workers`` threads (the kernels release the GIL)."""
     if len(bounds) == 1 or workers <= 1:
         for lo, hi in bounds:
             run(lo, hi)
     else:
         with ThreadPoolExecutor(max_workers=workers) as ex:
             list(ex.map(lambda b: run(*b), bounds))
+
+
+def _case_results(plan: Plan, names, units, stored, acc: Accumulators) -> Results:
+    """The :class:`Results` of a case kernel's accumulators (statistics over both windows, stored histories)."""
     stats = Statistics(sum=acc.s_sum, sumsq=acc.s_sq, min=acc.s_min, max=acc.s_max, neg=acc.s_neg,
-                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=acc.s_pow)
+                       count=np.array([plan.on_bridge.sum(), plan.nt], dtype=float), power=acc.s_pow)
     _warn_if_diverging(names, acc.s_min, acc.s_max)
     return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names,
                    units=units, histories={s_: acc.hist[j] for j, s_ in enumerate(stored)},
@@ -2055,20 +2056,8 @@ def _damper_blocks(plan: Plan, E: np.ndarray, dm: Damper, store, outputs, worker
             else:
                 a[..., sl] = p
 
-    chunk = max(1, -(-B // max(workers, 1)))
-    bounds = [(lo, min(lo + chunk, B)) for lo in range(0, B, chunk)]
-    if len(bounds) == 1 or workers <= 1:
-        for lo, hi in bounds:
-            run(lo, hi)
-    else:
-        with ThreadPoolExecutor(max_workers=workers) as ex:
-            list(ex.map(lambda b: run(*b), bounds))
-    stats = Statistics(sum=acc.s_sum, sumsq=acc.s_sq, min=acc.s_min, max=acc.s_max, neg=acc.s_neg,
-                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=acc.s_pow)
-    _warn_if_diverging(names, acc.s_min, acc.s_max)
-    return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names,
-                   units=units, histories={s_: acc.hist[j] for j, s_ in enumerate(stored)},
-                   stats=stats, saturated=acc.sat, dt=plan.dt)
+    _run_chunks(run, _chunks(B, B, workers), workers)
+    return _case_results(plan, names, units, stored, acc)
 
 
 def _act(plan: Plan, ac) -> Act:
@@ -2116,9 +2105,7 @@ def _sensor_noise(plan: Plan, fb: EstimatorFeedback, lo: int, hi: int) -> np.nda
         key = (int(fb.seed), c, std.tobytes())
         v = plan.cache.noise.get(key)
         if v is None:
-            v = np.empty((plan.nt, std.size))
-            np.random.default_rng((int(fb.seed), c)).standard_normal(out=v)
-            v *= std
+            v = fb.noise([b], plan.nt)[0]  # the feedback's own draw (one source of the noise)
             if c < NOISE_CACHE_CASES:
                 if len(plan.cache.noise) >= 4 * NOISE_CACHE_CASES:  # noise levels change (a study): keep it bounded
                     plan.cache.noise.clear()
