@@ -12,7 +12,9 @@
 - :func:`lock_folder` takes an exclusive lock on an output folder
   (``fcntl.flock`` on ``DIR/.vbikit.lock``, released by the kernel if the
   process dies); a second writer is refused with :class:`LockError` naming
-  the holder.
+  the holder. The lock file is never opened through a link: a symbolic
+  link, a hard link, a pipe or another user's file planted under its name
+  is refused, not written to.
 - :func:`read_text_input` reads an input file the user named, refusing
   folders, devices, non-UTF-8 text and oversized inputs in one line.
 - :func:`configure_runtime_dirs` points numba's cache and matplotlib's config
@@ -412,8 +414,10 @@ class FolderLock:
         """
         if self.fd is None:
             return
-        with contextlib.suppress(OSError):
-            os.unlink(self.folder / LOCK_NAME)
+        with contextlib.suppress(OSError):  # only our own lock file (not one put in its place since)
+            path, st = self.folder / LOCK_NAME, os.fstat(self.fd)
+            if (os.lstat(path).st_ino, os.lstat(path).st_dev) == (st.st_ino, st.st_dev):
+                os.unlink(path)
         os.close(self.fd)
         self.fd = None
         if self.created:
@@ -464,10 +468,7 @@ def lock_folder(folder, command: str = "vbikit", flag: str = "--out") -> FolderL
         raise VbikitError(f"{flag} {folder}: cannot create the folder ({e.strerror or e})") from None
     path = folder / LOCK_NAME
     for _ in range(100):
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        except OSError as e:
-            raise VbikitError(f"{flag} {folder}: cannot write there ({e.strerror or e})") from None
+        fd = _open_lock_file(path, folder, flag)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as e:
@@ -479,7 +480,8 @@ def lock_folder(folder, command: str = "vbikit", flag: str = "--out") -> FolderL
             raise LockError(f"{flag} {folder}: in use by {holder}; wait for it to finish or give another "
                             "folder") from None
         try:  # the holder may have removed the file between our open and our lock: lock the current one
-            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            st = os.lstat(path)
+            same = (st.st_dev, st.st_ino) == (os.fstat(fd).st_dev, os.fstat(fd).st_ino)
         except FileNotFoundError:
             same = False
         if not same:
@@ -491,6 +493,97 @@ def lock_folder(folder, command: str = "vbikit", flag: str = "--out") -> FolderL
         os.pwrite(fd, json.dumps(info).encode(), 0)
         return FolderLock(folder, fd, created)
     raise LockError(f"{flag} {folder}: the lock file keeps changing; another process is using the folder")
+
+
+def _open_lock_file(path: Path, folder: Path, flag: str) -> int:
+    """Open (creating it exclusively if absent) the lock file, never through a link, checked before any write.
+
+    The lock is created with ``O_CREAT | O_EXCL | O_NOFOLLOW``; an existing one
+    (a holder's, or one left by a killed run) is opened with ``O_NOFOLLOW``
+    and must be a regular file of this user with one link: a symbolic link,
+    a hard link to another file, a pipe, a device or another user's file
+    planted under that name in a shared folder is refused, never written to
+    (another user's lock that is held is reported as in use, naming its holder).
+    """
+    flags = os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    fd = None
+    for _ in range(100):
+        try:
+            fd = os.open(path, flags | os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
+            break
+        except FileExistsError:
+            pass
+        except OSError as e:
+            raise VbikitError(f"{flag} {folder}: cannot write there ({e.strerror or e})") from None
+        try:
+            try:
+                fd = os.open(path, flags | os.O_RDWR)
+            except PermissionError:  # another user's file: read-only, to report a holder, never to write
+                fd = os.open(path, flags | os.O_RDONLY)
+            break
+        except FileNotFoundError:  # its holder removed it between the two opens: create it
+            continue
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise LockError(_planted_lock(path, folder, flag, "a symbolic link")) from None
+            try:
+                kind = _file_kind(os.lstat(path).st_mode)
+            except OSError:
+                kind = None
+            if kind is not None:
+                raise LockError(_planted_lock(path, folder, flag, kind)) from None
+            raise VbikitError(f"{flag} {folder}: cannot write there ({e.strerror or e})") from None
+    if fd is None:
+        raise LockError(f"{flag} {folder}: the lock file keeps changing; another process is using the folder")
+    _check_lock_fd(fd, path, folder, flag)
+    return fd
+
+
+def _check_lock_fd(fd: int, path: Path, folder: Path, flag: str) -> None:
+    """Refuse (closing ``fd``) an opened lock that is not a regular file of this user with one link."""
+    import fcntl
+
+    st = os.fstat(fd)
+    problem = None
+    if not stat.S_ISREG(st.st_mode):
+        problem = _file_kind(st.st_mode)
+    elif st.st_uid != os.geteuid():
+        try:  # a lock held by another user's run is "in use" (flock writes nothing)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as e:
+            if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                holder = _holder_text(os.pread(fd, 4096, 0))
+                os.close(fd)
+                raise LockError(f"{flag} {folder}: in use by {holder}; wait for it to finish or give another "
+                                "folder") from None
+        problem = f"a file of {_owner(st.st_uid)}"
+    elif st.st_nlink != 1:
+        problem = f"a file with {st.st_nlink} hard links (another name of some other file)"
+    if problem is not None:
+        os.close(fd)
+        raise LockError(_planted_lock(path, folder, flag, problem))
+
+
+def _planted_lock(path: Path, folder: Path, flag: str, what: str) -> str:
+    return (f"{flag} {folder}: {path.name} there is {what}, not a lock file of this user; it is not written to "
+            "(someone else may have planted it); remove it if it is safe to, or give another folder")
+
+
+def _file_kind(mode: int) -> str | None:
+    for test, name in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a pipe"),
+                       (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device")):
+        if test(mode):
+            return name
+    return None if stat.S_ISREG(mode) else "not a regular file"
+
+
+def _owner(uid: int) -> str:
+    try:
+        import pwd
+
+        return f"user {pwd.getpwuid(uid).pw_name} (uid {uid})"
+    except (ImportError, KeyError):
+        return f"uid {uid}"
 
 
 def _user() -> str:

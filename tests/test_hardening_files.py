@@ -1,0 +1,137 @@
+"""Hardening of the files a run writes (issue 23, items 1, 3, 4 and 9).
+
+1. The output-folder lock never writes through a link planted in a shared folder.
+3. A re-used output folder holds only this run's result files.
+4. A study verifies its chunk files by their checksums before it merges them.
+9. Ctrl-C on a Dask study is one line and the interrupt exit code.
+
+Every CLI test asserts the exit code, that an error is one line, and what is left on disk.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from vbikit import cli, files
+
+SMALL = "[road]\nn_harmonics = 200\n[simulation]\nt_after = 0.2\n"
+STUDY = ("[study]\nseeds = 2\nchunk = 1\n[study.axes]\n\"simulation.speed\" = [15.0, 20.0]\n" + SMALL)
+NOBODY = 65534
+
+
+def run(argv, capsys):
+    code = cli.main([str(a) for a in argv])
+    c = capsys.readouterr()
+    return code, c.out, c.err
+
+
+def one_line(err: str, fragment: str = "") -> str:
+    lines = [l for l in err.splitlines() if l.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("vbikit: error:") and fragment in lines[0], lines[0]
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def listing(folder: Path) -> dict:
+    """Every file under ``folder`` with its SHA-256 (what is left on disk)."""
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+# ---------------------------------------------------------------- 1. the lock file and planted links
+
+def _as_nobody(*argv) -> bool:
+    """Run ``argv`` as uid/gid 65534 (setpriv, when this process is root); False where that is not possible."""
+    if os.geteuid() != 0 or shutil.which("setpriv") is None:
+        return False
+    r = subprocess.run(["setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups", *map(str, argv)],
+                       capture_output=True, text=True)
+    return r.returncode == 0
+
+
+@pytest.fixture
+def shared():
+    """A world-writable folder ``shared`` (mode 0777, as a shared scratch folder) beside a file ``victim`` of
+    this user, in a folder every user can enter (pytest's tmp_path is private to its user)."""
+    base = Path(tempfile.mkdtemp(prefix="vbikit-shared-"))
+    try:
+        base.chmod(0o755)
+        (base / "shared").mkdir()
+        (base / "shared").chmod(0o777)
+        (base / "victim").write_text("the user's precious file\n")
+        (base / "c.toml").write_text(SMALL)
+        (base / "st.toml").write_text(STUDY)
+        yield base
+    finally:
+        shutil.rmtree(base, ignore_errors=True)
+
+
+def _plant_link(base: Path) -> str:
+    """``shared/.vbikit.lock -> victim``, planted by another user where the machine allows."""
+    lock = base / "shared" / files.LOCK_NAME
+    if _as_nobody("ln", "-s", base / "victim", lock):
+        assert os.lstat(lock).st_uid == NOBODY
+        return "another user"
+    os.symlink(base / "victim", lock)
+    return "this user"
+
+
+@pytest.mark.parametrize("command", [
+    ["simulate", "--config", "{base}/c.toml"],
+    ["study", "{base}/st.toml", "--quiet"],
+    ["optimize", "--config", "{base}/c.toml", "--particles", "4", "--iterations", "2", "--landscape", "0"],
+])
+def test_lock_never_writes_through_a_planted_symlink(shared, capsys, command):
+    """Another user plants DIR/.vbikit.lock -> a file of ours; simulate, study and optimize --out DIR refuse in one
+    line, before any work; the file pointed to keeps its content, nothing is written into DIR.
+    (Before the fix the lock's JSON overwrote the victim and the run exited 0.)"""
+    who = _plant_link(shared)
+    before = (shared / "victim").read_bytes()
+    argv = [a.format(base=shared) for a in command] + ["--out", shared / "shared"]
+    code, out, err = run(argv, capsys)
+    assert code == 2, (who, err)
+    line = one_line(err, ".vbikit.lock there is a symbolic link, not a lock file of this user")
+    assert str(shared / "shared") in line
+    assert (shared / "victim").read_bytes() == before
+    assert sorted(p.name for p in (shared / "shared").iterdir()) == [files.LOCK_NAME]  # no result, no study.json
+    assert os.path.islink(shared / "shared" / files.LOCK_NAME)  # not ours to remove either
+
+
+def test_lock_refuses_other_planted_files_and_writes_none_of_them(shared):
+    """A hard link to a file of ours, a pipe, a folder, another user's file: each refused naming what it is; the
+    content of every file is unchanged. A stale lock of our own (a killed run's) is still taken."""
+    d, lock, victim = shared / "shared", shared / "shared" / files.LOCK_NAME, shared / "victim"
+    before = victim.read_bytes()
+    os.link(victim, lock)
+    with pytest.raises(files.LockError, match="is a file with 2 hard links"):
+        files.lock_folder(d)
+    lock.unlink()
+    os.mkfifo(lock)
+    with pytest.raises(files.LockError, match="is a pipe"):
+        files.lock_folder(d)
+    lock.unlink()
+    lock.mkdir()
+    with pytest.raises(files.LockError, match="is a folder"):
+        files.lock_folder(d)
+    lock.rmdir()
+    if os.geteuid() == 0:  # a regular file of another user (uid 65534), planted there
+        lock.write_text("theirs\n")
+        os.chown(lock, NOBODY, NOBODY)
+        with pytest.raises(files.LockError, match=f"is a file of .*uid {NOBODY}"):
+            files.lock_folder(d)
+        assert lock.read_text() == "theirs\n"
+        lock.unlink()
+    assert victim.read_bytes() == before
+    lock.write_text("left by a killed run\n")  # our own stale lock: taken, then removed on release
+    with files.lock_folder(d, "vbikit test") as held:
+        assert json.loads(lock.read_text())["command"] == "vbikit test" and held.fd is not None
+    assert not lock.exists()
