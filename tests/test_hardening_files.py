@@ -135,3 +135,79 @@ def test_lock_refuses_other_planted_files_and_writes_none_of_them(shared):
     with files.lock_folder(d, "vbikit test") as held:
         assert json.loads(lock.read_text())["command"] == "vbikit test" and held.fd is not None
     assert not lock.exists()
+
+
+# ---------------------------------------------------------------- 3. a re-used folder holds only this run's files
+
+def test_rerun_without_plots_removes_the_previous_runs_plots(tmp_path, capsys):
+    """simulate --plot, then simulate again into the same folder without --plot: the folder holds this run's
+    summary.json and histories.csv and nothing of the old run's figures (before the fix the five PNGs stayed,
+    unlisted, beside the new results). A file vbikit did not write stays; a figure of the old set that was
+    replaced by a link is removed as a link, the file it points to untouched."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SMALL)
+    out = tmp_path / "o"
+    assert run(["simulate", "--config", cfg, "--plot", "--out", out], capsys)[0] == 0
+    first = json.loads((out / files.MANIFEST_NAME).read_text())
+    pngs = sorted(e["name"] for e in first["files"] if e["name"].endswith(".png"))
+    assert len(pngs) == 5 and all((out / n).is_file() for n in pngs)
+    (out / "notes.txt").write_text("mine\n")  # not vbikit's
+    victim = tmp_path / "victim.png"
+    victim.write_bytes(b"precious")
+    (out / pngs[0]).unlink()
+    os.symlink(victim, out / pngs[0])
+    code, _, err = run(["simulate", "--config", cfg, "--speed", "15", "--out", out], capsys)
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == sorted(["histories.csv", files.MANIFEST_NAME, "notes.txt",
+                                                            "summary.json"])
+    manifest = json.loads((out / files.MANIFEST_NAME).read_text())
+    assert {e["name"]: e["sha256"] for e in manifest["files"]} == {
+        k: v for k, v in listing(out).items() if k not in (files.MANIFEST_NAME, "notes.txt")}
+    assert json.loads((out / "summary.json").read_text())["settings"]["simulation"]["speed"] == 15.0
+    assert victim.read_bytes() == b"precious" and (out / "notes.txt").read_text() == "mine\n"
+
+
+def test_a_set_replaces_only_what_the_previous_manifest_listed(tmp_path):
+    """The library level: names in a (crafted) manifest that are not plain file names, folders and files the
+    manifest did not list are never removed; a failed set removes nothing."""
+    d = tmp_path / "d"
+    with files.FileSet(d) as fs:
+        fs.write_text("a.txt", "a")
+        fs.write_text("b.txt", "b")
+    (tmp_path / "outside").write_text("x")
+    (d / "sub").mkdir()
+    (d / "c.txt").write_text("c")  # not listed
+    m = json.loads((d / files.MANIFEST_NAME).read_text())
+    m["files"] += [{"name": "../outside"}, {"name": str(tmp_path / "outside")}, {"name": "sub"}, {"name": ["x"]},
+                   {"name": files.LOCK_NAME}, 7]
+    (d / files.MANIFEST_NAME).write_text(json.dumps(m))
+    assert files.previous_set(d) == ["a.txt", "b.txt", "sub"]
+    with pytest.raises(RuntimeError), files.FileSet(d) as fs:  # fails: the previous set stays whole
+        fs.write_text("a.txt", "A")
+        raise RuntimeError("a failed run")
+    assert (d / "b.txt").read_text() == "b" and (d / "a.txt").read_text() == "a"
+    with files.FileSet(d) as fs:
+        fs.write_text("a.txt", "A")
+    assert sorted(p.name for p in d.iterdir()) == ["a.txt", "c.txt", files.MANIFEST_NAME, "sub"]
+    assert (d / "a.txt").read_text() == "A" and (tmp_path / "outside").read_text() == "x"
+    assert [e["name"] for e in json.loads((d / files.MANIFEST_NAME).read_text())["files"]] == ["a.txt"]
+
+
+def test_study_plots_are_part_of_the_result_set(tmp_path, capsys):
+    """study --plot writes its figure into the result set (listed in manifest.json); the same study re-run
+    without --plot (every chunk found done) leaves no figure behind."""
+    f = tmp_path / "st.toml"
+    f.write_text(STUDY)
+    out = tmp_path / "o"
+    code, _, err = run(["study", f, "--out", out, "--quiet", "--plot", "rms_tire_force"], capsys)
+    assert code == 0, err
+    png = "rms_tire_force_vs_simulation.speed.png"
+    names = [e["name"] for e in json.loads((out / files.MANIFEST_NAME).read_text())["files"]]
+    assert names == ["results.csv", "summary.csv", png] and (out / png).stat().st_size > 1000
+    results = (out / "results.csv").read_bytes()
+    code, stdout, err = run(["study", f, "--out", out, "--quiet"], capsys)
+    assert code == 0, err
+    assert "(0 computed now, 4 found done)" in stdout
+    assert not (out / png).exists() and (out / "results.csv").read_bytes() == results
+    assert [e["name"] for e in json.loads((out / files.MANIFEST_NAME).read_text())["files"]] == [
+        "results.csv", "summary.csv"]

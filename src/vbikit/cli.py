@@ -1102,6 +1102,17 @@ def cmd_study(args) -> int:
     n_chunks = len(st.chunks())
     mode = (f"{args.workers} Dask workers" if args.workers else
             f"the Dask cluster at {args.scheduler}" if args.scheduler else "serially")
+    plots = []
+
+    def plot_into(fs):  # the figures are files of the result set: a re-run without them removes the old ones
+        summary = st_mod.read_table(fs.path("summary.csv"))
+        metrics = [c[:-5] for c in summary.header[len(st.keys) + 2:] if c.endswith("_mean")]
+        for spec in args.plot or []:
+            metric, axis = resolve_plot(spec, st, metrics)
+            name = f"{metric}_vs_{axis}.png" if axis else f"{metric}.png"
+            _report_plot_metric(st, summary, metric, axis, fs.path(name))
+            plots.append(out / name)
+
     try:
         with _lock(out, args):
             if not args.quiet:
@@ -1109,7 +1120,7 @@ def cmd_study(args) -> int:
                       f"seed{'s' if st.seeds != 1 else ''} = {st.n_cases} cases in {n_chunks} "
                       f"chunk{'s' if n_chunks != 1 else ''}, {mode}", file=sys.stderr, flush=True)
             run = st_mod.run_study(st, out, workers=args.workers, scheduler=args.scheduler,
-                                   progress=None if args.quiet else StudyProgress())
+                                   progress=None if args.quiet else StudyProgress(), also=plot_into)
     except KeyboardInterrupt:
         print(f"\nvbikit: interrupted; finished chunks are kept in {out / 'chunks'}. "
               f"Re-run the same command to continue.", file=sys.stderr)
@@ -1118,14 +1129,6 @@ def cmd_study(args) -> int:
         print(f"study incomplete: {run.ran} chunks run; re-run to continue", file=sys.stderr)
         return 1
     summary = st_mod.read_table(run.summary_path)
-    lead = len(st.keys) + 2
-    metrics = [c[:-5] for c in summary.header[lead:] if c.endswith("_mean")]
-    plots = []
-    for spec in args.plot or []:
-        metric, axis = resolve_plot(spec, st, metrics)
-        name = f"{metric}_vs_{axis}.png" if axis else f"{metric}.png"
-        _report_plot_metric(st, summary, metric, axis, out / name)
-        plots.append(out / name)
     _print_table(st, summary)
     print(f"{st.n_cases} cases ({run.cases_run} computed now, {st.n_cases - run.cases_run} found done) in "
           f"{run.elapsed:.1f} s; results in {run.results_path} and {run.summary_path}")

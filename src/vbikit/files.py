@@ -9,6 +9,10 @@
   first, moved into place only once every file is written, then
   ``manifest.json`` (names, sizes, SHA-256) last. A run that fails while
   writing (a full disk) leaves the previous set untouched.
+  A set replaces the previous one whole: files the previous manifest
+  listed that the new set does not hold (the plots of an earlier run with
+  other options) are removed; files no manifest listed (the user's own, a
+  study's definition and chunks, an optimisation's checkpoint) are kept.
 - :func:`lock_folder` takes an exclusive lock on an output folder
   (``fcntl.flock`` on ``DIR/.vbikit.lock``, released by the kernel if the
   process dies); a second writer is refused with :class:`LockError` naming
@@ -55,6 +59,7 @@ __all__ = [
     "lock_folder",
     "LOCK_NAME",
     "MANIFEST_NAME",
+    "previous_set",
     "read_text_input",
     "check_input_file",
     "MAX_TEXT_INPUT",
@@ -321,7 +326,11 @@ class FileSet:
         write_json(self.path(name), obj)
 
     def commit(self) -> Path:
-        """Move the staged files into the folder, then write the manifest.
+        """Move the staged files into the folder, remove the previous set's other files, write the manifest.
+
+        The files the previous ``manifest.json`` listed and this set does not
+        hold are removed (a link among them is removed, never what it points
+        to); files no manifest listed are left alone.
 
         Returns
         -------
@@ -340,10 +349,14 @@ class FileSet:
             os.chmod(p, mode)
             entries.append({"name": name, "bytes": p.stat().st_size, "sha256": digest})
         manifest = self.folder / MANIFEST_NAME
+        previous = previous_set(self.folder)
         manifest.unlink(missing_ok=True)  # from here until the new manifest the set is marked incomplete
         _fsync_dir(self.folder)
         for name in self.names:
             os.replace(self.staging / name, self.folder / name)
+        for name in previous:  # the previous set's files this set does not replace: the set is replaced whole
+            if name not in self.names:
+                _remove_file(self.folder / name)
         _fsync_dir(self.folder)
         write_json(manifest, {"files": entries, "written": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
         self.discard()
@@ -375,6 +388,46 @@ class FileSet:
             name = Path(value.filename).name if value.filename else "a result file"
             raise VbikitError(f"{self.folder}: writing {name} failed ({value.strerror or value}); the previous "
                               "results there are untouched") from None
+
+
+def _set_name(name) -> bool:
+    """Whether ``name`` is a plain file name a result set may hold (not the manifest, the lock or staging)."""
+    return (isinstance(name, str) and name not in ("", ".", "..", MANIFEST_NAME, LOCK_NAME) and "/" not in name
+            and "\\" not in name and "\0" not in name and Path(name).name == name and not name.startswith(".staging-"))
+
+
+def previous_set(folder) -> list[str]:
+    """The names of the files the result set in ``folder`` lists in its ``manifest.json``.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        An output folder.
+
+    Returns
+    -------
+    list of str
+        Plain file names (entries that are not plain names are ignored); empty
+        when the folder has no readable manifest.
+    """
+    try:
+        with open(Path(folder) / MANIFEST_NAME, "rb") as f:
+            data = json.loads(f.read(MAX_TEXT_INPUT).decode("utf-8"))
+        names = [e.get("name") for e in data["files"] if isinstance(e, dict)]
+    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+        return []
+    return [n for n in dict.fromkeys(n for n in names if isinstance(n, str)) if _set_name(n)]
+
+
+def _remove_file(path: Path) -> None:
+    """Remove a file (a link itself, never what it points to); folders and missing files are left alone."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return
+    if stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode):
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
 
 
 # ---------------------------------------------------------------- locks

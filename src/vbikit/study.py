@@ -1060,8 +1060,10 @@ def _write_definition(study: Study, out: Path) -> None:
          "definition": study.definition()}, indent=2) + "\n")
 
 
-def _assemble(study: Study, out: Path) -> None:
+def _assemble(study: Study, out: Path, also=None) -> None:
     """Write ``results.csv`` and ``summary.csv`` from the chunk files, as one set (``files.FileSet``).
+
+    ``also(fs)``, if given, writes further files of the set (figures) once both are staged.
 
     Streamed point by point: memory holds one point's metrics, whatever the study's size.
     """
@@ -1100,6 +1102,8 @@ def _assemble(study: Study, out: Path) -> None:
         f.flush()
         sheader = list(study.keys) + ["point", "n_seeds"] + [f"{m}_{s}" for m in metrics for s in ("mean", "std")]
         fs.write_text("summary.csv", _csv_text(sheader, srows))
+        if also is not None:
+            also(fs)
 
 
 # ---------------------------------------------------------------- running
@@ -1146,7 +1150,7 @@ def _import_dask():
 
 
 def run_study(study: Study, out, workers: int | None = None, scheduler: str | None = None, progress=None,
-              max_chunks: int | None = None) -> StudyRun:
+              max_chunks: int | None = None, also=None) -> StudyRun:
     """Run (or resume) a study into the folder ``out``.
 
     Parameters
@@ -1171,6 +1175,11 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
         Stop after this many chunks were computed (for tests and for running
         a study in slices); the study is then incomplete and a later call
         continues it.
+    also : callable, optional
+        Called as ``also(fs)`` with the result set (:class:`files.FileSet`)
+        once ``results.csv`` and ``summary.csv`` are staged (``fs.path(name)``
+        is where they and further files are), to write further files of the
+        set, e.g. figures: they replace the previous set's files with it.
 
     Returns
     -------
@@ -1240,7 +1249,7 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
         ran = _run_dask(study, todo[:limit], workers, scheduler, start, finished)
     complete = ran == len(todo)
     if complete:
-        _assemble(study, out)
+        _assemble(study, out, also)
     return StudyRun(out=out, complete=complete, chunks=len(chunks), ran=ran, skipped=len(chunks) - len(todo),
                     cases_run=state["ran"], elapsed=time.perf_counter() - t0)
 
