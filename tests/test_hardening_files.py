@@ -211,3 +211,63 @@ def test_study_plots_are_part_of_the_result_set(tmp_path, capsys):
     assert not (out / png).exists() and (out / "results.csv").read_bytes() == results
     assert [e["name"] for e in json.loads((out / files.MANIFEST_NAME).read_text())["files"]] == [
         "results.csv", "summary.csv"]
+
+
+# ---------------------------------------------------------------- 4. studies verify their chunks
+
+def _damage(path: Path, how: str) -> None:
+    lines = path.read_text().splitlines(keepends=True)
+    if how == "truncated":
+        path.write_text("".join(lines)[: len("".join(lines)) - 40])
+        return
+    head = next(i for i, line in enumerate(lines) if not line.startswith("#"))  # the header, after the comments
+    cells = lines[head + 1].rstrip("\n").split(",")  # the first case's row
+    cells[-4] = "nan"
+    lines[head + 1] = ",".join(cells) + "\n"
+    if how == "nan, checksum recomputed" and head == 2:  # an edit that fixes the checksum: the cell itself is refused
+        lines[1] = "# sha256 of the rows below " + hashlib.sha256("".join(lines[2:]).encode()).hexdigest() + "\n"
+    path.write_text("".join(lines))
+
+
+@pytest.mark.parametrize("how", ["nan in one cell", "nan, checksum recomputed", "truncated"])
+def test_a_damaged_chunk_is_recomputed_never_merged(tmp_path, capsys, how):
+    """A chunk edited or damaged on disk after a complete study: the re-run names it in one warning, recomputes
+    it (and only it) and writes results.csv identical to the first run's, its manifest matching. (Before the fix
+    the 'nan' was merged into results.csv and summary.csv with a complete manifest, exit 0.)"""
+    f = tmp_path / "st.toml"
+    f.write_text(STUDY)
+    out = tmp_path / "o"
+    assert run(["study", f, "--out", out, "--quiet"], capsys)[0] == 0
+    ref = {n: (out / n).read_bytes() for n in ("results.csv", "summary.csv")}
+    victim = out / "chunks" / "point00001_seeds00000-00001.csv"
+    _damage(victim, how)
+    code, stdout, err = run(["study", f, "--out", out, "--quiet"], capsys)
+    assert code == 0, err
+    assert "(1 computed now, 3 found done)" in stdout
+    warning = [l for l in err.splitlines() if l.strip()]
+    assert len(warning) == 1 and warning[0].startswith(
+        f"vbikit: warning: chunk {victim.name} ") and "recomputing it" in warning[0], err
+    assert ("SHA-256" in warning[0]) == (how != "nan, checksum recomputed")
+    assert {n: (out / n).read_bytes() for n in ref} == ref and b"nan" not in ref["results.csv"]
+    manifest = json.loads((out / files.MANIFEST_NAME).read_text())
+    assert {e["name"]: e["sha256"] for e in manifest["files"]} == {
+        n: hashlib.sha256(b).hexdigest() for n, b in ref.items()}
+    assert run(["study", f, "--out", out, "--quiet"], capsys)[2] == ""  # mended: no warning the next time
+
+
+def test_a_chunk_damaged_before_assembly_is_refused_naming_it(tmp_path):
+    """A chunk damaged after the run checked it and before results.csv is assembled: one error naming the chunk
+    and the fault; no results.csv, no manifest."""
+    from vbikit import study
+
+    st = study.loads_study(STUDY)
+    out = tmp_path / "o"
+    r = study.run_study(st, out, max_chunks=4)
+    assert r.complete
+    (out / "results.csv").unlink()
+    (out / files.MANIFEST_NAME).unlink()
+    _damage(out / "chunks" / "point00000_seeds00001-00002.csv", "nan in one cell")
+    with pytest.raises(study.StudyError, match=r"chunk point00000_seeds00001-00002\.csv in .* does not match its "
+                                                r"SHA-256 .*re-run the study to recompute it"):
+        study._assemble(st, out)
+    assert not (out / "results.csv").exists() and not (out / files.MANIFEST_NAME).exists()

@@ -58,12 +58,16 @@ Output folder
 ``study.json`` (the definition and its SHA-256 digest), ``study.toml`` (the
 definition as a study file), ``chunks/*.csv`` (one file per finished chunk,
 written atomically by the driver process as chunks complete; its first line
-carries the digest of the study it belongs to), then ``results.csv`` (one row
+carries the digest of the study it belongs to, its second the SHA-256 of its
+rows), then ``results.csv`` (one row
 per case) and ``summary.csv`` (per point: mean and sample standard deviation
 over the seeds of every metric), written as one set with ``manifest.json``
 last (``files.FileSet``). Re-running the same study into the folder skips the
 finished chunks of *this* definition (a chunk file of another definition is
-recomputed); a folder written by a different study definition is refused.
+recomputed, and so, with a warning naming it, is one whose rows no longer
+match their SHA-256 or hold a cell that is not a finite number: a chunk
+edited or damaged on disk is never merged into ``results.csv``); a folder
+written by a different study definition is refused.
 The ``vbikit study`` command locks the folder while it runs
 (``files.lock_folder``): a second study into it is refused naming the first.
 
@@ -961,6 +965,10 @@ def read_table(path) -> Table:
         first = f.readline()
         if not first.startswith(_CHUNK_TAG):  # a chunk file's first line names its study
             f.seek(0)
+        else:
+            pos = f.tell()
+            if not f.readline().startswith(_CHUNK_SUM):  # and its second the checksum of its rows
+                f.seek(pos)
         rows = list(csv.reader(f))
     if not rows:
         raise StudyError(f"{path} is empty")
@@ -969,15 +977,13 @@ def read_table(path) -> Table:
 
 #: First line of a chunk file, followed by the digest of the study it belongs to.
 _CHUNK_TAG = "# vbikit study chunk, study digest "
+#: Second line of a chunk file, followed by the SHA-256 of the lines after it (the chunk's table).
+_CHUNK_SUM = "# sha256 of the rows below "
 
 
-def _chunk_digest(path: Path) -> str | None:
-    try:
-        with open(path, encoding="utf-8") as f:
-            first = f.readline()
-    except (OSError, UnicodeDecodeError):
-        return None
-    return first[len(_CHUNK_TAG):].strip() if first.startswith(_CHUNK_TAG) else None
+def _chunk_text(digest: str, body: str) -> str:
+    """A chunk file's text: the study digest line, the checksum line, the table."""
+    return f"{_CHUNK_TAG}{digest}\n{_CHUNK_SUM}{hashlib.sha256(body.encode()).hexdigest()}\n{body}"
 
 
 def _chunk_rows(study: Study, ch: Chunk, m: dict) -> tuple[list, list]:
@@ -993,23 +999,59 @@ def _chunk_rows(study: Study, ch: Chunk, m: dict) -> tuple[list, list]:
     return header, rows
 
 
-def _read_chunk(study: Study, path: Path, ch: Chunk) -> Table | None:
-    """A finished chunk file, or None if it is missing or does not hold this chunk."""
-    if not path.is_file() or _chunk_digest(path) != study.digest():
-        return None  # missing, or written by another study definition (or before chunks carried digests)
+def _check_chunk(study: Study, path: Path, ch: Chunk) -> tuple[Table | None, str | None]:
+    """A chunk file read and verified: ``(table, None)``, or ``(None, why)`` if it cannot be used.
+
+    ``why`` is None for a chunk that is simply not done here (missing, of
+    another study definition, or written before chunks carried checksums),
+    and says what is wrong with one of this study that was damaged or edited
+    since it was written: its rows do not match their SHA-256, or they do
+    not hold this chunk's cases and finite metrics.
+    """
     try:
-        t = read_table(path)
-    except (OSError, StudyError, csv.Error):
-        return None
+        with open(path, "rb") as f:
+            raw = f.read()
+        text = raw.decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None, None if not path.exists() else "is unreadable or not UTF-8 text"
+    first, _, rest = text.partition("\n")
+    if not first.startswith(_CHUNK_TAG) or first[len(_CHUNK_TAG):].strip() != study.digest():
+        return None, None  # written by another study definition (or before chunks carried digests)
+    second, _, body = rest.partition("\n")
+    if not second.startswith(_CHUNK_SUM):
+        return None, None  # written before chunks carried checksums: recomputed
+    if hashlib.sha256(body.encode()).hexdigest() != second[len(_CHUNK_SUM):].strip():
+        return None, "does not match its SHA-256 (edited or damaged since it was written)"
+    try:
+        rows = list(csv.reader(io.StringIO(body, newline="")))
+    except csv.Error as e:
+        return None, f"is not valid CSV ({e})"
+    if not rows:
+        return None, "holds no table"
+    t = Table(header=tuple(rows[0]), rows=tuple(tuple(r) for r in rows[1:]))
     n = len(study.keys)
-    if t.header[:n + len(CASE_COLUMNS)] != study.keys + CASE_COLUMNS or len(t.rows) != ch.size:
-        return None
-    if any(len(r) != len(t.header) for r in t.rows):
-        return None
-    if [r[n] for r in t.rows] != [str(ch.point)] * ch.size or [r[n + 1] for r in t.rows] != [
-            str(i) for i in range(ch.lo, ch.hi)]:
-        return None
-    return t
+    lead = study.keys + CASE_COLUMNS
+    if t.header[:len(lead)] != lead or len(t.rows) != ch.size or any(len(r) != len(t.header) for r in t.rows):
+        return None, f"does not hold the {ch.size} cases of this chunk"
+    det = study.deterministic_road(ch.point)
+    seeds = [""] * ch.size if det else [str(v) for v in _seed_range(study.seed, ch.lo, ch.hi)]
+    if [tuple(r[n:len(lead)]) for r in t.rows] != [(str(ch.point), str(i), sd)
+                                                   for i, sd in zip(range(ch.lo, ch.hi), seeds)]:
+        return None, "does not hold the cases of this chunk"
+    for r in t.rows:
+        for name, c in zip(t.header[len(lead):], r[len(lead):]):
+            if not _finite_cell(c):
+                return None, f"holds {name} = {c!r}, not a finite number"
+    return t, None
+
+
+def _finite_cell(c: str) -> bool:
+    if c in ("true", "false"):
+        return True
+    try:
+        return math.isfinite(float(c))
+    except ValueError:
+        return False
 
 
 def _flat(d, prefix=""):
@@ -1072,9 +1114,10 @@ def _assemble(study: Study, out: Path, also=None) -> None:
     lead = list(study.keys) + list(CASE_COLUMNS)
     metrics = []
     for ch, path in zip(chunks, paths):  # pass 1: check every chunk, gather the metric columns
-        t = _read_chunk(study, path, ch)
+        t, why = _check_chunk(study, path, ch)
         if t is None:
-            raise StudyError(f"chunk {ch.name} is missing from {out / 'chunks'}")
+            raise StudyError(f"chunk {ch.name}.csv in {out / 'chunks'} {why or 'is missing'}; re-run the study to "
+                             "recompute it")
         metrics += [c for c in t.header[len(lead):] if c not in metrics]
     by_point: dict[int, list] = {}
     for ch, path in zip(chunks, paths):
@@ -1086,9 +1129,10 @@ def _assemble(study: Study, out: Path, also=None) -> None:
         for p in study.points:  # pass 2: one point at a time
             rows = []
             for ch, path in by_point.get(p.index, []):
-                t = _read_chunk(study, path, ch)
+                t, why = _check_chunk(study, path, ch)
                 if t is None:
-                    raise StudyError(f"chunk {ch.name} changed while the study was assembled")
+                    raise StudyError(f"chunk {ch.name}.csv in {out / 'chunks'} changed while the study was assembled "
+                                     f"({why or 'removed'}); re-run the study to recompute it")
                 idx = {c: i for i, c in enumerate(t.header)}
                 rows += [list(r[:len(lead)]) + [r[idx[m]] if m in idx else "" for m in metrics] for r in t.rows]
             w.writerows(rows)
@@ -1200,7 +1244,18 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
     cdir = out / "chunks"
     chunks = study.chunks()
     owned = _check_folder(study, out)
-    todo = [c for c in chunks if not owned or _read_chunk(study, cdir / f"{c.name}.csv", c) is None]
+    todo, damaged = [], []
+    for c in chunks:
+        t, why = _check_chunk(study, cdir / f"{c.name}.csv", c) if owned else (None, None)
+        if t is None:
+            todo.append(c)
+        if why is not None:
+            damaged.append(f"{c.name}.csv {why}")
+    if damaged:  # never merged into results.csv: recomputed, and said so
+        import warnings
+
+        warnings.warn(f"chunk {damaged[0]}{f' (and {len(damaged) - 1} more)' if len(damaged) > 1 else ''} in {cdir}: "
+                      f"recomputing {'it' if len(damaged) == 1 else 'them'}", UserWarning, stacklevel=2)
     limit = len(todo) if max_chunks is None else min(len(todo), max(0, int(max_chunks)))
     skipped_cases = sum(c.size for c in chunks) - sum(c.size for c in todo)
     state = {"done": skipped_cases, "total": study.n_cases, "ran": 0, "skipped": skipped_cases,
@@ -1222,7 +1277,7 @@ def run_study(study: Study, out, workers: int | None = None, scheduler: str | No
     def finished(ch: Chunk, m: dict):
         _check_chunk_finite(study, ch, m)
         header, rows = _chunk_rows(study, ch, m)
-        atomic_write_text(cdir / f"{ch.name}.csv", f"{_CHUNK_TAG}{digest}\n" + _csv_text(header, rows))
+        atomic_write_text(cdir / f"{ch.name}.csv", _chunk_text(digest, _csv_text(header, rows)))
         state["done"] += ch.size
         state["ran"] += ch.size
         state["chunks_done"] += 1
