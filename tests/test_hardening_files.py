@@ -14,13 +14,16 @@ import hashlib
 import json
 import os
 import shutil
+import signal
 import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
 
-from vbikit import cli, files
+from vbikit import cli, files, study
 
 SMALL = "[road]\nn_harmonics = 200\n[simulation]\nt_after = 0.2\n"
 STUDY = ("[study]\nseeds = 2\nchunk = 1\n[study.axes]\n\"simulation.speed\" = [15.0, 20.0]\n" + SMALL)
@@ -258,8 +261,6 @@ def test_a_damaged_chunk_is_recomputed_never_merged(tmp_path, capsys, how):
 def test_a_chunk_damaged_before_assembly_is_refused_naming_it(tmp_path):
     """A chunk damaged after the run checked it and before results.csv is assembled: one error naming the chunk
     and the fault; no results.csv, no manifest."""
-    from vbikit import study
-
     st = study.loads_study(STUDY)
     out = tmp_path / "o"
     r = study.run_study(st, out, max_chunks=4)
@@ -271,3 +272,75 @@ def test_a_chunk_damaged_before_assembly_is_refused_naming_it(tmp_path):
                                                 r"SHA-256 .*re-run the study to recompute it"):
         study._assemble(st, out)
     assert not (out / "results.csv").exists() and not (out / files.MANIFEST_NAME).exists()
+
+
+# ---------------------------------------------------------------- 9. Ctrl-C on a Dask study
+
+INTERRUPTED = "vbikit: interrupted; re-run the same command to resume (finished chunks are kept in "
+
+
+def test_ctrl_c_on_a_dask_study_is_one_line(tmp_path):
+    """Ctrl-C at a terminal: SIGINT to the whole process group (the driver and the Dask worker processes), sent
+    once the cluster is up and the study has claimed its folder. One line, exit 130, no traceback (before the fix
+    each worker died with a KeyboardInterrupt traceback); the lock is released and no results are assembled."""
+    pytest.importorskip("distributed")
+    f = tmp_path / "st.toml"
+    f.write_text(STUDY.replace("seeds = 2", "seeds = 6"))
+    out = tmp_path / "o"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1] / "src"))
+    # Python's own Ctrl-C handler in the driver even if this test process ignores SIGINT (a child inherits that)
+    code = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "sys.argv = ['vbikit'] + sys.argv[1:]; runpy.run_module('vbikit.cli', run_name='__main__')")
+    p = subprocess.Popen([sys.executable, "-c", code, "study", str(f), "--out", str(out), "--workers", "2", "--quiet"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                         start_new_session=True)  # its own process group, as a terminal's foreground job
+    try:
+        t0 = time.monotonic()
+        while not (out / "study.json").exists():  # written once the workers are up
+            assert p.poll() is None, p.communicate()
+            assert time.monotonic() - t0 < 120, "the cluster never started"
+            time.sleep(0.02)
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 130, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines == [f"{INTERRUPTED}{out / 'chunks'})"], err
+    assert not (out / files.LOCK_NAME).exists() and not (out / "results.csv").exists()
+    assert len(list((out / "chunks").glob("*.csv"))) < 12
+
+
+def test_interrupt_handler_of_study_is_one_line(tmp_path, capsys, monkeypatch):
+    """The handler itself (in this process): a KeyboardInterrupt from the Dask run is one line and exit 130."""
+    pytest.importorskip("distributed")
+
+    def interrupted(st, todo, workers, scheduler, start, finished):
+        start()
+        finished(todo[0], study.run_cases(st.points[todo[0].point].scenario, study._chunk_seeds(st, todo[0])))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(study, "_run_dask", interrupted)
+    f = tmp_path / "st.toml"
+    f.write_text(STUDY)
+    out = tmp_path / "o"
+    code, stdout, err = run(["study", f, "--out", out, "--workers", "2"], capsys)
+    assert code == 130
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines[-1] == f"{INTERRUPTED}{out / 'chunks'})" and "Traceback" not in err
+    assert len(list((out / "chunks").glob("*.csv"))) == 1 and not (out / files.LOCK_NAME).exists()
+
+
+def test_worker_processes_inherit_an_ignored_sigint():
+    """What keeps the workers quiet: processes spawned inside study._workers_ignore_sigint start with SIGINT
+    ignored; the driver's own handler is back afterwards."""
+    probe = [sys.executable, "-c", "import signal; print(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)"]
+    before = signal.getsignal(signal.SIGINT)
+    with study._workers_ignore_sigint():
+        inside = subprocess.run(probe, capture_output=True, text=True).stdout.strip()
+    assert inside == "True"
+    assert signal.getsignal(signal.SIGINT) is before
+    if before is signal.default_int_handler:  # pytest's own: spawned now, a child handles Ctrl-C again
+        assert subprocess.run(probe, capture_output=True, text=True).stdout.strip() == "False"

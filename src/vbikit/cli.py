@@ -1121,9 +1121,10 @@ def cmd_study(args) -> int:
                       f"chunk{'s' if n_chunks != 1 else ''}, {mode}", file=sys.stderr, flush=True)
             run = st_mod.run_study(st, out, workers=args.workers, scheduler=args.scheduler,
                                    progress=None if args.quiet else StudyProgress(), also=plot_into)
-    except KeyboardInterrupt:
-        print(f"\nvbikit: interrupted; finished chunks are kept in {out / 'chunks'}. "
-              f"Re-run the same command to continue.", file=sys.stderr)
+    except KeyboardInterrupt:  # the finished chunks are on disk: the re-run resumes exactly
+        tty = not args.quiet and sys.stderr.isatty()  # end the progress line first
+        print(f"{chr(10) if tty else ''}vbikit: interrupted; re-run the same command to resume (finished chunks "
+              f"are kept in {out / 'chunks'})", file=sys.stderr)
         return 130
     if not run.complete:  # pragma: no cover - only with max_chunks
         print(f"study incomplete: {run.ran} chunks run; re-run to continue", file=sys.stderr)

@@ -91,6 +91,7 @@ force) simply has fewer columns.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -1351,6 +1352,8 @@ def local_cluster(workers: int):
     adaptive mmap threshold, so every large array of a batched crossing
     becomes a fresh mmap with page faults; measured on 2 workers, the
     study ran 0.7-1.0x the serial speed with it and 1.6-1.8x without it.
+    The workers ignore SIGINT (a Ctrl-C is the driver's to handle: it closes
+    the cluster, and each worker would otherwise print a traceback).
     Use it as a context manager, or ``close()`` it.
 
     Parameters
@@ -1372,9 +1375,11 @@ def local_cluster(workers: int):
     cfg[f"{pre}.MALLOC_TRIM_THRESHOLD_"] = None
     saved = {k: os.environ.get(k) for k in list(_WORKER_ENV) + ["MALLOC_TRIM_THRESHOLD_", "PYTHONHASHSEED"]}
     try:
-        with dask.config.set(cfg):
+        with dask.config.set(cfg), _workers_ignore_sigint():
+            # no dashboard, and the scheduler's HTTP routes on a free port (not 8787, which another cluster may hold)
             return distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                             env=dict(_WORKER_ENV), dashboard_address=None,
+                                            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                             silence_logs=logging.ERROR)
     finally:
         # the Nanny copies its pre-spawn environment into this process: undo that
@@ -1383,6 +1388,31 @@ def local_cluster(workers: int):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """Ignore SIGINT while the worker processes are spawned, so that they inherit the ignoring.
+
+    Ctrl-C at a terminal sends SIGINT to the whole foreground process group:
+    the workers would each die with a traceback while the driver, which alone
+    handles the interrupt, cancels their chunks and closes the cluster (the
+    finished chunks are on disk and the re-run resumes exactly). The price: a
+    Ctrl-C in the seconds the cluster takes to start is ignored. Only in the
+    main thread (elsewhere signals cannot be set).
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old if old is not None else signal.SIG_DFL)
 
 
 _EXPECTED = "expected a Dask scheduler address such as tcp://127.0.0.1:8786"
