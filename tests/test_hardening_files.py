@@ -344,3 +344,19 @@ def test_worker_processes_inherit_an_ignored_sigint():
     assert signal.getsignal(signal.SIGINT) is before
     if before is signal.default_int_handler:  # pytest's own: spawned now, a child handles Ctrl-C again
         assert subprocess.run(probe, capture_output=True, text=True).stdout.strip() == "False"
+
+
+def test_a_manifest_that_is_a_link_or_a_pipe_lists_nothing(tmp_path):
+    """previous_set never reads through a link (a manifest pointing at another folder's would remove files
+    there by name) nor blocks on a pipe."""
+    other = tmp_path / "other"
+    with files.FileSet(other) as fs:
+        fs.write_text("a.txt", "a")
+    d = tmp_path / "d"
+    d.mkdir()
+    (d / "a.txt").write_text("mine")
+    os.symlink(other / files.MANIFEST_NAME, d / files.MANIFEST_NAME)
+    assert files.previous_set(d) == [] and files.previous_set(other) == ["a.txt"]
+    (d / files.MANIFEST_NAME).unlink()
+    os.mkfifo(d / files.MANIFEST_NAME)
+    assert files.previous_set(d) == []

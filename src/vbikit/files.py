@@ -410,8 +410,11 @@ def previous_set(folder) -> list[str]:
         Plain file names (entries that are not plain names are ignored); empty
         when the folder has no readable manifest.
     """
-    try:
-        with open(Path(folder) / MANIFEST_NAME, "rb") as f:
+    try:  # never through a link, never blocking on a pipe planted under the manifest's name
+        fd = os.open(Path(folder) / MANIFEST_NAME, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                return []
             data = json.loads(f.read(MAX_TEXT_INPUT).decode("utf-8"))
         names = [e.get("name") for e in data["files"] if isinstance(e, dict)]
     except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
