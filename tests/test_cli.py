@@ -1,13 +1,13 @@
 """The vbikit command: outputs, JSON shapes, and bad input as one line with exit code 2."""
 
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from strict_json import strict_load_all
 
 from vbikit import cli, config
 
@@ -151,6 +151,8 @@ def test_optimize_interrupt_and_resume_bit_identical(tmp_path, capsys, monkeypat
         if f.endswith("json"):
             a.pop("elapsed_s"), b.pop("elapsed_s")
         assert a == b, f
+    for d in ("run", "ref"):  # every JSON file of the run parses strictly (no NaN or Infinity)
+        assert {"run.json", "best.json", "manifest.json"} <= set(strict_load_all(tmp_path / d))
     # best.toml is a scenario `vbikit simulate --config` accepts, with the PSO weights
     capsys.readouterr()
     assert cli.main(["simulate", "--config", str(tmp_path / "run" / "best.toml"), "--json"]) == 0
@@ -373,8 +375,8 @@ def test_modes_names_the_supports_actually_used(tmp_path, capsys):
     code, out, err = run(["modes", "--config", str(p)], capsys)
     assert code == 0 and "'paper'" not in out.splitlines()[0] and "right k_t = inf N/m" in out.splitlines()[0]
     code, out, err = run(["modes", "--config", str(p), "--json"], capsys)
-    d = json.loads(out)
-    assert d["bridge"]["right"] == {"k_t": math.inf, "c_t": 0.0, "k_r": 0.0, "c_r": 0.0, "M_0": 0.0, "I_0": 0.0}
+    d = json.loads(out, parse_constant=lambda c: pytest.fail(f"{c} is not strict JSON"))
+    assert d["bridge"]["right"] == {"k_t": "inf", "c_t": 0.0, "k_r": 0.0, "c_r": 0.0, "M_0": 0.0, "I_0": 0.0}
     # pinned-pinned with the paper's left dashpots: the first frequency is the simply supported one
     b = config.load(p).bridge
     EI = b.youngs_modulus * b.width * b.height**3 / 12

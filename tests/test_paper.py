@@ -10,6 +10,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+from strict_json import strict_load_all
 
 from vbikit import cli, config, paper, report
 
@@ -32,6 +33,8 @@ def test_report_files_and_figures(quick):
     for name in ("report.md", "report.html", "summary.json"):
         assert (quick / name).stat().st_size > 1000
     summ = json.loads((quick / "summary.json").read_text())
+    written = strict_load_all(quick)  # every JSON file of the report (summary, the PSO's best.json, ...) is strict
+    assert written["summary.json"] == summ and len(written) >= 2
     figs = summ["figures"]
     assert len(figs) >= 12  # Figs. 3-7, 9-13 of the paper, the PSO convergence and the weight-ratio map
     for f in figs:

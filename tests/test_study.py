@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from strict_json import strict_load_all
+
 from vbikit import cli, config, metrics, simulate, study
 from vbikit.cli import StudyProgress, add_study_parser
 from vbikit.report import plot_metric
@@ -320,6 +322,7 @@ def test_cli_runs_resumes_and_plots(serial, study_file, tmp_path, capsys):
     for name in ("wk_rms_body_acceleration_vs_simulation.speed.png", "rms_tire_force_vs_controller.kind.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "12 computed now" in cap.out and "12/12 cases" in cap.err
+    assert {"study.json", "manifest.json"} <= set(strict_load_all(out))  # strict JSON: no NaN or Infinity
     assert run_cli(["study", str(study_file), "--out", str(out)]) == 0
     assert "0 computed now, 12 found done" in capsys.readouterr().out
     assert run_cli(["study", str(study_file), "--out", str(out), "--plot", "rms_body_accel"]) == 2

@@ -116,6 +116,20 @@ def _nonfinite_cause(s) -> str:
     return "the time integration diverged (check the stiffness, damping and mass parameters, and simulation.dt)"
 
 
+def _json_inputs(d):
+    """Inputs (a scenario mapping) ready for strict JSON: an infinite support stiffness as the string "inf"."""
+    from .files import encode_infinite
+
+    return encode_infinite(d)
+
+
+def _settings_block(s) -> dict:
+    """Every parameter a crossing uses (``config.to_dict(full=True)``), infinities as "inf" (strict JSON)."""
+    from . import config
+
+    return _json_inputs(config.to_dict(s, full=True))
+
+
 def _check_summary_finite(summ: dict, s) -> None:
     from .files import NonFiniteError, first_nonfinite
 
@@ -139,9 +153,11 @@ def cmd_modes(args) -> int:
     if args.plot:
         plot_modes([md], args.plot, labels=[f"{config.describe_supports(s.bridge)} ({md.method})"])
     if args.json:
-        print(json.dumps({"method": md.method, "frequencies_hz": [float(f) for f in md.freq_hz],
-                          "omega_rad_s": [float(w) for w in md.omega], "rigid": [bool(r) for r in md.rigid],
-                          "bridge": config.to_dict(s, full=True)["bridge"]}))
+        from .files import encode_infinite, strict_json_dumps
+
+        print(strict_json_dumps({"method": md.method, "frequencies_hz": [float(f) for f in md.freq_hz],
+                                 "omega_rad_s": [float(w) for w in md.omega], "rigid": [bool(r) for r in md.rigid],
+                                 "bridge": encode_infinite(config.to_dict(s, full=True)["bridge"])}))
         return 0
     print(f"Bridge modes ({md.method} method, {config.describe_supports(s.bridge)}, L = {s.bridge.length:g} m)")
     print(f"{'mode':>4}  {'f (Hz)':>12}  {'omega (rad/s)':>14}")
@@ -189,7 +205,9 @@ def cmd_road(args) -> int:
                   title=f"ISO 8608 class {s.road.road_class}, seed {s.road.seed}" if s.road.file is None else s.road.file)
     if args.json:
         kind = {"file": s.road.file} if s.road.file else {"class": s.road.road_class, "seed": s.road.seed}
-        print(json.dumps({**kind, "length_m": float(x[-1] - x[0]), "rms_m": rms, "n_samples": m}))
+        from .files import strict_json_dumps
+
+        print(strict_json_dumps({**kind, "length_m": float(x[-1] - x[0]), "rms_m": rms, "n_samples": m}))
         return 0
     src = config.describe_road(s)
     print(f"Road: {src}; {x[-1] - x[0]:g} m sampled every {dx:g} m; RMS elevation {rms * 1e3:.3f} mm")
@@ -266,30 +284,6 @@ def _label(name: str, unit: str | None = None) -> tuple[str, str]:
     return lab, (unit or u).replace("$^2$", "^2")
 
 
-def _print_summary(summ: dict, title: str, units: dict | None = None) -> None:
-    units = units or {}
-    print(title)
-    print(f"RMS and peak over the {summ['window']} window")
-    print(f"  {'output':<36} {'RMS':>13} {'peak':>13}  unit")
-    for k in summ["rms"]:
-        if _split_numbered(k)[0] == "suspension_velocity":
-            continue
-        lab, unit = _label(k, units.get(k))
-        print(f"  {lab:<36} {summ['rms'][k]:13.5g} {summ['peak'][k]:13.5g}  {unit}")
-    for k, v in summ.items():
-        if k.startswith("wk_rms_"):
-            lab = "ISO 2631-1 W_k body acceleration" + (f", vehicle {k.rsplit('_', 1)[1]}" if k[-1].isdigit() else "")
-            print(f"  {lab:<36} {v:13.5g} {'':>13}  m/s^2")
-    if "mean_actuator_power" in summ:
-        print(f"  {'mean actuator power (|P|)':<36} {summ['mean_actuator_power']:13.5g} {summ['mean_abs_actuator_power']:13.5g}  W")
-    for k, v in summ.items():
-        if k.startswith("airborne_share"):
-            lab = "airborne (wheel off the deck)" + (f", wheel {k.rsplit('_', 1)[1]}" if k[-1].isdigit() else "")
-            print(f"  {lab:<36} {100 * v:12.4g}% {'':>13}  of the window")
-    if summ.get("saturated_steps"):
-        print(f"  actuator saturated at {summ['saturated_steps']} steps")
-
-
 def _contact_warning(summ: dict) -> None:
     c = summ.get("contact")
     if not (c and c["tensile"]):
@@ -339,7 +333,6 @@ def cmd_simulate(args) -> int:
 
 
 def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
-    from . import config
     from .files import FileSet
 
     # a non-finite result is reported below, in one line; the warnings of the run are shown only if it is not
@@ -347,10 +340,11 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
         warnings.simplefilter("always", AccuracyWarning)
         plan, res, ctl = run_case(s)
         summ = metrics.summary(res)
+        summ["extremes"] = metrics.extremes(res)  # signed max and min over the same window, and their times
         summ["record"] = {"rms": metrics.summary(res, window="record")["rms"]}
     summ["controller"] = ctl.describe()
     # every parameter the crossing used (a smooth or measured road has no class or seed)
-    summ["settings"] = config.to_dict(s, full=True)
+    summ["settings"] = _settings_block(s)  # an ideal support's k_t = inf written as "inf"
     summ["settings"]["simulation"]["dt"] = plan.dt
     if plan.system.vehicle.load > 0 and not np.any(plan.system.modes.rigid):
         summ["daf"] = {k: (float(v[0]) if np.isfinite(v[0]) else None) for k, v in metrics.daf(res, plan.system).items()}
@@ -359,6 +353,7 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
         env = metrics.envelope(res, plan.system, sections)
         summ["envelope"] = {k: (np.asarray(v)[0] if np.ndim(v) == 2 else np.asarray(v)).tolist()
                             for k, v in env._asdict().items()}
+        summ["envelope"].update(_envelope_times(env, res))
     _check_summary_finite(summ, s)
     for w in caught:
         warnings.showwarning(w.message, w.category, w.filename, w.lineno)
@@ -373,32 +368,184 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
         with FileSet(out) as fs:
             fs.write_json("summary.json", summ)
             _write_histories(fs.path("histories.csv"), res)
-            for name in names:
-                plot_responses({ctl.describe(): (res.t, res.histories[name][0], res.dt)}, name,
-                               fs.path(f"{name}.png"))
-            if env is not None and args.plot:
-                from .report import plot_envelope
-
-                plot_envelope(env, fs.path("envelope.png"))
-    else:
-        for name in names:
-            plot_responses({ctl.describe(): (res.t, res.histories[name][0], res.dt)}, name, Path(f"{name}.png"))
-        if env is not None and args.plot:
-            from .report import plot_envelope
-
-            plot_envelope(env, Path("envelope.png"))
+            if env is not None:
+                fs.write_text("envelope.csv", _envelope_csv(summ["envelope"]))
+            _write_plots(fs, names, res, ctl, env if args.plot else None, plot_responses)
+    elif args.plot:  # not scattered in the working folder: one named folder, written as a set like --out
+        folder = Path(PLOT_FOLDER)
+        with _lock(folder, args, flag="--plot"), FileSet(folder) as fs:
+            _write_plots(fs, names, res, ctl, env, plot_responses)
+        print(f"figures ({len(fs.names)}) written to {folder.resolve()}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
-        print(json.dumps(summ))
+        from .files import strict_json_dumps
+
+        print(strict_json_dumps(summ))
         return 0
     fleet = s.fleet
     speeds = sorted({p.speed for p in fleet})
     who = (f"of {len(fleet)} vehicles at {', '.join(f'{v:g}' for v in speeds)} m/s" if len(fleet) > 1 else
            f"at {fleet[0].speed:g} m/s")
     lift = ", lift-off" if s.simulation.lift_off else ""
-    _print_summary(summ, f"Crossing {who}, {ctl.describe()}{lift}, dt = {plan.dt:g} s", dict(zip(res.names, res.units)))
+    units = dict(zip(res.names, res.units))
+    hide = _envelope_outputs(s, sections) if sections is not None else set()
+    _print_crossing(summ, f"Crossing {who}, {ctl.describe()}{lift}, dt = {plan.dt:g} s", units, hide)
+    if env is not None:
+        _print_envelope(summ["envelope"], out)
     if out is not None:
         print(f"summary and time histories written to {args.out}")
     return 0
+
+
+#: Where ``simulate --plot`` without ``--out`` writes its figures (in the working folder).
+PLOT_FOLDER = "vbikit-plots"
+
+
+def _write_plots(fs, names, res, ctl, env, plot_responses) -> None:
+    """The figures of ``simulate --plot`` into the file set ``fs``: one per plotted output, the envelope."""
+    for name in names:
+        plot_responses({ctl.describe(): (res.t, res.histories[name][0], res.dt)}, name, fs.path(f"{name}.png"))
+    if env is not None:
+        from .report import plot_envelope
+
+        plot_envelope(env, fs.path("envelope.png"))
+
+
+# ------------------------------------------------------------------ simulate: the text an engineer reads
+
+def _text_unit(unit: str) -> tuple[float, str]:
+    """Scale and unit of a quantity in the CLI's text: forces in kN and moments in kN·m (files stay SI)."""
+    u = unit.strip()
+    if u == "N":
+        return 1e-3, "kN"
+    if u in ("N m", "N*m", "Nm"):
+        enc = getattr(sys.stdout, "encoding", None) or "utf-8"  # a StringIO (no encoding) holds any text
+        try:
+            "·".encode(enc)
+            return 1e-3, "kN·m"
+        except (UnicodeEncodeError, LookupError):
+            return 1e-3, "kN m"
+    return 1.0, u
+
+
+def _num_text(v, scale: float = 1.0, width: int = 11) -> str:
+    """A number for the tables (``.5g``, right-aligned), or ``-`` for none."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return f"{'-':>{width}}"
+    return f"{v * scale:{width}.5g}"
+
+
+def _print_crossing(summ: dict, title: str, units: dict, hide=frozenset()) -> None:
+    """The crossing's table: signed maximum and minimum with their times, RMS, DAF (where a static
+    reference exists) and unit of every output (forces in kN, moments in kN·m); ``hide``: outputs not
+    listed (the envelope's sections, summarised by :func:`_print_envelope`)."""
+    ext, daf = summ.get("extremes", {}), summ.get("daf") or {}
+    shown = [k for k in summ["rms"] if _split_numbered(k)[0] != "suspension_velocity" and k not in hide]
+    lw = max([40] + [len(_label(k, units.get(k))[0]) for k in shown])
+    print(title)
+    print(f"Extremes and RMS over the {summ['window']} window (t: when the extreme occurs; DAF: max |R| over the "
+          "whole record / max |R| of the static load crossing)")
+    print(f"  {'output':<{lw}} {'max':>11} {'at t (s)':>9} {'min':>11} {'at t (s)':>9} {'RMS':>11} {'DAF':>7}  unit")
+    for k in shown:
+        lab, unit = _label(k, units.get(k))
+        scale, u = _text_unit(unit)
+        e = ext.get(k, {})
+        d = daf.get(k)
+        print(f"  {lab:<{lw}} {_num_text(e.get('max'), scale)} {_num_text(e.get('t_max'), 1.0, 9)} "
+              f"{_num_text(e.get('min'), scale)} {_num_text(e.get('t_min'), 1.0, 9)} "
+              f"{_num_text(summ['rms'][k], scale)} {(f'{d:7.4f}' if d is not None else f'{chr(45):>7}')}  {u}")
+    blank = f"{'':>11} {'':>9} {'':>11} {'':>9}"
+    for k, v in summ.items():
+        if k.startswith("wk_rms_"):
+            lab = "ISO 2631-1 W_k body acceleration" + (f", vehicle {k.rsplit('_', 1)[1]}" if k[-1].isdigit() else "")
+            print(f"  {lab:<{lw}} {blank} {v:11.5g} {'':>7}  m/s^2")
+    if "mean_actuator_power" in summ:
+        print(f"  {'mean actuator power P (mean |P|)':<{lw}} {blank} {summ['mean_actuator_power']:11.5g} "
+              f"({summ['mean_abs_actuator_power']:.5g})  W")
+    for k, v in summ.items():
+        if k.startswith("airborne_share"):
+            lab = "airborne (wheel off the deck)" + (f", wheel {k.rsplit('_', 1)[1]}" if k[-1].isdigit() else "")
+            print(f"  {lab:<{lw}} {100 * v:10.4g}% of the window")
+    if summ.get("saturated_steps"):
+        print(f"  actuator saturated at {summ['saturated_steps']} steps")
+
+
+def _envelope_outputs(s, sections) -> set:
+    """Output names of the envelope's sections that the scenario's own ``positions`` do not also name."""
+    from .system import POSITION_QUANTITIES, position_name
+
+    n_own = len(s.simulation.positions) - len(sections)
+    own = {position_name(q, float(x)) for q in POSITION_QUANTITIES for x in s.simulation.positions[:n_own]}
+    return {position_name(q, float(x)) for q in POSITION_QUANTITIES for x in sections} - own
+
+
+def _envelope_quantities(env: dict) -> list[str]:
+    """The quantities an envelope mapping holds (``displacement``, ``moment``, ...), in its order."""
+    return [k[:-4] for k in env if k.endswith("_max") and not k.startswith(("static_", "t_"))]
+
+
+def _envelope_times(env, res) -> dict:
+    """``t_<q>_max`` / ``t_<q>_min``: when each section's dynamic extreme occurs (whole record, s; None where
+    the section's history was not stored)."""
+    from .system import position_name
+
+    out = {}
+    for q in _envelope_quantities(env._asdict()):
+        t_hi, t_lo = [], []
+        for x in np.asarray(env.x, dtype=float):
+            h = res.histories.get(position_name(q, float(x)))
+            t_hi.append(None if h is None else float(res.t[int(np.argmax(h[0]))]))
+            t_lo.append(None if h is None else float(res.t[int(np.argmin(h[0]))]))
+        out[f"t_{q}_max"], out[f"t_{q}_min"] = t_hi, t_lo
+    return out
+
+
+#: SI unit of each envelope quantity (the files) and the words the text names it by.
+_ENVELOPE_UNITS = {"displacement": "m", "moment": "N m", "shear": "N", "reaction": "N"}
+_ENVELOPE_WORDS = {"displacement": "deck displacement (upward +)", "moment": "bending moment (sagging +)",
+                   "shear": "shear force", "reaction": "support reaction (upward +)"}
+
+
+def _envelope_csv(env: dict) -> str:
+    """The full envelope table (one row per section), SI units in the column names."""
+    qs = _envelope_quantities(env)
+    cols = [("x_m", env["x"])]
+    for q in qs:
+        u = _ENVELOPE_UNITS.get(q, "SI").replace(" ", "_")
+        for what in ("max", "min"):
+            cols.append((f"{q}_{what}_{u}", env[f"{q}_{what}"]))
+            cols.append((f"t_{q}_{what}_s", env.get(f"t_{q}_{what}", [None] * len(env["x"]))))
+        for what in ("max", "min"):
+            if f"static_{q}_{what}" in env:
+                cols.append((f"static_{q}_{what}_{u}", env[f"static_{q}_{what}"]))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([c for c, _ in cols])
+    for i in range(len(env["x"])):
+        w.writerow(["" if v[i] is None else f"{v[i]:.9g}" for _, v in cols])
+    return buf.getvalue()
+
+
+def _print_envelope(env: dict, out) -> None:
+    """The governing sections of an envelope: the max and min of each quantity, where and when, beside the
+    static envelope there and their ratio; the full table goes to ``--out`` (envelope.csv)."""
+    x = env["x"]
+    print(f"Envelope at {len(x)} sections, x = {x[0]:g}..{x[-1]:g} m, over the whole record (governing sections; "
+          "static: the axle loads at rest, every position on the span)")
+    print(f"  {'quantity':<30} {'':>4} {'value':>11} {'at x (m)':>9} {'at t (s)':>9} {'static':>11} {'ratio':>7}  unit")
+    for q in _envelope_quantities(env):
+        scale, u = _text_unit(_ENVELOPE_UNITS.get(q, ""))
+        for what, pick in (("max", np.argmax), ("min", np.argmin)):
+            vals = np.asarray(env[f"{q}_{what}"], dtype=float)
+            j = int(pick(vals))
+            st = env.get(f"static_{q}_{what}", [None] * len(x))[j]
+            t_at = env.get(f"t_{q}_{what}", [None] * len(x))[j]
+            ratio = f"{vals[j] / st:7.4f}" if st else f"{'-':>7}"
+            name = _ENVELOPE_WORDS.get(q, q) if what == "max" else ""
+            print(f"  {name:<30} {what:>4} {_num_text(float(vals[j]), scale)} {x[j]:9.4g} {_num_text(t_at, 1.0, 9)} "
+                  f"{_num_text(st, scale)} {ratio}  {u}")
+    where = (f"written to {Path(out) / 'envelope.csv'}" if out is not None else
+             "not shown: --out DIR writes it (envelope.csv), --json prints it")
+    print(f"  the full table ({len(x)} sections) {where}")
 
 
 # ------------------------------------------------------------------ parser
@@ -482,9 +629,11 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p, sim=True, ctrl=True)
     p.add_argument("--out", metavar="DIR", help="write summary.json and histories.csv")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", action="store_true", help="write time/frequency-domain figures (to --out or .)")
+    p.add_argument("--plot", action="store_true",
+                   help=f"write time/frequency-domain figures (to --out, else to the folder ./{PLOT_FOLDER})")
     p.add_argument("--envelope", type=int, metavar="N",
-                   help="max/min of deck displacement and moment at N sections, beside the static envelope")
+                   help="max/min of deck displacement and moment at N sections, beside the static envelope: the "
+                        "governing sections are printed, the full table written to --out (envelope.csv)")
     p.set_defaults(func=cmd_simulate)
 
     for extra in _EXTRA:
@@ -754,7 +903,7 @@ def cmd_optimize(args) -> int:
     scen = config.to_dict(s)
     tag = _run_tag(scen, options)
     run_info = None if args.resume is not None else {
-        "format": RUN_FORMAT, "vbikit": __version__, "command": _command_line(args), "scenario": scen,
+        "format": RUN_FORMAT, "vbikit": __version__, "command": _command_line(args), "scenario": _json_inputs(scen),
         "options": options, "tag": tag}
     with _lock(out, args, "--resume" if args.resume is not None else "--out"):
         res, best = run_optimize(s, out, options["particles"], options["iterations"], options["pso_seed"],
@@ -908,7 +1057,8 @@ def _cmd_optimize_multi(args) -> int:
                            batch=opts.particles * n_seeds, controlled=True)
     seed = s.pso.seed if args.pso_seed is None else args.pso_seed
     run_info = {"format": MULTI_RUN_FORMAT, "vbikit": __version__, "command": _command_line(args),
-                "scenario": config.to_dict(s), "options": {"particles": opts.particles, "iterations": opts.iterations,
+                "scenario": _json_inputs(config.to_dict(s)), "options": {"particles": opts.particles,
+                                                                         "iterations": opts.iterations,
                                                           "pso_seed": seed}}
     with _lock(out, args, "--out"):
         best = run_optimize_multi(s, out, opts.particles, opts.iterations, seed, run_info=run_info)

@@ -96,6 +96,21 @@ def _num(section, key, value, kind=float):
     return float(value)
 
 
+#: How an infinite support value may be spelled as a string (what vbikit writes: ``"inf"``, ``"-inf"``).
+_INF_STRINGS = {"inf": math.inf, "+inf": math.inf, "infinity": math.inf, "+infinity": math.inf,
+                "-inf": -math.inf, "-infinity": -math.inf}
+
+
+def _support_num(section, key, value):
+    """A support value (``k_t``, ``k_r``, ...): a number, or the string ``"inf"`` (an ideal pin or clamp) as
+    vbikit writes infinite inputs to JSON and TOML (``"-inf"`` is read too, and refused by the range check)."""
+    if isinstance(value, str) and value.strip().lower() in _INF_STRINGS:
+        return _INF_STRINGS[value.strip().lower()]
+    if isinstance(value, str):
+        raise ConfigError(f"[{section}] {key} = {value!r} must be a number (or \"inf\" for an ideal support)")
+    return _num(section, key, value)
+
+
 @dataclass(frozen=True)
 class BridgeConfig:
     """``[bridge]``: beam geometry and material (SI), modes, supports preset and overrides."""
@@ -764,7 +779,7 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
                     raise ConfigError(f"[[bridge.interior]] must be tables with keys {', '.join(_SUPPORT_KEYS)}")
                 for i, t in enumerate(inner):
                     _reject_unknown(f"bridge.interior[{i}]", t, _SUPPORT_KEYS)
-                args["interior"] = tuple(tuple((k, _num(f"bridge.interior[{i}]", k, v)) for k, v in t.items())
+                args["interior"] = tuple(tuple((k, _support_num(f"bridge.interior[{i}]", k, v)) for k, v in t.items())
                                          for i, t in enumerate(inner))
                 per = sec.get("span", [])
                 if not isinstance(per, list) or not all(isinstance(t, dict) for t in per):
@@ -778,7 +793,7 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
                     if not isinstance(e, dict):
                         raise ConfigError(f"[bridge.{end}] must be a table with keys {', '.join(_SUPPORT_KEYS)}")
                     _reject_unknown(f"bridge.{end}", e, _SUPPORT_KEYS)
-                    args[end] = tuple((k, _num(f"bridge.{end}", k, v)) for k, v in e.items())
+                    args[end] = tuple((k, _support_num(f"bridge.{end}", k, v)) for k, v in e.items())
             else:
                 _reject_unknown(name, sec, valid)
                 args = _coerce(name, sec)
@@ -1067,14 +1082,14 @@ def describe_supports(b: BridgeConfig) -> str:
 
 
 def toml_value(v) -> str:
-    """A Python value (bool, int, float incl. inf, str, list) as TOML text."""
+    """A Python value (bool, int, float incl. inf, str, list) as TOML text (an infinity as the string ``"inf"``)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
         return str(v)
     if isinstance(v, float):
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
+        if math.isinf(v):  # the string vbikit writes in JSON too (config reads it back for the supports)
+            return '"inf"' if v > 0 else '"-inf"'
         return repr(v)
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'

@@ -48,6 +48,8 @@ __all__ = [
     "atomic_open",
     "write_json",
     "first_nonfinite",
+    "encode_infinite",
+    "strict_json_dumps",
     "FileSet",
     "FolderLock",
     "lock_folder",
@@ -220,6 +222,64 @@ def first_nonfinite(obj, prefix: str = ""):
     except (TypeError, ValueError):
         return None
     return None if math.isfinite(v) else (prefix or "value", v)
+
+
+def encode_infinite(obj):
+    """An input mapping with every infinite number written as the string ``"inf"`` or ``"-inf"``.
+
+    An infinite support stiffness (an ideal pin or clamp, ``k_t = inf``) is a
+    legitimate input, not a result: settings blocks pass through this before
+    they are written as JSON or TOML, and :func:`config.from_dict` reads the
+    strings back. NaN is left as it is (no valid input holds one, and the
+    strict writers refuse it).
+
+    Parameters
+    ----------
+    obj : dict, list, tuple, number, numpy array or other
+        A JSON-ready structure (tuples become lists, numpy arrays lists).
+
+    Returns
+    -------
+    object
+        A copy with ``+inf`` -> ``"inf"`` and ``-inf`` -> ``"-inf"``; everything else unchanged.
+    """
+    if isinstance(obj, dict):
+        return {k: encode_infinite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [encode_infinite(v) for v in obj]
+    if hasattr(obj, "dtype") and getattr(obj, "ndim", 0) > 0:
+        return encode_infinite(obj.tolist())
+    if isinstance(obj, float) or (hasattr(obj, "dtype") and getattr(obj, "ndim", None) == 0
+                                  and getattr(obj.dtype, "kind", "") == "f"):
+        v = float(obj)
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+    return obj
+
+
+def strict_json_dumps(obj, **kw) -> str:
+    """``json.dumps`` that never writes ``NaN`` or ``Infinity`` (which strict JSON parsers refuse).
+
+    Parameters
+    ----------
+    obj : JSON-ready object
+        Finite numbers only (encode infinite inputs with :func:`encode_infinite` first).
+    **kw
+        Passed to :func:`json.dumps` (``indent``, ``sort_keys``, ...).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    NonFiniteError
+        ``obj`` holds a NaN or an infinity (the message names where).
+    """
+    hit = first_nonfinite(obj)
+    if hit:
+        raise NonFiniteError(f"{hit[0]} = {hit[1]!r} is not a finite number; not written")
+    return json.dumps(obj, allow_nan=False, **kw)
 
 
 def write_json(path, obj) -> None:

@@ -36,6 +36,7 @@ __all__ = [
     "weighted_body_metrics",
     "contact_metrics",
     "flat_summary",
+    "extremes",
     "static_response",
     "static_peak",
     "daf",
@@ -197,6 +198,43 @@ def summary(results: Results, index: int = 0, window: str = "bridge") -> dict:
         out["contact"] = {"tensile": tensile, **({"lift_off": True} if lift_off else {}), **contact}
     out.update(air)
     out["saturated_steps"] = int(results.saturated[index])
+    return out
+
+
+def extremes(results: Results, index: int = 0, window: str = "bridge") -> dict:
+    """Signed maximum and minimum of every output over a window, and when each occurs.
+
+    Parameters
+    ----------
+    results : simulate.Results
+        A batch of crossings.
+    index : int
+        Which case of the batch.
+    window : {"bridge", "record"}
+        The on-bridge window (``0 <= x_c <= L``, as :func:`summary`) or the whole record.
+
+    Returns
+    -------
+    dict
+        Output name -> ``{"max", "t_max", "min", "t_min"}``: the extremes in the
+        output's SI unit (those of the run's statistics) and their times, s
+        (the first sample that attains them; None where the history was not
+        stored).
+    """
+    from .simulate import _window
+
+    wi = _window(window)
+    mask = np.asarray(results.on_bridge, dtype=bool) if wi == 0 else np.ones(results.t.size, dtype=bool)
+    t_in = np.asarray(results.t)[mask]
+    out = {}
+    for i, k in enumerate(results.names):
+        hi, lo = float(results.stats["max"][wi, i, index]), float(results.stats["min"][wi, i, index])
+        t_hi = t_lo = None
+        h = results.histories.get(k)
+        if h is not None and t_in.size:
+            y = np.asarray(h[index])[mask]
+            t_hi, t_lo = float(t_in[int(np.argmax(y))]), float(t_in[int(np.argmin(y))])
+        out[k] = {"max": hi, "t_max": t_hi, "min": lo, "t_min": t_lo}
     return out
 
 

@@ -33,6 +33,7 @@ import numpy as np
 from . import __version__, bridge, config, metrics, report, road as road_mod, tuning
 from .control import LQR, Passive
 from .errors import AccuracyWarning
+from .files import encode_infinite
 from .simulate import road_inputs, simulate
 
 __all__ = ["run_paper", "PAPER_TABLE1", "PAPER_TABLE2", "CASE_KEYS", "INITIAL_STATE", "LARGE_DIFFERENCE",
@@ -953,7 +954,7 @@ def _settings(run: PaperRun) -> dict:
     import scipy
 
     s, plan, md = run.s, run.plan, run.modes
-    d = config.to_dict(s, full=True)  # every parameter the report used
+    d = encode_infinite(config.to_dict(s, full=True))  # every parameter the report used (an ideal support: "inf")
     d["derived"] = {
         "dt_s": plan.dt, "n_steps": plan.nt, "t_end_s": float(plan.t[-1]),
         "on_bridge_samples": int(plan.on_bridge.sum()), "road_rms_on_bridge_m": run.road_rms,

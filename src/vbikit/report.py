@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import base64
 import html as _html
-import json
 import math
 import os
 import re
@@ -79,20 +78,31 @@ SPECTRUM_DEFINITION = ("single-sided amplitude spectrum A(f) = 2 |Y(f)| / N of t
 
 
 def write_json(path, obj) -> None:
-    """Write ``obj`` as indented JSON, atomically.
+    """Write ``obj`` as indented strict JSON (no NaN or Infinity), atomically.
 
     Parameters
     ----------
     path : path-like
         Destination file.
     obj : JSON-serialisable object
-        What to write.
+        What to write: finite numbers only (infinite inputs as ``files.encode_infinite`` writes them).
 
     Returns
     -------
     None
+
+    Raises
+    ------
+    files.NonFiniteError
+        ``obj`` holds a NaN or an infinity (nothing is written; the message names where).
     """
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    from .files import NonFiniteError, strict_json_dumps
+
+    try:
+        text = strict_json_dumps(obj, indent=2, sort_keys=False)
+    except NonFiniteError as e:
+        raise NonFiniteError(f"{Path(path).name}: {e}") from None
+    atomic_write_text(path, text + "\n")
 
 
 def atomic_savefig(fig, path, dpi: int = 110) -> None:

@@ -546,8 +546,10 @@ class Study:
         f = self.base.road.file
         if f is not None and self.base.base_dir and not Path(f).is_absolute():
             base["road"]["file"] = str(Path(self.base.base_dir) / f)
-        return {"format": FORMAT, "base": base, "axes": [[k, list(v)] for k, v in self.axes],
-                "seeds": self.seeds, "seed": self.seed, "chunk": self.chunk_seeds}
+        from .files import encode_infinite  # strict JSON: an ideal support's k_t = inf as "inf" (read back alike)
+
+        return encode_infinite({"format": FORMAT, "base": base, "axes": [[k, list(v)] for k, v in self.axes],
+                                "seeds": self.seeds, "seed": self.seed, "chunk": self.chunk_seeds})
 
     def digest(self) -> str:
         """SHA-256 of the canonical JSON of :meth:`definition`.
@@ -581,6 +583,12 @@ class Study:
         return "\n".join(lines) + "\n\n" + _config.to_toml(base)
 
 
+def _stiffness_key(key: str) -> bool:
+    """Whether ``key`` is a support stiffness (``bridge.left.k_t``, ``bridge.interior.1.k_r``, ...), which may be
+    ``inf`` (an ideal pin or clamp; written as the string "inf" in study.json and study.toml)."""
+    return key.startswith("bridge.") and key.rsplit(".", 1)[-1] in ("k_t", "k_r")
+
+
 def _check_axis(key, values) -> tuple:
     if not isinstance(key, str) or not key:
         raise ConfigError(f"[study.axes] key {key!r} must be a dotted config key such as 'vehicle.b_s'")
@@ -598,7 +606,7 @@ def _check_axis(key, values) -> tuple:
     for v in values:
         if isinstance(v, dict):
             raise _axis_error(key, f"value {v!r} must be a single value, not a table")
-        if isinstance(v, float) and not math.isfinite(v):
+        if isinstance(v, float) and not math.isfinite(v) and not (v > 0 and _stiffness_key(key)):
             raise _axis_error(key, f"value {v!r} must be finite")
         if v in seen:
             raise _axis_error(key, f"lists the value {_show(v)} twice")
@@ -1057,7 +1065,7 @@ def _write_definition(study: Study, out: Path) -> None:
     atomic_write_text(out / "study.json", json.dumps(
         {"digest": digest, "vbikit": __version__, "n_points": len(study.points), "n_cases": study.n_cases,
          "road_seeds": list(_seed_range(study.seed, 0, min(study.seeds, _LISTED_SEEDS))),
-         "definition": study.definition()}, indent=2) + "\n")
+         "definition": study.definition()}, indent=2, allow_nan=False) + "\n")
 
 
 def _assemble(study: Study, out: Path) -> None:
