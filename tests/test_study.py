@@ -323,6 +323,11 @@ def test_cli_runs_resumes_and_plots(serial, study_file, tmp_path, capsys):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "12 computed now" in cap.out and "12/12 cases" in cap.err
     assert {"study.json", "manifest.json"} <= set(strict_load_all(out))  # strict JSON: no NaN or Infinity
+    # the table's forces in kN (summary.csv stays SI)
+    head = next(i for i, ln in enumerate(cap.out.splitlines()) if "RMS tire force (kN)" in ln)
+    first = cap.out.splitlines()[head + 1]
+    tab = study.read_table(out / "summary.csv")
+    assert f"{float(tab.column('rms_tire_force_mean')[0]) / 1e3:.4g} +/- " in first
     assert run_cli(["study", str(study_file), "--out", str(out)]) == 0
     assert "0 computed now, 12 found done" in capsys.readouterr().out
     assert run_cli(["study", str(study_file), "--out", str(out), "--plot", "rms_body_accel"]) == 2

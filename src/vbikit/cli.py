@@ -1293,8 +1293,9 @@ def _print_table(st, summary, max_rows: int = 40) -> None:
         return
     cols = [m for m in _HEADLINE if f"{m}_mean" in summary.header][:4]
     short = {"wk_rms_body_acceleration": "W_k body acc (m/s^2)", "rms_body_acceleration": "RMS body acc (m/s^2)",
-             "rms_tire_force": "RMS tire force (N)", "rms_bridge_midspan_displacement": "RMS midspan (m)",
+             "rms_tire_force": "RMS tire force (kN)", "rms_bridge_midspan_displacement": "RMS midspan (m)",
              "peak_bridge_midspan_displacement": "peak midspan (m)"}
+    scale = {"rms_tire_force": 1e-3}  # forces in kN in the text (summary.csv stays SI)
     keys = list(st.keys)
     widths = [max(len(k), max((len(v) for v in summary.column(k)), default=0)) for k in keys]
     head = "  ".join(f"{k:>{w}}" for k, w in zip(keys, widths))
@@ -1304,9 +1305,9 @@ def _print_table(st, summary, max_rows: int = 40) -> None:
         left = "  ".join(f"{summary.rows[r][summary.header.index(k)]:>{w}}" for k, w in zip(keys, widths))
         cells = []
         for c in cols:
-            m = float(summary.rows[r][summary.header.index(f"{c}_mean")])
+            m = float(summary.rows[r][summary.header.index(f"{c}_mean")]) * scale.get(c, 1.0)
             s_cell = summary.rows[r][summary.header.index(f"{c}_std")]
-            s = float(s_cell) if s_cell != "" else math.nan  # one seed: no sample std
+            s = float(s_cell) * scale.get(c, 1.0) if s_cell != "" else math.nan  # one seed: no sample std
             cells.append(f"{m:.4g} +/- {s:.2g}" if math.isfinite(s) else f"{m:.4g}")
         print(("  " + left + "  " if keys else "  ") + "  ".join(f"{c:>24}" for c in cells))
 
