@@ -132,6 +132,7 @@ __all__ = [
     "modes",
     "damping_matrix",
     "structural_damping",
+    "rayleigh_coefficients",
     "QUANTITIES",
     "support_positions",
     "beam_supports",
@@ -369,11 +370,42 @@ def structural_damping(beam, omega) -> np.ndarray:
             )
         return 2.0 * np.asarray(z[: omega.size]) * omega
     if beam.rayleigh_frequencies:
-        w1, w2 = (2.0 * math.pi * f for f in beam.rayleigh_frequencies)
-        a0 = 2.0 * beam.rayleigh_ratio * w1 * w2 / (w1 + w2)
-        a1 = 2.0 * beam.rayleigh_ratio / (w1 + w2)
+        a0, a1 = rayleigh_coefficients(beam)
         return a0 + a1 * omega**2
     return 2.0 * beam.damping_ratio * omega
+
+
+def rayleigh_coefficients(beam) -> tuple[float, float]:
+    """The coefficients ``(a_0, a_1)`` of the beam's Rayleigh damping ``C = a_0 M + a_1 K``.
+
+    ``a_0 = 2 zeta_R omega_1 omega_2 / (omega_1 + omega_2)`` [1/s] and
+    ``a_1 = 2 zeta_R / (omega_1 + omega_2)`` [s], ``omega_k = 2 pi f_k``;
+    ``(0, 0)`` when the beam has no Rayleigh damping (a uniform or per-mode
+    ratio, or none).  The stiffness-proportional part ``a_1 K`` is the
+    internal (Kelvin-Voigt) damping whose forces the deck carries to its
+    supports (docs/model.md §15, "Physical support forces").
+
+    Parameters
+    ----------
+    beam : Beam or ContinuousBeam
+        Carries ``rayleigh_frequencies`` [Hz] and ``rayleigh_ratio``.
+
+    Returns
+    -------
+    tuple of float
+        ``(a_0, a_1)`` in 1/s and s.
+
+    Examples
+    --------
+    >>> b = Beam(10.0, 2500.0, 3e10, 1.0, 0.1, rayleigh_frequencies=(1.0, 3.0), rayleigh_ratio=0.05)
+    >>> a0, a1 = rayleigh_coefficients(b)
+    >>> round(a0 / (2 * 2 * math.pi) + a1 * 2 * math.pi / 2, 12)  # zeta at 1 Hz
+    0.05
+    """
+    if not beam.rayleigh_frequencies:
+        return 0.0, 0.0
+    w1, w2 = (2.0 * math.pi * f for f in beam.rayleigh_frequencies)
+    return (2.0 * beam.rayleigh_ratio * w1 * w2 / (w1 + w2), 2.0 * beam.rayleigh_ratio / (w1 + w2))
 
 
 _INF = math.inf
@@ -1417,7 +1449,7 @@ def _static_flexibility(beam, x_out: np.ndarray):
     return nodes, h, ke, sup_node, Kb, Kinv
 
 
-def static_influence(beam, quantity: str, x_out, x_load) -> np.ndarray:
+def static_influence(beam, quantity: str, x_out, x_load, load: str = "force") -> np.ndarray:
     """Exact static response of the beam on its elastic supports to a unit downward load.
 
     The static problem ``E I w'''' = -delta(x - x_load)`` with the support
@@ -1446,12 +1478,16 @@ def static_influence(beam, quantity: str, x_out, x_load) -> np.ndarray:
         Output positions in ``[0, L]`` [m].
     x_load : array_like
         Load positions [m]; loads off the span ``[0, L]`` give zero response.
+    load : {"force", "moment"}
+        A unit downward force (default) or a unit point moment [N m] in the
+        direction of positive slope ``w'`` (counter-clockwise), e.g. the
+        moment of a rotational support dashpot; moments must be on the span.
 
     Returns
     -------
     numpy.ndarray
         ``(len(x_out), len(x_load))``: response per newton of downward load
-        [m/N, N m/N, N/N, N/N].
+        [m/N, N m/N, N/N, N/N] (per N m of moment: [m/(N m), 1, 1/m, 1/m]).
 
     Raises
     ------
@@ -1460,6 +1496,10 @@ def static_influence(beam, quantity: str, x_out, x_load) -> np.ndarray:
         support, or supports that leave a rigid-body mechanism (no static solution).
     """
     _check_quantity(quantity)
+    if load not in ("force", "moment"):
+        raise ParameterError(f"load = {load!r} is unknown; valid loads: force, moment")
+    if load == "moment":
+        return _moment_influence(beam, quantity, x_out, x_load)
     x_out = _positions(beam, x_out, "x_out")
     x_load = np.atleast_1d(np.asarray(x_load, dtype=float)).ravel()
     if not np.all(np.isfinite(x_load)):
@@ -1500,6 +1540,29 @@ def static_influence(beam, quantity: str, x_out, x_load) -> np.ndarray:
         fe += ke[e][:, :, b, None] * U[2 * e + b][:, None, :]
     fe -= Neq[None, :, :] * (el[None, :] == e[:, None])[:, None, :]
     # end forces (F_1, M_1, F_2, M_2) = (E I w'''(0), -E I w''(0), -E I w'''(h), E I w''(h))
+    if quantity == "moment":
+        return np.where(right[:, None], -fe[:, 1], fe[:, 3])
+    return np.where(right[:, None], fe[:, 0], -fe[:, 2])
+
+
+def _moment_influence(beam, quantity: str, x_out, x_load) -> np.ndarray:
+    """:func:`static_influence` of unit point moments at ``x_load`` (nodes of the static mesh: exact)."""
+    x_out = _positions(beam, x_out, "x_out")
+    x_load = _positions(beam, x_load, "x_load")
+    L = beam.length
+    s_idx = _support_index(beam, x_out) if quantity == "reaction" else None
+    nodes, h, ke, sup_node, Kb, Kinv = _static_flexibility(beam, np.concatenate([x_out, x_load]))
+    ne = nodes.size - 1
+    jl = np.searchsorted(nodes, x_load - 1e-9 * L)
+    U = Kinv[:, 2 * jl + 1]  # a unit moment on the rotation DOF of each load node (nd, G)
+    if quantity == "displacement":
+        return U[2 * np.searchsorted(nodes, x_out - 1e-9 * L)]
+    if quantity == "reaction":  # K_beam u - f on the support's displacement DOF (no force there)
+        return Kb[2 * sup_node[s_idx]] @ U
+    j = np.searchsorted(nodes, x_out - 1e-9 * L)
+    right = j < ne
+    e = np.where(right, j, ne - 1)
+    fe = np.einsum("pab,bpg->pag", ke[e], np.stack([U[2 * e + b] for b in range(4)]))
     if quantity == "moment":
         return np.where(right[:, None], -fe[:, 1], fe[:, 3])
     return np.where(right[:, None], fe[:, 0], -fe[:, 2])
@@ -1606,7 +1669,7 @@ def _fem_internal_forces(modes: Modes, x_out: np.ndarray) -> tuple[np.ndarray, n
     return M0 + V0 * a[None, :] + Mi, V0 + Vi
 
 
-def static_correction(modes: Modes, quantity: str, x_out, x_load) -> np.ndarray:
+def static_correction(modes: Modes, quantity: str, x_out, x_load, load: str = "force") -> np.ndarray:
     """Static correction of the mode-acceleration method, per newton of downward load.
 
     ``S(x_out, x_load) = I(x_out, x_load) + sum_n r_n(x_out) phi_n(x_load) / omega_n^2``:
@@ -1625,11 +1688,15 @@ def static_correction(modes: Modes, quantity: str, x_out, x_load) -> np.ndarray:
         Output positions [m] (support positions for ``"reaction"``).
     x_load : array_like
         Load positions [m]; off the span the correction is zero.
+    load : {"force", "moment"}
+        Unit downward forces (default) or unit point moments (positive like
+        ``w'``, whose quasi-static modal coordinates are ``+phi_n'(x_load) / omega_n^2``:
+        ``S = I - sum_n r_n phi_n' / omega_n^2``); moments must be on the span.
 
     Returns
     -------
     numpy.ndarray
-        ``(len(x_out), len(x_load))`` [m/N, N m/N, N/N].
+        ``(len(x_out), len(x_load))`` [m/N, N m/N, N/N] (per N m for moments).
     """
     if not isinstance(modes, Modes):
         raise ParameterError(f"modes = {modes!r} must be a vbikit.bridge.Modes instance")
@@ -1638,6 +1705,10 @@ def static_correction(modes: Modes, quantity: str, x_out, x_load) -> np.ndarray:
             "the static correction needs a beam without rigid-body modes (its static problem is singular)"
         )
     beam = modes.beam
+    if load == "moment":
+        infl = static_influence(beam, quantity, x_out, x_load, load="moment")
+        r = modal_values(modes, quantity, x_out) / modes.omega[:, None] ** 2
+        return infl - r.T @ modes.dphi(_positions(beam, x_load, "x_load"))
     x_load = np.atleast_1d(np.asarray(x_load, dtype=float)).ravel()
     infl = static_influence(beam, quantity, x_out, x_load)
     on = (x_load >= 0.0) & (x_load <= beam.length)

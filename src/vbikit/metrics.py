@@ -38,6 +38,7 @@ __all__ = [
     "flat_summary",
     "static_response",
     "static_peak",
+    "static_extremes",
     "daf",
     "daf_outputs",
     "Envelope",
@@ -401,7 +402,7 @@ def static_response(system, name: str, x_c, X=None) -> np.ndarray:
     return out
 
 
-def static_peak(system, name: str, n_grid: int = 2001, X=None) -> float:
+def static_peak(system, name: str, n_grid: int = 2001, X=None, signed: bool = False) -> float:
     """``max |R_st|`` over all positions of the static axle loads on the span (exact influence lines).
 
     For one vehicle speed the front contact point runs over ``[0, L - s_rear]``
@@ -422,18 +423,50 @@ def static_peak(system, name: str, n_grid: int = 2001, X=None) -> float:
         Number of sample positions on the span.
     X : ndarray (G, n_w), optional
         Contact point positions over a crossing, m.
+    signed : bool
+        Return the governing extreme with its sign (``max R_st`` or ``min R_st``,
+        whichever is larger in magnitude): negative for a hogging moment over a
+        pier, for example.
 
     Returns
     -------
     float
         Peak static response in the output's SI unit.
     """
+    hi, lo = static_extremes(system, name, n_grid, X)
+    peak = hi if hi >= -lo else lo
+    return peak if signed else abs(peak)
+
+
+def static_extremes(system, name: str, n_grid: int = 2001, X=None) -> tuple[float, float]:
+    """``(max R_st, min R_st)`` over all positions of the static axle loads on the span (exact influence lines).
+
+    Sampled and refined as :func:`static_peak` (which gives the one of larger
+    magnitude), each in its own direction.
+
+    Parameters
+    ----------
+    system : system.CoupledSystem
+        The coupled model.
+    name : str
+        A bridge output name (see :func:`static_response`).
+    n_grid : int
+        Number of sample positions on the span.
+    X : ndarray (G, n_w), optional
+        Contact point positions over a crossing, m.
+
+    Returns
+    -------
+    tuple of float
+        ``(max, min)`` in the output's SI unit; each includes 0 (no load on the span).
+    """
     from scipy.optimize import minimize_scalar
 
     from .bridge import support_positions
 
     if X is not None:
-        return float(np.max(np.abs(static_response(system, name, None, X)), initial=0.0))
+        st = static_response(system, name, None, X)
+        return float(np.max(st, initial=0.0)), float(np.min(st, initial=0.0))
     L = system.length
     _, x = _bridge_output(system, name)
     s = system.vehicle.offsets
@@ -442,35 +475,41 @@ def static_peak(system, name: str, n_grid: int = 2001, X=None) -> float:
     marks = np.concatenate([support_positions(system.modes.beam)] + ([] if x is None else [[x]]))
     kinks = (marks[:, None] - s[None, :]).ravel()
     grid = np.unique(np.concatenate([np.linspace(0.0, end, n), kinks[(kinks >= 0.0) & (kinks <= end)]]))
-    vals = np.abs(static_response(system, name, grid))
-    k = int(np.argmax(vals))
-    best = float(vals[k])
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-    if hi > lo:
-        res = minimize_scalar(lambda p: -abs(static_response(system, name, [p])[0]), bounds=(lo, hi),
-                              method="bounded", options={"xatol": 1e-9 * L})
-        best = max(best, -float(res.fun))
-    return best
+    st = static_response(system, name, grid)
+    out = []
+    for sign in (1.0, -1.0):
+        k = int(np.argmax(sign * st))
+        best = max(sign * float(st[k]), 0.0)
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        if hi > lo and best > 0.0:  # refine between the neighbours of the best sample
+            res = minimize_scalar(lambda p: -sign * static_response(system, name, [p])[0], bounds=(lo, hi),
+                                  method="bounded", options={"xatol": 1e-9 * L})
+            best = max(best, -float(res.fun))
+        out.append(sign * best)
+    return out[0], out[1]
 
 
 def _daf_candidates(names) -> list[str]:
-    """The outputs among ``names`` that :func:`daf` covers by default: midspan and position displacement, moment."""
-    return [k for k in names if k in ("bridge_midspan_displacement", "bridge_midspan_moment")
-            or k.startswith(("bridge_displacement_at_", "bridge_moment_at_"))]
+    """The outputs among ``names`` that :func:`daf` covers by default: displacement, moment and shear at
+    midspan and at the positions, and the support reactions."""
+    return [k for k in names if k in ("bridge_midspan_displacement", "bridge_midspan_moment", "bridge_midspan_shear")
+            or k.startswith(("bridge_displacement_at_", "bridge_moment_at_", "bridge_shear_at_", "bridge_reaction_"))]
 
 
 def _static_references(system, names, X=None) -> dict:
-    """``name -> max |R_st|``, or ``None`` where the static response vanishes (a section on a rigid support):
-    below 1e-9 of the same quantity's midspan peak (a reaction is its own reference)."""
+    """``name -> (max R_st, min R_st)`` (:func:`static_extremes`), or ``None`` where the static response
+    vanishes (a section on a rigid support): below 1e-9 of the same quantity's midspan peak (a reaction is
+    its own reference)."""
     out = {}
     mid = {}
     for name in names:
-        s = static_peak(system, name, X=X)
+        hi, lo = static_extremes(system, name, X=X)
+        s = max(hi, -lo)
         q = _bridge_output(system, name)[0]
         if q not in mid:  # the midspan peak is the reference (computed once; a reaction is its own reference)
             own = q == "reaction" or name == f"bridge_midspan_{q}"
             mid[q] = s if own else static_peak(system, f"bridge_midspan_{q}", X=X)
-        out[name] = s if (s > 1e-9 * mid[q] and s > 0.0) else None
+        out[name] = (hi, lo) if (s > 1e-9 * mid[q] and s > 0.0) else None
     return out
 
 
@@ -484,8 +523,9 @@ def _crossing_positions(results: Results, system):
 def daf_outputs(system, names) -> list[str]:
     """The outputs among ``names`` that have a dynamic amplification factor in :func:`daf`'s default set.
 
-    Displacements and moments at midspan and at requested positions whose
-    static response does not vanish (a section over a rigid support has none).
+    Displacements, moments and shears at midspan and at requested positions,
+    and the support reactions, whose static response does not vanish (the
+    displacement over a rigid support has none).
 
     Parameters
     ----------
@@ -509,12 +549,20 @@ def daf_outputs(system, names) -> list[str]:
 
 
 def daf(results: Results, system, names=None, window: str = "record", defined_only: bool = False) -> dict:
-    """Dynamic amplification factors ``max |R(t)| / max |R_st|`` of bridge outputs.
+    """Dynamic amplification factors of bridge outputs, signed against the governing static peak.
 
     ``R_st`` is the static response to the same axle load crossing
-    quasi-statically, from the exact influence line (:func:`static_peak`);
-    the dynamic peak is taken over ``window`` (default the whole record, so
-    a peak in the free vibration after the vehicle leaves counts).
+    quasi-statically, from the exact influence line; its governing peak
+    ``R_st*`` is its extreme of larger magnitude, with its sign
+    (:func:`static_peak` with ``signed=True``). The DAF is the dynamic
+    extreme of the same sign over it: ``max_t R(t) / R_st*`` where
+    ``R_st* > 0`` (sagging, upward reaction), ``min_t R(t) / R_st*`` where
+    ``R_st* < 0`` (the hogging moment over a pier), so a sagging excursion
+    of a hogging section does not count as its amplification. The dynamic
+    extreme is taken over ``window`` (default the whole record, so a peak in
+    the free vibration after the vehicle leaves counts). Where both signs
+    govern (``max R_st = -min R_st`` to 1e-6, the shear at midspan of a
+    simply supported span), the larger of the two ratios is given.
 
     Parameters
     ----------
@@ -523,8 +571,9 @@ def daf(results: Results, system, names=None, window: str = "record", defined_on
     system : system.CoupledSystem
         The model the results belong to.
     names : sequence of str, optional
-        Outputs; default every displacement and moment at midspan and at the
-        requested positions that ``results`` has.
+        Outputs; default every displacement, moment and shear at midspan and
+        at the requested positions, and every support reaction, that
+        ``results`` has.
     window : {"record", "bridge"}
         Where the dynamic peak is taken.
     defined_only : bool
@@ -537,17 +586,27 @@ def daf(results: Results, system, names=None, window: str = "record", defined_on
         ``name -> ndarray (B,)`` (dimensionless; NaN where the static response
         vanishes, e.g. the displacement over a rigid support).
     """
+    from .simulate import _window
+
     names = _daf_candidates(results.names) if names is None else list(names)
-    peak = results.peak(window)
     for name in names:
-        if name not in peak:
+        if name not in results.names:
             raise ParameterError(f"output {name!r} is not in the results; they have {', '.join(results.names)}")
+    wi = _window(window)
     out = {}
     for name, s in _static_references(system, names, _crossing_positions(results, system)).items():
+        i = results.names.index(name)
         if s is not None:
-            out[name] = peak[name] / s
+            hi, lo = s
+            up = results.stats["max"][wi, i] / hi if hi > 0.0 else None
+            down = results.stats["min"][wi, i] / lo if lo < 0.0 else None
+            tie = abs(hi + lo) <= 1e-6 * max(hi, -lo)
+            if tie:
+                out[name] = np.maximum(up, down)
+            else:
+                out[name] = up if hi >= -lo else down
         elif not defined_only:
-            out[name] = np.full_like(peak[name], np.nan)
+            out[name] = np.full(results.stats["max"].shape[2], np.nan)
     return out
 
 
@@ -566,6 +625,17 @@ class Envelope(NamedTuple):
         The same for the static axle load at every position on the span, m.
     static_moment_max, static_moment_min : ndarray (S,)
         N m.
+    shear_max, shear_min : ndarray (B, S) or None
+        Dynamic envelope of the shear, N (``dM/dx``; right limits); None when
+        the results have no shear at the sections.
+    static_shear_max, static_shear_min : ndarray (S,) or None
+        N.
+    reaction_x : ndarray (K,)
+        Support positions, m (ends included).
+    reaction_max, reaction_min : ndarray (B, K)
+        Dynamic envelope of the support reactions, N (upward on the deck).
+    static_reaction_max, static_reaction_min : ndarray (K,)
+        N.
     """
 
     x: np.ndarray
@@ -577,6 +647,15 @@ class Envelope(NamedTuple):
     static_displacement_min: np.ndarray
     static_moment_max: np.ndarray
     static_moment_min: np.ndarray
+    shear_max: np.ndarray | None = None
+    shear_min: np.ndarray | None = None
+    static_shear_max: np.ndarray | None = None
+    static_shear_min: np.ndarray | None = None
+    reaction_x: np.ndarray | None = None
+    reaction_max: np.ndarray | None = None
+    reaction_min: np.ndarray | None = None
+    static_reaction_max: np.ndarray | None = None
+    static_reaction_min: np.ndarray | None = None
 
 
 def envelope_sections(length: float, n: int) -> np.ndarray:
@@ -600,7 +679,11 @@ def envelope_sections(length: float, n: int) -> np.ndarray:
 
 
 def envelope(results: Results, system, sections, window: str = "record", n_grid: int = 1001) -> Envelope:
-    """Envelopes of displacement and moment at ``sections`` (which must be requested ``positions``).
+    """Envelopes of displacement, moment and shear at ``sections`` (requested ``positions``) and of the reactions.
+
+    The shear envelope is given where the results have the shear at every
+    section (``quantities`` of the run), else None; the static envelopes are
+    ``max(0, max_a W I)`` and ``min(0, min_a W I)`` over every load position.
 
     Parameters
     ----------
@@ -619,38 +702,47 @@ def envelope(results: Results, system, sections, window: str = "record", n_grid:
     -------
     Envelope
     """
-    from .bridge import static_influence
+    from .bridge import static_influence, support_positions
     from .simulate import _window
-    from .system import position_name
+    from .system import position_name, reaction_names
 
     x = np.atleast_1d(np.asarray(sections, dtype=float))
     wi = _window(window)
     dyn = {}
-    for q in ("displacement", "moment"):
+    for q in ("displacement", "moment", "shear"):
         idx = []
         for p in x:
             name = position_name(q, float(p))
             if name not in results.names:
+                if q == "shear":  # optional: a run may leave the shear out of its quantities
+                    break
                 raise ParameterError(f"envelope: output {name!r} is missing; run with positions including {p:g} m")
             idx.append(results.names.index(name))
-        dyn[q] = (results.stats["max"][wi, idx].T, results.stats["min"][wi, idx].T)
+        else:
+            dyn[q] = (results.stats["max"][wi, idx].T, results.stats["min"][wi, idx].T)
+    beam = system.modes.beam
+    x_s = support_positions(beam)
+    idx = [results.names.index(k) for k in reaction_names(beam)]
+    dyn["reaction"] = (results.stats["max"][wi, idx].T, results.stats["min"][wi, idx].T)
     X = _crossing_positions(results, system)
     if X is None:  # one speed: the front contact point from the first axle on to the last axle off
         s = system.vehicle.offsets
         end = system.length - float(np.min(s))
         kinks = (x[:, None] - s[None, :]).ravel()
+        kinks = np.concatenate([kinks, kinks + 1e-9 * system.length])  # an axle on a section and just past it:
         fronts = np.unique(np.concatenate([np.linspace(0.0, end, int(n_grid * max(1.0, end / system.length))),
-                                           kinks[(kinks >= 0.0) & (kinks <= end)]]))
+                                           kinks[(kinks >= 0.0) & (kinks <= end)]]))  # both sides of a shear jump
         X = _wheel_positions(system, fronts)
     L = system.length
     st = {}
-    for q in ("displacement", "moment"):
-        acc = np.zeros((x.size, X.shape[0]))
+    for q in dyn:
+        at = x_s if q == "reaction" else x
+        acc = np.zeros((at.size, X.shape[0]))
         for j in range(X.shape[1]):
             on = (X[:, j] >= 0.0) & (X[:, j] <= L)
             if on.any():
-                acc[:, on] += system.vehicle.loads[j] * static_influence(system.modes.beam, q, x, X[on, j])
-        st[q] = acc
-    return Envelope(x, dyn["displacement"][0], dyn["displacement"][1], dyn["moment"][0], dyn["moment"][1],
-                    np.maximum(st["displacement"].max(axis=1), 0.0), np.minimum(st["displacement"].min(axis=1), 0.0),
-                    np.maximum(st["moment"].max(axis=1), 0.0), np.minimum(st["moment"].min(axis=1), 0.0))
+                acc[:, on] += system.vehicle.loads[j] * static_influence(beam, q, at, X[on, j])
+        st[q] = (np.maximum(acc.max(axis=1), 0.0), np.minimum(acc.min(axis=1), 0.0))
+    shear = dyn.get("shear", (None, None)) + st.get("shear", (None, None))
+    return Envelope(x, *dyn["displacement"], *dyn["moment"], *st["displacement"], *st["moment"], *shear,
+                    x_s, *dyn["reaction"], *st["reaction"])

@@ -30,7 +30,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .bridge import Beam, Modes, beam_supports, damping_matrix, modal_values, static_correction, support_positions
+from .bridge import (
+    Beam,
+    Modes,
+    beam_supports,
+    damping_matrix,
+    modal_values,
+    rayleigh_coefficients,
+    static_correction,
+    structural_damping,
+    support_positions,
+)
 from .bridge import modes as bridge_modes
 from .errors import ParameterError, check_positive
 from .vehicle import G, QuarterCar, VehicleMatrices
@@ -856,18 +866,45 @@ def _add_accelerations(vm: VehicleMatrices, ss: StateSpace, Bact, B_c, i0: int, 
                 wts @ Bact[i], ss.f[:, i] @ wts, unit, np.einsum("j,gjk->gk", wts, B_c[:, i, :]))
 
 
+def _damping_rows(modes: Modes, quantity: str, x_out, r: np.ndarray, correct: bool) -> np.ndarray:
+    """Coefficients ``(n_out, N)`` of ``q'`` in a deck force (docs/model.md §15, "Physical support forces").
+
+    The internal (Kelvin-Voigt) damping force of the stiffness-proportional Rayleigh part,
+    ``a_1 sum_n r_n q_n'``, and the dashpots of the elastic supports, which act on the deck like a
+    downward load ``c_t w'(x_s)`` and a moment ``-c_r w_x'(x_s)``: the modes kept carry them through
+    ``C^b``, the static correction (``S``, ``S_m`` of ``bridge.static_correction``) adds the
+    quasi-static share of the modes left out, as for the contact forces.
+    """
+    beam = modes.beam
+    vel = rayleigh_coefficients(beam)[1] * r.T
+    if not correct:
+        return vel
+    x_s = support_positions(beam)
+    sups = beam_supports(beam)
+    dash = [k for k, sup in enumerate(sups) if np.isfinite(sup.k_t) and sup.c_t > 0.0]
+    rot = [k for k, sup in enumerate(sups) if np.isfinite(sup.k_r) and sup.c_r > 0.0]
+    if dash:
+        S = static_correction(modes, quantity, x_out, x_s[dash])  # (n_out, n_dash)
+        vel = vel + S @ (np.array([sups[k].c_t for k in dash])[:, None] * modes.phi(x_s[dash]).T)
+    if rot:
+        S = static_correction(modes, quantity, x_out, x_s[rot], load="moment")
+        vel = vel - S @ (np.array([sups[k].c_r for k in rot])[:, None] * modes.dphi(x_s[rot]).T)
+    return vel
+
+
 def _add_bridge_forces(system: CoupledSystem, X, at, ss: StateSpace, B_c, rows, add, contact_rows) -> None:
     """Moment, shear, deck acceleration (midspan and the positions ``at[quantity]``) and support reactions.
 
-    Mode-acceleration method (docs/model.md): ``R = sum_n r_n q_n + sum_w S(x, x_w) N_w``
-    with ``r_n`` the modal values (``bridge.modal_values``), ``N_w`` the
-    compressive contact force of contact point ``w`` (its ``contact_force`` row:
-    the downward deck load) and ``S`` the static correction
-    (``bridge.static_correction``), linear in the state and the road, so each
-    output is one row of the map. Reactions add the support dashpot force
-    ``-c_t phi(x_s) q'``. A beam with rigid-body modes has no static problem:
-    its outputs are the plain modal sums. The deck acceleration is
-    ``phi(x) q''`` (the velocity rows of ``A``).
+    Mode-acceleration method (docs/model.md §15): ``R = sum_n r_n q_n + (damping terms of
+    _damping_rows) + sum_w S(x, x_w) N_w`` with ``r_n`` the modal values (``bridge.modal_values``),
+    ``N_w`` the compressive contact force of contact point ``w`` (its ``contact_force`` row: the
+    downward deck load) and ``S`` the static correction (``bridge.static_correction``), linear in
+    the state and the road, so each output is one row of the map. The reaction of an elastic support
+    adds the force of its dashpot and mass,
+    ``-(c_t w' + M_0 (w'' + a_0 w'))`` at ``x_s`` (for a damping ratio, the mass's share of the modal
+    damping force in place of ``a_0 w'``): every reaction is the physical force of the
+    support on the deck. A beam with rigid-body modes has no static problem: its outputs are the
+    plain modal sums. The deck acceleration is ``phi(x) q''`` (the velocity rows of ``A``).
     """
     modes = system.modes
     beam = modes.beam
@@ -879,8 +916,28 @@ def _add_bridge_forces(system: CoupledSystem, X, at, ss: StateSpace, B_c, rows, 
     xs = {q: [L / 2] + [float(p) for p in at[q]] for q in ("moment", "shear", "acceleration")}
     contact = [rows[contact_rows[j]] for j in range(nw)]
     Bact = ss.B if ss.B is not None else ss.b[:, None][:, :len(rows[0][4])]
+    ne = ss.B_r.shape[2]
+    # the external part of the structural damping, mode by mode: a_0 for Rayleigh, the whole modal term else
+    c_ext = structural_damping(beam, modes.omega) - rayleigh_coefficients(beam)[1] * modes.omega**2
+    x_s = support_positions(beam)
+    sups = beam_supports(beam)
+    phi_s = modes.phi(x_s)
 
-    def forces(quantity, x_out, names, units, extra=None):
+    def acceleration(phi_x):
+        """The row of ``w''(x) = phi(x) . q''``: the modal velocity rows of A, B_r, f, b, summed mode by mode
+        in a fixed order so that a step's row does not depend on the block of steps it is computed with."""
+        c, dr, d0 = np.zeros((Gn, nz)), np.zeros((Gn, ne)), np.zeros(Gn)
+        da = np.zeros(Bact.shape[1])
+        dc = np.zeros((Gn, nw))
+        for i in range(N):
+            c += phi_x[i] * ss.A[:, n + i, :]
+            dr += phi_x[i] * ss.B_r[:, n + i, :]
+            d0 += phi_x[i] * ss.f[:, n + i]
+            da += phi_x[i] * Bact[n + i]
+            dc += phi_x[i] * B_c[:, n + i, :]
+        return c, dr, d0, da, dc
+
+    def forces(quantity, x_out, names, units, local=None):
         r = modal_values(modes, quantity, x_out)  # (N, n_out)
         S = []
         if correct:
@@ -888,16 +945,19 @@ def _add_bridge_forces(system: CoupledSystem, X, at, ss: StateSpace, B_c, rows, 
                 xj = X[:, j]
                 on = (xj >= 0.0) & (xj <= L)
                 S.append(static_correction(modes, quantity, x_out, np.where(on, xj, -1.0)))
+        vel = _damping_rows(modes, quantity, x_out, r, correct)
         for i, name in enumerate(names):
             c = np.zeros((Gn, nz))
             c[:, :N] = r[:, i]
-            dr = d0 = dc = None
-            if extra is not None:
-                c[:, n:n + N] += extra[i]
+            c[:, n:n + N] = vel[i]
+            dr = d0 = dc = da = None
+            if local is not None and local[i] is not None:
+                lc, dr, d0, da, dc = local[i]
+                c += lc
             if S:
-                dr = np.zeros_like(contact[0][3])
-                d0 = np.zeros(Gn)
-                dc = np.zeros((Gn, nw))
+                dr = np.zeros((Gn, ne)) if dr is None else dr
+                d0 = np.zeros(Gn) if d0 is None else d0
+                dc = np.zeros((Gn, nw)) if dc is None else dc
                 for j in range(nw):
                     _, _, nC, nD, _, n0, nDc = contact[j]
                     Sj = S[j][i]
@@ -905,32 +965,28 @@ def _add_bridge_forces(system: CoupledSystem, X, at, ss: StateSpace, B_c, rows, 
                     dr = dr + Sj[:, None] * nD
                     d0 = d0 + Sj * n0
                     dc = dc + Sj[:, None] * nDc
-            add(name, c, dr, None, d0, units, dc)
+            add(name, c, dr, da, d0, units, dc)
 
     forces("moment", xs["moment"], ["bridge_midspan_moment"] + [position_name("moment", p) for p in at["moment"]],
            "N m")
     forces("shear", xs["shear"], ["bridge_midspan_shear"] + [position_name("shear", p) for p in at["shear"]], "N")
     phi = modes.phi(np.array(xs["acceleration"]))  # (N, n_out)
-    ne = ss.B_r.shape[2]
     acc_names = ["bridge_midspan_acceleration"] + [position_name("acceleration", p) for p in at["acceleration"]]
     for j, name in enumerate(acc_names):
-        # w_tt = phi(x) . q'': the modal velocity rows of A, B_r, f, b, summed mode by mode in a fixed
-        # order so that a step's row does not depend on the block of steps it is computed with
-        c, dr, d0 = np.zeros((Gn, nz)), np.zeros((Gn, ne)), np.zeros(Gn)
-        da = np.zeros(Bact.shape[1])
-        dc = np.zeros((Gn, nw))
-        for i in range(N):
-            c += phi[i, j] * ss.A[:, n + i, :]
-            dr += phi[i, j] * ss.B_r[:, n + i, :]
-            d0 += phi[i, j] * ss.f[:, n + i]
-            da += phi[i, j] * Bact[n + i]
-            dc += phi[i, j] * B_c[:, n + i, :]
+        c, dr, d0, da, dc = acceleration(phi[:, j])
         add(name, c, dr, da, d0, "m/s^2", dc)
-    x_s = support_positions(beam)
-    sups = beam_supports(beam)
-    phi_s = modes.phi(x_s)
-    dash = [-sup.c_t * phi_s[:, k] for k, sup in enumerate(sups)]
-    forces("reaction", x_s, reaction_names(beam), "N", extra=dash)
+    local = []
+    for k, sup in enumerate(sups):
+        if not np.isfinite(sup.k_t):  # a rigid support does not move: its force is the deck's shear jump
+            local.append(None)
+            continue
+        # the elastic support's dashpot and mass on the deck: -(c_t w' + M_0 (w'' + sum_n c_ext,n phi_n q_n'))
+        # at x_s, the mass taking its share of the external structural damping (a_0 w' for Rayleigh)
+        parts = [-sup.M_0 * a for a in acceleration(phi_s[:, k])] if sup.M_0 > 0.0 else \
+            [np.zeros((Gn, nz)), np.zeros((Gn, ne)), np.zeros(Gn), np.zeros(Bact.shape[1]), np.zeros((Gn, nw))]
+        parts[0][:, n:n + N] -= (sup.c_t + sup.M_0 * c_ext) * phi_s[:, k]
+        local.append(tuple(parts))
+    forces("reaction", x_s, reaction_names(beam), "N", local=local)
 
 
 @dataclass(frozen=True)
