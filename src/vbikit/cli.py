@@ -484,7 +484,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", action="store_true", help="write time/frequency-domain figures (to --out or .)")
     p.add_argument("--envelope", type=int, metavar="N",
-                   help="max/min of deck displacement and moment at N sections, beside the static envelope")
+                   help="max/min of deck displacement, moment and shear at N sections and of the reactions, "
+                        "beside the static envelope")
     p.set_defaults(func=cmd_simulate)
 
     for extra in _EXTRA:
