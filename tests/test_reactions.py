@@ -22,7 +22,7 @@ import scipy.linalg
 
 from vbikit import metrics, simulate, system, vehicle
 from vbikit.bridge import ContinuousBeam, Support, paper_beam, rayleigh_coefficients, static_influence
-from vbikit.errors import AccuracyWarning
+from vbikit.errors import AccuracyWarning, ParameterError
 
 INF = math.inf
 RHO, E, A, I = 2500.0, 7e9, 17.64, 9.8 * 1.8**3 / 12
@@ -43,15 +43,18 @@ def _crossing(n_modes: int):
     return s, simulate.simulate(plan)
 
 
-def _fe_reactions(spans, rho_a, ei, a0, a1, t, h=1.0):
+def _fe_reactions(spans, rho_a, ei, a0, a1, t, h=1.0, elastic=None):
     """Support forces of a moving downward force ``P`` at ``V`` by direct FE time integration.
 
     Hermite-cubic beam elements of length about ``h`` (nodes at the supports), consistent mass,
     ``C = a0 M + a1 K`` assembled on every degree of freedom, the average-acceleration Newmark rule,
     pins at the supports. The support force is the residual of the constrained rows,
     ``R = (M u'' + C u' + K u - F)_s``: the variationally consistent reaction, which includes the
-    damping force and the inertia of the elements at the support.
+    damping force and the inertia of the elements at the support. ``elastic`` maps a support's index to
+    ``(k_t, c_t, M_0)``: a spring, dashpot and lumped mass on its node (in ``K``, ``C`` and ``M``, so the
+    Rayleigh term damps them too); its force on the deck is ``-(k_t u + (c_t + a1 k_t) u' + M_0 (u'' + a0 u'))``.
     """
+    elastic = elastic or {}
     xs = np.concatenate([[0.0], np.cumsum(spans)])
     nodes = np.concatenate([np.linspace(xs[i], xs[i + 1], int(round((xs[i + 1] - xs[i]) / h)) + 1)[:-1]
                             for i in range(len(spans))] + [[xs[-1]]])
@@ -65,9 +68,24 @@ def _fe_reactions(spans, rho_a, ei, a0, a1, t, h=1.0):
         M[2 * e:2 * e + 4, 2 * e:2 * e + 4] += rho_a * le / 420 * np.array(
             [[156, 22 * le, 54, -13 * le], [22 * le, 4 * le**2, 13 * le, -3 * le**2],
              [54, 13 * le, 156, -22 * le], [-13 * le, -3 * le**2, -22 * le, 4 * le**2]])
+    dofs = np.array([2 * int(np.argmin(np.abs(nodes - x))) for x in xs])
+    for i, (k_t, _, M_0) in elastic.items():
+        K[dofs[i], dofs[i]] += k_t
+        M[dofs[i], dofs[i]] += M_0
     C = a0 * M + a1 * K
-    sup = np.array([2 * int(np.argmin(np.abs(nodes - x))) for x in xs])
+    for i, (_, c_t, _) in elastic.items():
+        C[dofs[i], dofs[i]] += c_t
+    sup = np.array([d for i, d in enumerate(dofs) if i not in elastic])
     free = np.setdiff1d(np.arange(nd), sup)
+
+    def forces(u, v, a, F):
+        R = np.empty(dofs.size)
+        rigid = (M @ a + C @ v + K @ u - F)[sup]
+        R[[i for i in range(dofs.size) if i not in elastic]] = rigid
+        for i, (k_t, c_t, M_0) in elastic.items():
+            d = dofs[i]
+            R[i] = -(k_t * u[d] + (c_t + a1 * k_t) * v[d] + M_0 * (a[d] + a0 * v[d]))
+        return R
 
     def load(x):
         F = np.zeros(nd)
@@ -85,8 +103,8 @@ def _fe_reactions(spans, rho_a, ei, a0, a1, t, h=1.0):
     u, v, a = np.zeros(nd), np.zeros(nd), np.zeros(nd)
     F = load(V * t[0])
     a[free] = np.linalg.solve(Mf, F[free])
-    R = np.zeros((sup.size, t.size))
-    R[:, 0] = (M @ a + C @ v + K @ u - F)[sup]
+    R = np.zeros((dofs.size, t.size))
+    R[:, 0] = forces(u, v, a, F)
     for k in range(1, t.size):
         F = load(V * t[k])
         rhs = F[free] + Mf @ (4 / dt**2 * u[free] + 4 / dt * v[free] + a[free]) + Cf @ (2 / dt * u[free] + v[free])
@@ -95,7 +113,7 @@ def _fe_reactions(spans, rho_a, ei, a0, a1, t, h=1.0):
         vn = 2 / dt * (un - u) - v
         a = 4 / dt**2 * (un - u) - 4 / dt * v - a
         u, v = un, vn
-        R[:, k] = (M @ a + C @ v + K @ u - F)[sup]
+        R[:, k] = forces(u, v, a, F)
     return R
 
 
@@ -131,6 +149,31 @@ def test_reactions_against_a_direct_fe_integration():
         y, f = res.histories[names[k]][0], R_fe[k]
         assert np.abs(y).max() == pytest.approx(np.abs(f).max(), rel=1e-4)
         assert int(np.argmax(np.abs(y))) == int(np.argmax(np.abs(f)))
+
+
+def test_elastic_support_force_against_a_direct_fe_integration():
+    """The same crossing with the second pier on a spring, dashpot and mass (2e9 N/m, 5e6 N s/m,
+    5e4 kg), 30 modes: its force on the deck (spring, internal and support damping, mass inertia) and
+    the rigid supports' forces against the direct FE integration. Piers: histories to 1e-3 P (measured
+    4.8e-4 P, 4.2e-4 P), peaks to 3e-4 (measured 6.7e-5, 1.5e-4) at the same instant; end supports to
+    5e-3 P (measured 2.8e-3 P, 3.1e-3 P, at the force's entry and exit over them; 4e-4 P with 60 modes)."""
+    pier = (2e9, 5e6, 5e4)
+    beam = ContinuousBeam.uniform(SPANS, RHO, E, A, I, interior=(Support(k_t=INF), Support(*pier[:2], M_0=pier[2])),
+                                  rayleigh_ratio=0.05, rayleigh_frequencies=(1.0, 5.0))
+    s = system.coupled_system(beam, vehicle.MovingForce(P=P), V, 30)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AccuracyWarning)
+        res = simulate.simulate(simulate.prepare(s, dt=DT, t_after=0.2, position_quantities=()))
+    a0, a1 = rayleigh_coefficients(beam)
+    R_fe = _fe_reactions(SPANS, RHO * A, E * I, a0, a1, res.t, elastic={2: pier})
+    names = system.reaction_names(beam)
+    for k, name in enumerate(names):
+        tol = 1e-3 if k in (1, 2) else 5e-3
+        assert np.abs(res.histories[name][0] - R_fe[k]).max() < tol * P, name
+    for k in (1, 2):
+        y = res.histories[names[k]][0]
+        assert np.abs(y).max() == pytest.approx(np.abs(R_fe[k]).max(), rel=3e-4), names[k]
+        assert int(np.argmax(np.abs(y))) == int(np.argmax(np.abs(R_fe[k]))), names[k]
 
 
 def _general_beam(**damping):
@@ -266,3 +309,40 @@ def test_hogging_daf_is_signed_against_the_hogging_peak():
     spiked[:, i] = 5.0 * abs(lo)  # a sagging spike five times the hogging peak
     fake = dataclasses.replace(res, stats=dataclasses.replace(res.stats, max=spiked))
     assert metrics.daf(fake, s, [name])[name][0] == d[0]
+
+
+def test_static_response_to_a_point_moment():
+    """static_influence(load="moment"): a unit counter-clockwise moment on a simply supported span,
+    closed forms (reactions +-1/L, the moment jumps by -1 at the load, constant shear 1/L); Maxwell-Betti
+    against the slope of the force influence line; the reactions of a beam on elastic supports sum to
+    zero; static_correction(load="moment") is the part the modes leave out, shrinking with more modes."""
+    from vbikit.bridge import modal_values, modes, static_correction, support_positions
+
+    ss = paper_beam("simply-supported")
+    L = ss.length
+    a = np.array([0.0, 10.0, 30.0])
+    np.testing.assert_allclose(static_influence(ss, "reaction", [0.0, L], a, load="moment"),
+                               np.tile([[1 / L], [-1 / L]], (1, 3)), rtol=1e-12)
+    x = np.array([5.0, 10.0, 20.0])
+    M = static_influence(ss, "moment", x, a, load="moment")
+    closed = x[:, None] / L - (x[:, None] >= a[None, :])  # right limits: the jump at x = a is in
+    np.testing.assert_allclose(M, closed, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(static_influence(ss, "shear", x, a, load="moment"), 1 / L, rtol=1e-10)
+    eps = 1e-4
+    slope = (static_influence(ss, "displacement", [10.0 + eps], x) - static_influence(ss, "displacement",
+                                                                                    [10.0 - eps], x)) / (2 * eps)
+    np.testing.assert_allclose(static_influence(ss, "displacement", x, [10.0], load="moment")[:, 0], -slope[0],
+                               rtol=1e-6)
+    beam = _general_beam()
+    R = static_influence(beam, "reaction", support_positions(beam), [0.0, 12.0, 70.0], load="moment")
+    np.testing.assert_allclose(R.sum(axis=0), 0.0, atol=1e-12)
+    m10 = modes(ss, 10)
+    S = static_correction(m10, "moment", [20.0], [0.0, 10.0], load="moment")
+    kept = modal_values(m10, "moment", [20.0])[:, 0] / m10.omega**2 @ m10.dphi(np.array([0.0, 10.0]))
+    np.testing.assert_allclose(S[0], static_influence(ss, "moment", [20.0], [0.0, 10.0], load="moment")[0] - kept,
+                               rtol=1e-12, atol=1e-15)
+    corr = [np.abs(static_correction(modes(ss, n), "moment", [20.0], [0.0, 10.0], load="moment")).max()
+            for n in (10, 40)]
+    assert corr[1] < 0.8 * corr[0] and corr[0] < 0.05  # the modal series of a point moment converges slowly
+    with pytest.raises(ParameterError, match="load = 'torque' is unknown"):
+        static_influence(ss, "moment", [1.0], [2.0], load="torque")
