@@ -409,7 +409,7 @@ def static_peak(system, name: str, n_grid: int = 2001, X=None, signed: bool = Fa
     (first axle on to last axle off), sampled on ``n_grid`` points (more for a
     long axle train) plus the positions putting an axle on the output point or
     a support (the kinks and jumps of the moment and shear lines); the best
-    sample is refined by a bounded scalar search between its neighbours. With
+    sample is refined on three nested grids between its neighbours. With
     ``X`` (vehicles at different speeds) the peak is the largest over the
     given positions.
 
@@ -460,8 +460,6 @@ def static_extremes(system, name: str, n_grid: int = 2001, X=None) -> tuple[floa
     tuple of float
         ``(max, min)`` in the output's SI unit; each includes 0 (no load on the span).
     """
-    from scipy.optimize import minimize_scalar
-
     from .bridge import support_positions
 
     if X is not None:
@@ -481,10 +479,14 @@ def static_extremes(system, name: str, n_grid: int = 2001, X=None) -> tuple[floa
         k = int(np.argmax(sign * st))
         best = max(sign * float(st[k]), 0.0)
         lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-        if hi > lo and best > 0.0:  # refine between the neighbours of the best sample
-            res = minimize_scalar(lambda p: -sign * static_response(system, name, [p])[0], bounds=(lo, hi),
-                                  method="bounded", options={"xatol": 1e-9 * L})
-            best = max(best, -float(res.fun))
+        # refine between the neighbours of the best sample: three nested grids of 101 points, one static
+        # solve each (the spacing falls to about 1e-9 L; a bounded scalar search costs a solve per step)
+        for _ in range(3 if best > 0.0 else 0):
+            pts = np.linspace(lo, hi, 101)
+            vals = sign * static_response(system, name, pts)
+            j = int(np.argmax(vals))
+            best = max(best, float(vals[j]))
+            lo, hi = pts[max(j - 1, 0)], pts[min(j + 1, pts.size - 1)]
         out.append(sign * best)
     return out[0], out[1]
 
