@@ -713,7 +713,8 @@ def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None =
     position; the bending moment (N m, sagging positive), shear (N, ``dM/dx``)
     and deck acceleration (m/s^2) at midspan and at each position
     (``bridge_moment_at_<x>m`` ...), with the static correction of the
-    mode-acceleration method, and the support reactions (N, upward on the
+    mode-acceleration method and the internal Rayleigh damping stresses, and the support reactions (the
+    physical force of each support on the deck with its damping and inertia terms, N, upward on the
     deck; :func:`reaction_names`). Outputs a vehicle model lacks (no
     suspension, no tire) are omitted. A quantity that exists several times
     (several wheels or vehicles) is numbered (:func:`numbered`): per-wheel
