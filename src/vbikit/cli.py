@@ -632,8 +632,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", action="store_true",
                    help=f"write time/frequency-domain figures (to --out, else to the folder ./{PLOT_FOLDER})")
     p.add_argument("--envelope", type=int, metavar="N",
-                   help="max/min of deck displacement and moment at N sections, beside the static envelope: the "
-                        "governing sections are printed, the full table written to --out (envelope.csv)")
+                   help="max/min of deck displacement, moment and shear at N sections and of the reactions, "
+                        "beside the static envelope: the governing sections are printed, the full table written "
+                        "to --out (envelope.csv)")
     p.set_defaults(func=cmd_simulate)
 
     for extra in _EXTRA:
