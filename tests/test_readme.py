@@ -16,6 +16,32 @@ def api_blocks() -> list[str]:
     return re.findall(r"```python\n(.*?)```", text[start:end], flags=re.S)
 
 
+def api_sessions() -> list[tuple[str, int]]:
+    """The ```pycon blocks (``>>>`` sessions) of the README section "The Python API", in order, with the
+    README line (from 0) each starts on."""
+    text = README.read_text(encoding="utf-8")
+    start = text.index("\n## The Python API\n")
+    end = text.index("\n## ", start + 1)
+    return [(m.group(1), text.count("\n", 0, start + m.start(1)))
+            for m in re.finditer(r"```pycon\n(.*?)```", text[start:end], flags=re.S)]
+
+
+def test_readme_front_door_session_is_a_doctest(tmp_path, monkeypatch):
+    """The front-door session runs as a doctest: every printed number must match."""
+    import doctest
+
+    sessions = api_sessions()
+    assert sessions and "vbikit.simulate(" in sessions[0][0] and "to_xarray()" in sessions[0][0]
+    monkeypatch.chdir(tmp_path)  # nothing it does may depend on (or write to) the working folder
+    parser, runner = doctest.DocTestParser(), doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE)
+    out = []
+    for i, (text, line) in enumerate(sessions):
+        test = parser.get_doctest(text, {"__name__": "readme"}, f"README.md pycon block {i + 1}", str(README), line)
+        assert len(test.examples) >= 5
+        runner.run(test, out=out.append)
+    assert runner.failures == 0, "".join(out)
+
+
 def test_readme_api_section_has_the_examples():
     blocks = api_blocks()
     assert len(blocks) >= 2

@@ -1454,3 +1454,9 @@ def _run_dask(study: Study, todo, workers, scheduler, start, finished) -> int:
         if cluster is not None:
             cluster.close()
     return ran
+
+
+# ``vbikit.study(...)`` is the front door (vbikit.api.study); the module stays a module
+from ._frontdoor import make_callable as _make_callable  # noqa: E402
+
+_make_callable(__name__, "study")

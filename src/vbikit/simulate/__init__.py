@@ -1088,6 +1088,41 @@ class Results:
         n = self.stats["count"][wi]
         return self.stats["power"][wi, 0] / n, self.stats["power"][wi, 1] / n
 
+    def to_dataframe(self, case: int | None = None):
+        """The time histories as a pandas DataFrame (:func:`.frames.to_dataframe`).
+
+        Parameters
+        ----------
+        case : int, optional
+            One case of the batch (default: the only one, or every case).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index ``time`` (s), or ``(case, time)`` for several cases; columns ``x_c``, ``on_bridge``
+            and the stored outputs by name; units in ``df.attrs["units"]``.
+        """
+        from .frames import to_dataframe
+
+        return to_dataframe(self, case)
+
+    def to_xarray(self, positions=None):
+        """Histories and window statistics as an xarray Dataset (:func:`.frames.to_xarray`).
+
+        Parameters
+        ----------
+        positions : sequence of float, optional
+            The requested deck positions (m), for exact ``x`` coordinates.
+
+        Returns
+        -------
+        xarray.Dataset
+            Coordinates ``case``, ``time`` (s), ``x`` (m), ``window``; ``units`` on every variable.
+        """
+        from .frames import to_xarray
+
+        return to_xarray(self, positions)
+
 
 #: Peaks no vehicle on a road reaches: beyond them a response is taken as diverging (m/s^2, m).
 IMPLAUSIBLE_PEAKS = {"body_acceleration": 1e3, "suspension_travel": 10.0, "tire_deflection": 10.0}
@@ -2182,3 +2217,9 @@ def estimator_trace(plan: Plan, road, feedback: EstimatorFeedback, store=True, o
     tr = np.zeros((B, m + p, plan.nt))
     res = _simulate_estimator(plan, E, feedback, store, outputs, nw, trace=tr)
     return EstimatorTrace(x_hat=tr[:, :m], innovation=tr[:, m:], results=res)
+
+
+# ``vbikit.simulate(scenario, **overrides)`` is the front door (vbikit.api.simulate); the module stays a module
+from .._frontdoor import make_callable as _make_callable  # noqa: E402
+
+_make_callable(__name__, "simulate")
