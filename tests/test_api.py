@@ -76,6 +76,20 @@ def test_load_takes_a_path_a_mapping_a_scenario_or_nothing(tmp_path):
         vbikit.load({"simulation": {"spead": 25}})
 
 
+def test_a_tensile_contact_warns_as_the_cli_does():
+    from vbikit.errors import AccuracyWarning
+
+    with pytest.warns(AccuracyWarning, match="turns tensile on .*lift_off=True"):
+        run = vbikit.simulate(n_modes=2)  # the paper's car on class C at 20 m/s leaves the deck
+    assert run.summary()["contact"]["tensile"]
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AccuracyWarning)
+        lifted = vbikit.simulate(n_modes=2, lift_off=True)  # a tire that cannot pull: nothing to warn about
+    assert lifted.minimum()["contact_force"][0] >= 0.0
+
+
 def test_overrides_are_checked_before_any_work():
     with pytest.raises(ConfigError, match="did you mean 'speed'"):
         vbikit.simulate(sped=25.0)
@@ -96,6 +110,7 @@ def test_overrides_are_checked_before_any_work():
     (["--config", str(ROOT / "examples" / "continuous_bridge.toml")], {"scenario": ROOT / "examples" / "continuous_bridge.toml"}),
     (["--config", str(ROOT / "examples" / "truck.toml"), "--envelope", "5"], {"scenario": ROOT / "examples" / "truck.toml", "envelope": 5}),
 ], ids=["default", "overrides-lqr", "continuous_bridge", "truck-envelope"])
+@pytest.mark.filterwarnings("ignore::vbikit.errors.AccuracyWarning")  # the paper's car on class C lifts off
 def test_simulate_gives_the_cli_numbers(argv, call, capsys):
     """vbikit.load + vbikit.simulate: every number of ``vbikit simulate --json`` (but its settings) to 1e-12."""
     d = cli_json(["simulate", "--json"] + argv, capsys)

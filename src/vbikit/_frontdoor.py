@@ -22,6 +22,7 @@ class FrontDoorModule(types.ModuleType):
     """A module whose call is the function ``vbikit.api.<__front_door__>``."""
 
     def __call__(self, *args, **kwargs):
+        """Run ``vbikit.api.<__front_door__>(*args, **kwargs)`` (``vbikit.simulate(...)``: ``api.simulate``)."""
         api = importlib.import_module("vbikit.api")
         return getattr(api, self.__front_door__)(*args, **kwargs)
 

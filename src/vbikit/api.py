@@ -255,8 +255,42 @@ def simulate(scenario=None, *, envelope: int | None = None, values: Mapping | No
     _check_memory(s)
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging run warns (AccuracyWarning), it does not raise
         plan, res, ctl = run_case(s)
-    return Crossing(**{f.name: getattr(res, f.name) for f in fields(res)}, scenario=s, plan=plan, controller=ctl,
-                    sections=sections)
+    run = Crossing(**{f.name: getattr(res, f.name) for f in fields(res)}, scenario=s, plan=plan, controller=ctl,
+                   sections=sections)
+    _warn_if_not_physical(run)
+    return run
+
+
+def _user_level() -> int:
+    """The ``stacklevel`` of a warning issued by this function's caller that names the user's line (the first
+    frame outside the vbikit package: ``vbikit.simulate(...)`` goes through the callable module)."""
+    import sys
+
+    pkg = str(Path(__file__).resolve().parent)
+    f, level = sys._getframe(1), 1
+    while f is not None and str(Path(f.f_code.co_filename).resolve()).startswith(pkg):
+        f, level = f.f_back, level + 1
+    return level
+
+
+def _warn_if_not_physical(run: Crossing) -> None:
+    """The command line's warnings, as ``AccuracyWarning``: a tensile contact force, a bridge without equilibrium."""
+    import warnings
+
+    from . import metrics
+    from .errors import AccuracyWarning
+
+    for k, share in metrics.contact_metrics(run).items():
+        if k.startswith("tensile_share") and share[0] > 0:
+            suffix = k[len("tensile_share"):]
+            wheel = f"the contact force of wheel {suffix[1:]}" if suffix else "the contact force"
+            warnings.warn(f"{wheel} turns tensile on {100 * share[0]:.2f}% of the crossing: the wheel would leave "
+                          "the deck, which this linear model cannot represent; treat the results as physically "
+                          "invalid, or simulate with lift_off=True", AccuracyWarning, stacklevel=_user_level())
+    system = run.plan.system
+    if np.any(system.modes.rigid) and system.vehicle.load > 0:
+        warnings.warn("the bridge has rigid-body modes (free supports) and carries a static load: it has no "
+                      "equilibrium, so its displacements grow without bound", AccuracyWarning, stacklevel=_user_level())
 
 
 # ---------------------------------------------------------------- optimize

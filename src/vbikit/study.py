@@ -1,5 +1,8 @@
 """Parameter studies: sweeps of any scenario key times Monte Carlo road seeds, serial or on Dask.
 
+Called, this module is the front door: ``vbikit.study(spec, axes=..., seeds=...)`` runs a study and
+returns a DataFrame of its cases (:func:`vbikit.api.study`).
+
 A study is a base scenario, a set of *axes* (any dotted config key, e.g.
 ``vehicle.b_s``, ``simulation.speed``, ``road.class``, ``bridge.left.k_r``,
 ``controller.kind``, each with a list of values) whose cartesian product gives

@@ -1,5 +1,9 @@
 """Batched fixed-step time integration of the coupled vehicle-bridge system.
 
+Called, this module is the front door: ``vbikit.simulate(scenario, **overrides)`` runs one
+crossing of a scenario as ``vbikit simulate`` does (:func:`vbikit.api.simulate`). Its public
+names are ``__all__``; the kernel modules below it are internal.
+
 Method
 ------
 The trapezoidal rule (Crank-Nicolson) on the first-order system of
