@@ -261,6 +261,31 @@ def test_optimize_equals_the_cli(tmp_path, capsys):
     assert opt.scenario.controller.kind == "lqr"
     np.testing.assert_allclose(opt.scenario.controller.weights, best["weights"], rtol=1e-12)
     assert math.isfinite(opt.result.elapsed)
+    with pytest.raises(ConfigError, match="pso_seed= .* or road_seed="):
+        vbikit.optimize(seed=3)
+
+
+@pytest.mark.parametrize("example, controller, names", [
+    ("skyhook_comfort.toml", "skyhook", ["c_sky"]),
+    ("half_car_optimize.toml", None, ["body_acceleration", "pitch_acceleration", "suspension_travel", "tire_deflection"]),
+], ids=["hook-law", "multi-input-lqr"])
+def test_optimize_hook_and_multi_input_equal_the_cli(example, controller, names, tmp_path, capsys):
+    """The hook laws' damping and the multi-input LQR's weights: the PSO of ``vbikit optimize``, the same best."""
+    out, path = tmp_path / "opt", ROOT / "examples" / example
+    argv = ["optimize", "--out", str(out), "--particles", "3", "--iterations", "2", "--config", str(path)]
+    assert cli.main(argv + (["--controller", controller] if controller else [])) == 0
+    capsys.readouterr()
+    best = json.loads((out / "best.json").read_text())
+    opt = vbikit.optimize(path, controller=controller, particles=3, iterations=2)
+    assert list(opt.parameters) == names
+    assert_same(best.get("parameters", best.get("weights")), opt.parameters)
+    assert_same(best["ratios"], opt.ratios)
+    assert opt.fitness == pytest.approx(best["fitness"], rel=1e-12) and opt.feasible == best["feasible"]
+    tuned = opt.scenario.controller
+    if controller:
+        assert tuned.kind == controller and tuned.c_sky == opt.parameters["c_sky"]
+    else:
+        assert tuned.kind == "lqr" and list(tuned.weights) == list(opt.parameters.values())
 
 
 def test_front_door_docstring_examples():

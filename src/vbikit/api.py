@@ -348,7 +348,7 @@ def optimize(scenario=None, *, controller: str | None = None, fitness: str = "H"
     force_penalty : float
         Comfort fitness: cost per kN of RMS actuator force, 1/kN.
     particles, iterations, pso_seed : int, optional
-        Override ``[pso]`` particles, iterations and seed.
+        Override ``[pso]`` particles, iterations and seed (the road's seed is ``road_seed``).
     callback : callable, optional
         Called after every PSO iteration (``pso.minimize``'s callback).
     values : Mapping, optional
@@ -362,6 +362,9 @@ def optimize(scenario=None, *, controller: str | None = None, fitness: str = "H"
     """
     from . import tuning
 
+    if "seed" in overrides:  # `vbikit optimize --seed` is the swarm's seed, `vbikit simulate --seed` the road's
+        raise ConfigError(f"seed={overrides['seed']!r} is ambiguous in optimize: give pso_seed= (the swarm's) or "
+                          "road_seed= (the road's)")
     # as on the command line, --controller also sets the scenario's controller.kind
     s = _with_overrides(load(scenario), {**overrides, "controller": controller}, values)
     kind = controller if controller is not None else (
