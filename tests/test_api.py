@@ -159,6 +159,10 @@ def test_to_dataframe_of_a_batch_and_without_histories():
     df = res.to_dataframe()
     assert df.index.names == ["case", "time"] and df.shape == (2 * plan.nt, 3)
     np.testing.assert_array_equal(df.loc[1]["tire_force"].to_numpy(), res.histories["tire_force"][1])
+    ds = res.to_xarray()
+    assert ds.tire_force.dims == ("case", "time") and ds.tire_force.shape == (2, plan.nt)
+    assert "body_acceleration" not in ds and ds.rms_body_acceleration.shape == (2, 2)  # statistics of every output
+    np.testing.assert_array_equal(ds.rms_body_acceleration.sel(window="bridge").values, res.rms()["body_acceleration"])
     one = res.to_dataframe(case=-1)
     assert one.index.name == "time" and np.array_equal(one["tire_force"].to_numpy(), res.histories["tire_force"][1])
     none = simulate.simulate(plan, road.harmonic_profiles(road.RoadSpec("B"), seeds=[1]), store=False)
