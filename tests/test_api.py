@@ -109,7 +109,9 @@ def test_overrides_are_checked_before_any_work():
      {"speed": 25.0, "road_class": "B", "seed": 3, "controller": "lqr"}),
     (["--config", str(ROOT / "examples" / "continuous_bridge.toml")], {"scenario": ROOT / "examples" / "continuous_bridge.toml"}),
     (["--config", str(ROOT / "examples" / "truck.toml"), "--envelope", "5"], {"scenario": ROOT / "examples" / "truck.toml", "envelope": 5}),
-], ids=["default", "overrides-lqr", "continuous_bridge", "truck-envelope"])
+    (["--road-file", str(ROOT / "examples" / "class_b_profile.csv"), "--dt", "1e-3"],
+     {"road_file": ROOT / "examples" / "class_b_profile.csv", "dt": 1e-3}),
+], ids=["default", "overrides-lqr", "continuous_bridge", "truck-envelope", "measured-road"])
 @pytest.mark.filterwarnings("ignore::vbikit.errors.AccuracyWarning")  # the paper's car on class C lifts off
 def test_simulate_gives_the_cli_numbers(argv, call, capsys):
     """vbikit.load + vbikit.simulate: every number of ``vbikit simulate --json`` (but its settings) to 1e-12."""
