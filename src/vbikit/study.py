@@ -1,5 +1,8 @@
 """Parameter studies: sweeps of any scenario key times Monte Carlo road seeds, serial or on Dask.
 
+Called, this module is the front door: ``vbikit.study(spec, axes=..., seeds=...)`` runs a study and
+returns a DataFrame of its cases (:func:`vbikit.api.study`).
+
 A study is a base scenario, a set of *axes* (any dotted config key, e.g.
 ``vehicle.b_s``, ``simulation.speed``, ``road.class``, ``bridge.left.k_r``,
 ``controller.kind``, each with a list of values) whose cartesian product gives
@@ -1556,3 +1559,9 @@ def _run_dask(study: Study, todo, workers, scheduler, start, finished) -> int:
         if cluster is not None:
             cluster.close()
     return ran
+
+
+# ``vbikit.study(...)`` is the front door (vbikit.api.study); the module stays a module
+from ._frontdoor import make_callable as _make_callable  # noqa: E402
+
+_make_callable(__name__, "study")
