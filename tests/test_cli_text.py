@@ -83,7 +83,8 @@ def test_forces_in_kn_moments_in_kn_m_and_the_daf(fryba):
     assert m["daf"] == pytest.approx(summ["peak"]["bridge_midspan_moment"] / (P * 45.0 / 4), abs=2e-3)
     d = _row(text, "Bridge displacement at midspan")
     assert d["daf"] == pytest.approx(summ["daf"]["bridge_midspan_displacement"], abs=1e-4) and d["daf"] > 1.0
-    assert _row(text, "Bridge shear at midspan")["daf"] is None
+    # the shear's DAF: signed against its governing static peak (P/2 just either side of midspan)
+    assert _row(text, "Bridge shear at midspan")["daf"] == pytest.approx(summ["daf"]["bridge_midspan_shear"], abs=1e-4)
     left = _row(text, "bridge_reaction_left")
     assert left["unit"] == "kN" and left["max"] == pytest.approx(P / 1e3, rel=1e-4)  # the load over the left pin
 
@@ -94,7 +95,7 @@ def test_envelope_prints_governing_sections_and_writes_the_table(tmp_path, capsy
     out = tmp_path / "o"
     code, text, err = run(["simulate", "--config", FRYBA, "--envelope", "41", "--out", out], capsys)
     assert code == 0, err
-    assert "_at_" not in text and len(text.splitlines()) < 20
+    assert "_at_" not in text and len(text.splitlines()) < 30  # not 41 rows per quantity
     env = strict_loads((out / "summary.json").read_text())["envelope"]
     with open(out / "envelope.csv", newline="") as f:
         rows = list(csv.DictReader(f))

@@ -165,20 +165,10 @@ class Crossing(Results):
             (dynamic amplification where a static response exists; ``None`` where it is not
             defined) and, with sections, ``envelope``. SI units.
         """
-        from . import metrics
+        from .cli import crossing_summary
 
-        summ = metrics.summary(self)
-        summ["record"] = {"rms": metrics.summary(self, window="record")["rms"]}
-        summ["controller"] = self.controller.describe()
-        system = self.plan.system
-        if system.vehicle.load > 0 and not np.any(system.modes.rigid):
-            dafs = metrics.daf(self, system)
-            summ["daf"] = {k: (float(v[0]) if np.isfinite(v[0]) else None) for k, v in dafs.items()}
-        if self.sections:
-            env = metrics.envelope(self, system, np.asarray(self.sections))
-            summ["envelope"] = {k: (np.asarray(v)[0] if np.ndim(v) == 2 else np.asarray(v)).tolist()
-                                for k, v in env._asdict().items()}
-        return summ
+        sections = np.asarray(self.sections) if self.sections else None
+        return crossing_summary(self.plan, self, self.controller, sections)[0]
 
     def to_xarray(self, positions=None):
         """Histories and statistics as an xarray Dataset (:meth:`Results.to_xarray`), with the scenario.

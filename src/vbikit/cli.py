@@ -332,20 +332,30 @@ def cmd_simulate(args) -> int:
         return _simulate(args, s, out, metrics, plot_responses, sections)
 
 
-def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
-    from .files import FileSet
+def crossing_summary(plan, res, ctl, sections=None) -> tuple[dict, object]:
+    """What ``vbikit simulate --json`` reports of a crossing, but its settings: window statistics, signed
+    extremes and their times, the record's RMS, the controller, the DAF and, with ``sections``, the
+    envelope (SI units). One source for the command line and ``vbikit.simulate(...).summary()``.
 
-    # a non-finite result is reported below, in one line; the warnings of the run are shown only if it is not
-    with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", AccuracyWarning)
-        plan, res, ctl = run_case(s)
-        summ = metrics.summary(res)
-        summ["extremes"] = metrics.extremes(res)  # signed max and min over the same window, and their times
-        summ["record"] = {"rms": metrics.summary(res, window="record")["rms"]}
+    Parameters
+    ----------
+    plan : simulate.Plan
+    res : simulate.Results
+    ctl : controller (``describe()``)
+    sections : array of float, optional
+        Envelope sections, m.
+
+    Returns
+    -------
+    summary : dict
+    envelope : metrics.Envelope or None
+    """
+    from . import metrics
+
+    summ = metrics.summary(res)
+    summ["extremes"] = metrics.extremes(res)  # signed max and min over the same window, and their times
+    summ["record"] = {"rms": metrics.summary(res, window="record")["rms"]}
     summ["controller"] = ctl.describe()
-    # every parameter the crossing used (a smooth or measured road has no class or seed)
-    summ["settings"] = _settings_block(s)  # an ideal support's k_t = inf written as "inf"
-    summ["settings"]["simulation"]["dt"] = plan.dt
     if plan.system.vehicle.load > 0 and not np.any(plan.system.modes.rigid):
         summ["daf"] = {k: (float(v[0]) if np.isfinite(v[0]) else None) for k, v in metrics.daf(res, plan.system).items()}
     env = None
@@ -354,6 +364,20 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
         summ["envelope"] = {k: (np.asarray(v)[0] if np.ndim(v) == 2 else np.asarray(v)).tolist()
                             for k, v in env._asdict().items()}
         summ["envelope"].update(_envelope_times(env, res))
+    return summ, env
+
+
+def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
+    from .files import FileSet
+
+    # a non-finite result is reported below, in one line; the warnings of the run are shown only if it is not
+    with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", AccuracyWarning)
+        plan, res, ctl = run_case(s)
+        summ, env = crossing_summary(plan, res, ctl, sections)
+    # every parameter the crossing used (a smooth or measured road has no class or seed)
+    summ["settings"] = _settings_block(s)  # an ideal support's k_t = inf written as "inf"
+    summ["settings"]["simulation"]["dt"] = plan.dt
     _check_summary_finite(summ, s)
     for w in caught:
         warnings.showwarning(w.message, w.category, w.filename, w.lineno)
@@ -478,9 +502,12 @@ def _envelope_outputs(s, sections) -> set:
     return {position_name(q, float(x)) for q in POSITION_QUANTITIES for x in sections} - own
 
 
-def _envelope_quantities(env: dict) -> list[str]:
-    """The quantities an envelope mapping holds (``displacement``, ``moment``, ...), in its order."""
-    return [k[:-4] for k in env if k.endswith("_max") and not k.startswith(("static_", "t_"))]
+def _envelope_quantities(env: dict, per_section: bool = False) -> list[str]:
+    """The quantities an envelope mapping holds (``displacement``, ``moment``, ...), in its order (``per_section``:
+    only those with a value at every section, not the reactions, one per support)."""
+    n = len(env["x"]) if "x" in env else None
+    return [k[:-4] for k in env if k.endswith("_max") and not k.startswith(("static_", "t_")) and env[k] is not None
+            and (not per_section or (np.ndim(env[k]) >= 1 and np.shape(env[k])[-1] == n and k != "reaction_max"))]
 
 
 def _envelope_times(env, res) -> dict:
@@ -489,7 +516,7 @@ def _envelope_times(env, res) -> dict:
     from .system import position_name
 
     out = {}
-    for q in _envelope_quantities(env._asdict()):
+    for q in _envelope_quantities(env._asdict(), per_section=True):
         t_hi, t_lo = [], []
         for x in np.asarray(env.x, dtype=float):
             h = res.histories.get(position_name(q, float(x)))
@@ -507,7 +534,7 @@ _ENVELOPE_WORDS = {"displacement": "deck displacement (upward +)", "moment": "be
 
 def _envelope_csv(env: dict) -> str:
     """The full envelope table (one row per section), SI units in the column names."""
-    qs = _envelope_quantities(env)
+    qs = _envelope_quantities(env, per_section=True)
     cols = [("x_m", env["x"])]
     for q in qs:
         u = _ENVELOPE_UNITS.get(q, "SI").replace(" ", "_")
@@ -532,7 +559,7 @@ def _print_envelope(env: dict, out) -> None:
     print(f"Envelope at {len(x)} sections, x = {x[0]:g}..{x[-1]:g} m, over the whole record (governing sections; "
           "static: the axle loads at rest, every position on the span)")
     print(f"  {'quantity':<30} {'':>4} {'value':>11} {'at x (m)':>9} {'at t (s)':>9} {'static':>11} {'ratio':>7}  unit")
-    for q in _envelope_quantities(env):
+    for q in _envelope_quantities(env, per_section=True):
         scale, u = _text_unit(_ENVELOPE_UNITS.get(q, ""))
         for what, pick in (("max", np.argmax), ("min", np.argmin)):
             vals = np.asarray(env[f"{q}_{what}"], dtype=float)
@@ -543,6 +570,12 @@ def _print_envelope(env: dict, out) -> None:
             name = _ENVELOPE_WORDS.get(q, q) if what == "max" else ""
             print(f"  {name:<30} {what:>4} {_num_text(float(vals[j]), scale)} {x[j]:9.4g} {_num_text(t_at, 1.0, 9)} "
                   f"{_num_text(st, scale)} {ratio}  {u}")
+    for q in _envelope_quantities(env):
+        if q in _envelope_quantities(env, per_section=True):
+            continue
+        scale, u = _text_unit(_ENVELOPE_UNITS.get(q, "N"))
+        for j, (hi, lo) in enumerate(zip(env[f"{q}_max"], env[f"{q}_min"], strict=True)):
+            print(f"  {q} {j + 1} (support): max {_num_text(float(hi), scale)} min {_num_text(float(lo), scale)}  {u}")
     where = (f"written to {Path(out) / 'envelope.csv'}" if out is not None else
              "not shown: --out DIR writes it (envelope.csv), --json prints it")
     print(f"  the full table ({len(x)} sections) {where}")

@@ -1391,7 +1391,7 @@ def local_cluster(workers: int):
             return distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                             env=dict(_WORKER_ENV), dashboard_address=None,
                                             scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                            silence_logs=logging.ERROR)
+                                            silence_logs=logging.CRITICAL)  # a task's error reaches the driver
     finally:
         # the Nanny copies its pre-spawn environment into this process: undo that
         for k, v in saved.items():
