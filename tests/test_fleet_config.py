@@ -199,7 +199,8 @@ BAD = [
     (FAST + "[[vehicles]]\nm_s = -1\n", "vehicles.1.m_s = -1.0 must be > 0 kg"),
     (FAST + "[vehicles]\nmodel = 'quarter-car'\n", "[vehicles] must be an array of tables"),
     (FAST + "[[vehicles]]\n[[vehicles]]\nx_start = -20\n[controller]\nkind = 'lqr'\n",
-     "controller.kind = 'lqr' designs the LQR of one quarter car; this scenario has 2 vehicles"),
+     "controller.kind = 'lqr' designs the LQR of one vehicle (a quarter car, or one actuator per axle of a half "
+     "car or a truck); this scenario has 2 vehicles"),
     (FAST + "[vehicle]\nmodel = 'moving-mass'\n[controller]\nkind = 'lqr'\n",
      "controller.kind = 'lqr' needs a vehicle with actuators; vehicle.model = 'moving-mass'"),
     (FAST + "[[vehicles]]\nmodel = 'moving-force'\n[controller]\nkind = 'lqr'\n",
@@ -247,10 +248,10 @@ def test_list_parameters_pass_through_and_name_the_table(tmp_path, capsys, axle_
 def test_lqr_and_pso_stay_quarter_car_only(tmp_path, capsys):
     cfg = _write(tmp_path, TWO)
     code, _, err = run(["simulate", "--config", cfg, "--controller", "lqr"], capsys)
-    assert code == 2 and "designs the LQR of one quarter car; this scenario has 2 vehicles" in err
+    assert code == 2 and "designs the LQR of one vehicle" in err and "this scenario has 2 vehicles" in err
     out = tmp_path / "pso"
     code, _, err = run(["optimize", "--config", cfg, "--out", out, "--iterations", "1"], capsys)
-    assert code == 2 and err.count("\n") == 1 and "vbikit optimize tunes the LQR of one quarter car" in err
+    assert code == 2 and err.count("\n") == 1 and "vbikit optimize tunes the controller of one vehicle" in err
     code, _, err = run(["optimize", "--config", _write(tmp_path, "[simulation]\nlift_off = true\n", "l.toml"),
                         "--out", out], capsys)
     assert code == 2 and "simulation.lift_off = true is not supported there" in err

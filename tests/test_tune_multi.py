@@ -30,7 +30,10 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "half_car_optimize.
 
 @pytest.fixture(scope="module")
 def scenario():
-    return config.with_values(config.load(EXAMPLE), {"road.n_harmonics": 400})
+    # the example's former weights and box (these tests' numbers; the example now starts feasible)
+    return config.with_values(config.load(EXAMPLE), {"road.n_harmonics": 400,
+                                                     "controller.weights": [1e8, 1.96e8, 1e12, 1e14],
+                                                     "pso.lower": 1e5, "pso.upper": 1e15})
 
 
 @pytest.fixture(scope="module")

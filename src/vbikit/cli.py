@@ -251,8 +251,9 @@ def _split_numbered(name: str) -> tuple[str, str]:
     return name, ""
 
 
-def _label(name: str, unit: str | None = None) -> tuple[str, str]:
-    """Label and unit of an output for the CLI's table (a numbered output: its quantity's, with what it counts)."""
+def _label(name: str, unit: str | None = None, parts=None) -> tuple[str, str]:
+    """Label and unit of an output for the CLI's table (a numbered output: its quantity's, with what it counts;
+    ``parts``, ``report.output_parts``: the tractor, the trailer, the vehicle an axle belongs to, by name)."""
     from .report import LABELS
 
     from .system import OUTPUTS
@@ -261,12 +262,16 @@ def _label(name: str, unit: str | None = None) -> tuple[str, str]:
     if num:  # the unit of the quantity (a numbered name is not in system.OUTPUTS)
         unit = "rad/s^2" if base == "pitch_acceleration" else OUTPUTS.get(base, unit)
     lab, u = LABELS.get(base, (base if num else name, unit or _bridge_unit(base)))
-    if num:
+    if num and parts is not None:  # whose: "body acceleration, trailer", "tire force, axle 3 (trailer)"
+        from .report import output_label
+
+        lab = lab + output_label(name, parts)[0][len(output_label(base)[0]):]
+    elif num:
         lab = f"{lab}, {_NUMBERED_BY.get(base, 'wheel')} {num}"
     return lab, (unit or u).replace("$^2$", "^2")
 
 
-def _print_summary(summ: dict, title: str, units: dict | None = None) -> None:
+def _print_summary(summ: dict, title: str, units: dict | None = None, parts=None) -> None:
     units = units or {}
     print(title)
     print(f"RMS and peak over the {summ['window']} window")
@@ -274,7 +279,7 @@ def _print_summary(summ: dict, title: str, units: dict | None = None) -> None:
     for k in summ["rms"]:
         if _split_numbered(k)[0] == "suspension_velocity":
             continue
-        lab, unit = _label(k, units.get(k))
+        lab, unit = _label(k, units.get(k), parts)
         print(f"  {lab:<36} {summ['rms'][k]:13.5g} {summ['peak'][k]:13.5g}  {unit}")
     for k, v in summ.items():
         if k.startswith("wk_rms_"):
@@ -338,6 +343,13 @@ def cmd_simulate(args) -> int:
         return _simulate(args, s, out, metrics, plot_responses, sections)
 
 
+def _parts(s):
+    """Whose each numbered output is (tractor, trailer, vehicle 2 ...), for the plots' labels."""
+    from .report import output_parts
+
+    return output_parts(s.fleet)
+
+
 def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
     from . import config
     from .files import FileSet
@@ -375,14 +387,15 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
             _write_histories(fs.path("histories.csv"), res)
             for name in names:
                 plot_responses({ctl.describe(): (res.t, res.histories[name][0], res.dt)}, name,
-                               fs.path(f"{name}.png"))
+                               fs.path(f"{name}.png"), parts=_parts(s))
             if env is not None and args.plot:
                 from .report import plot_envelope
 
                 plot_envelope(env, fs.path("envelope.png"))
     else:
         for name in names:
-            plot_responses({ctl.describe(): (res.t, res.histories[name][0], res.dt)}, name, Path(f"{name}.png"))
+            plot_responses({ctl.describe(): (res.t, res.histories[name][0], res.dt)}, name, Path(f"{name}.png"),
+                           parts=_parts(s))
         if env is not None and args.plot:
             from .report import plot_envelope
 
@@ -395,7 +408,8 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
     who = (f"of {len(fleet)} vehicles at {', '.join(f'{v:g}' for v in speeds)} m/s" if len(fleet) > 1 else
            f"at {fleet[0].speed:g} m/s")
     lift = ", lift-off" if s.simulation.lift_off else ""
-    _print_summary(summ, f"Crossing {who}, {ctl.describe()}{lift}, dt = {plan.dt:g} s", dict(zip(res.names, res.units)))
+    _print_summary(summ, f"Crossing {who}, {ctl.describe()}{lift}, dt = {plan.dt:g} s", dict(zip(res.names, res.units)),
+                   _parts(s))
     if out is not None:
         print(f"summary and time histories written to {args.out}")
     return 0
@@ -416,7 +430,9 @@ def _common(p, road=False, sim=False, ctrl=False):
         p.add_argument("--dt", type=float, help="time step, s")
     if ctrl:
         p.add_argument("--controller", choices=["passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid"])
-        p.add_argument("--weights", type=float, nargs=3, metavar=("T1", "T2", "T3"))
+        p.add_argument("--weights", type=float, nargs="+", metavar="W",
+                       help="LQR/LQG weights, as [controller] weights (config.WEIGHTS_THETA): theta_1 theta_2 "
+                            "theta_3; a half car's or truck's LQR also takes 4 per kind or one per cost output")
         p.add_argument("--reading", choices=["road-aware", "road-blind"])
         p.add_argument("--design", choices=["coupled", "vehicle"])
         p.add_argument("--schedule", choices=["frozen", "constant"])
@@ -509,7 +525,12 @@ class _Progress:
         el = state["elapsed"]
         done = max(it - state.get("start_iteration", 0), 1)
         rem = el / done * (self.total - it)
-        msg = f"iteration {it}/{self.total}  best fitness {state['best_cost']:.5f}  elapsed {el:.1f} s  remaining {rem:.1f} s"
+        # the fitness the result reports (tuning adds it; the PSO's cost ranks an infeasible particle n higher)
+        if "best_fitness" in state:
+            best = f"best fitness {state['best_fitness']:.5f} ({'feasible' if state['best_feasible'] else 'infeasible'})"
+        else:
+            best = f"best cost {state['best_cost']:.5f}"
+        msg = f"iteration {it}/{self.total}  {best}  elapsed {el:.1f} s  remaining {rem:.1f} s"
         if self.tty:
             w = 24
             fill = int(w * it / self.total)
@@ -680,8 +701,11 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
             "parameters": params,
             "fitness": float(res.H), "feasible": bool(res.feasible),
             "ratios": {k: float(v) for k, v in zip(ratio_names, res.ratios)},
+            "improves_on_passive": _improves(fitness, res.ratios),
             "particles": opts.particles, "iterations": int(res.pso.iterations), "pso_seed": seed,
             "elapsed_s": float(res.elapsed), "vbikit": __version__}
+    if prob.c_passive is not None:
+        best["c_passive"] = prob.c_passive  # the damper's setting on the passive reference car, N s/m
     best_s = config.with_values(s, {"controller.kind": kind, **{f"controller.{k}": v for k, v in params.items()}})
     rows = report.history_rows(res.pso)
     with FileSet(out) as fs:
@@ -690,6 +714,22 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
         fs.write_text("best.toml", f"# written by vbikit {__version__}: the tuned {kind} law and every parameter "
                       "of the run\n" + config.to_toml(best_s, full=True))
     return best
+
+
+def _improves(fitness: str, ratios) -> bool:
+    """Whether a tuned controller beats the passive car in what its fitness optimises: the ``W_k``-weighted
+    body acceleration (comfort, the first ratio) or the sum of the RMS ratios (H, below their count)."""
+    r = [float(x) for x in ratios]
+    return bool(r[0] < 1.0) if fitness == "comfort" else bool(sum(r) < len(r))
+
+
+def _verdict(best: dict) -> str:
+    """``feasible``/``INFEASIBLE``, and whether the tuning beats the passive car in its objective."""
+    if not best["feasible"]:
+        return "INFEASIBLE: a constraint is not met"
+    if best.get("improves_on_passive", True):
+        return "feasible"
+    return "feasible, but no better than the passive car in its objective"
 
 
 def _tuning_choice(args, stored=None) -> dict:
@@ -800,8 +840,10 @@ def _cmd_optimize_hook(args) -> int:
     print(f"PSO of the {best['mode']} {best['controller']} ({fitness} fitness): {best['particles']} particles x "
           f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
     print("  " + ", ".join(f"{k} = {v:.4g} N s/m" for k, v in best["parameters"].items())
-          + f"; fitness {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
+          + f"; fitness {best['fitness']:.5f} ({_verdict(best)}): "
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
+    if "c_passive" in best:
+        print(f"  passive reference: the same car with its damper held at c_passive = {best['c_passive']:.4g} N s/m")
     print(f"results written to {out} (best.json, best.toml, history.csv)")
     return 0
 

@@ -47,6 +47,9 @@ __all__ = [
     "ControllerConfig",
     "PSOConfig",
     "Scenario",
+    "check_weights",
+    "weights_rule",
+    "controller_keys",
     "load",
     "loads",
     "from_dict",
@@ -424,7 +427,9 @@ class ControllerConfig:
     empty: the defaults) and ``noise_seed``, its road model from ``[road]``; the
     hook laws (``control.Hook``; one per suspension of any vehicle with an actuator along each):
     ``c_sky``, ``c_ground`` (N s/m), ``mode`` (``semi-active``: a
-    controllable damper, or ``active``), ``c_min``, ``c_max`` (the damper's range, N s/m);
+    controllable damper, or ``active``), ``c_min``, ``c_max`` (the damper's range, N s/m), ``c_passive``
+    (the damper's fixed setting on the passive reference car of a tuning, N s/m; default the middle of
+    the range);
     ``force_limit`` (N) for every active kind. ``c_sky`` and ``c_ground`` default to the chosen
     law's own defaults (``control.Skyhook`` ...). A real actuator (``system.Actuator``):
     ``bandwidth`` (Hz, first-order lag), ``rate_limit`` (N/s), ``sample_rate`` (Hz, zero-order
@@ -446,6 +451,7 @@ class ControllerConfig:
     mode: str = "semi-active"
     c_min: float = 0.0
     c_max: float = 5000.0
+    c_passive: float | None = None
     bandwidth: float | None = None
     rate_limit: float | None = None
     sample_rate: float | None = None
@@ -459,12 +465,21 @@ class ControllerConfig:
     def __post_init__(self):
         if self.kind not in CONTROLLER_KINDS:
             raise ParameterError(f"controller.kind = {self.kind!r} must be one of {', '.join(CONTROLLER_KINDS)}")
+        if self.kind in ("lqr", "lqg"):
+            check_weights(self.weights, self.kind, None)  # the count any vehicle takes (Scenario: this vehicle's)
         self.lqr()  # control.LQR validates every other key
         if self.preview and self.kind != "lqr":
             raise ParameterError(f"controller.preview = {self.preview!r} is a wheelbase preview of the LQR: it needs "
                                  f"controller.kind = 'lqr' (got {self.kind!r})")
         if self.kind in _HOOKS:
             self.hook()
+        if self.c_passive is not None:
+            from .errors import check_finite
+
+            check_finite("controller.c_passive", self.c_passive)
+            if not self.c_min <= self.c_passive <= self.c_max:
+                raise ParameterError(f"controller.c_passive = {self.c_passive!r} N s/m must lie in the damper's range "
+                                     f"[c_min, c_max] = [{self.c_min!r}, {self.c_max!r}]")
         if self.kind == "lqg":
             self.lqg()
         if self.actuator() is not None and self.preview:
@@ -534,6 +549,19 @@ class ControllerConfig:
         return LQG(weights=self.weights, sensors=self.sensors, seed=self.noise_seed, reading=self.reading,
                    design=self.design, road_class=road_class, r=self.r, force_limit=self.force_limit, n_min=n_min, **kw)
 
+    def passive_damping(self) -> float:
+        """The semi-active damper's fixed setting on the passive reference car, N s/m.
+
+        ``c_passive``, or the middle of the damper's range ``(c_min + c_max) / 2`` when it is not
+        given: the passive reference of a car with a semi-active damper is that car with the
+        damper held at one setting (a passive damper), not the car without it.
+
+        Returns
+        -------
+        float
+        """
+        return float(self.c_passive) if self.c_passive is not None else 0.5 * (self.c_min + self.c_max)
+
     def hook(self):
         """The skyhook, groundhook or hybrid law these settings describe (``kind`` one of them).
 
@@ -546,6 +574,99 @@ class ControllerConfig:
         cls = {"skyhook": control.Skyhook, "groundhook": control.Groundhook, "hybrid": control.Hybrid}[self.kind]
         kw = {k: getattr(self, k) for k in ("c_sky", "c_ground") if getattr(self, k) is not None}
         return cls(mode=self.mode, c_min=self.c_min, c_max=self.c_max, force_limit=self.force_limit, **kw)
+
+
+#: What ``[controller] weights`` holds, by controller and vehicle (one rule for TOML, the CLI's ``--weights``
+#: and the API, :func:`check_weights`): the paper's three, theta_1 on the body acceleration (1/(m/s^2)^2),
+#: theta_2 on the suspension travel and theta_3 on the tire deflection (1/m^2), on any vehicle and for both
+#: the LQR and the LQG (several axles: the same theta on every axle, the pitch acceleration weighted
+#: theta_1 (wheelbase/2)^2). The LQR of a vehicle with one actuator per axle also takes four, one per kind
+#: (body, pitch, travel, tire), or one per cost output in the order of ``control.cost_outputs`` (the half
+#: car's six: body, pitch, suspension_travel_1, suspension_travel_2, tire_deflection_1, tire_deflection_2).
+WEIGHTS_THETA = "3 (theta_1 body acceleration, theta_2 suspension travel, theta_3 tire deflection)"
+WEIGHTS_MULTI = (f"{WEIGHTS_THETA}, 4 per kind (body acceleration, pitch acceleration, suspension travel, tire "
+                 "deflection), or one per cost output in the order of control.cost_outputs (6 on the half car: body "
+                 "and pitch acceleration, suspension travel 1 and 2, tire deflection 1 and 2)")
+
+
+def weights_rule(kind: str, model: str) -> tuple[tuple[int, ...] | None, str]:
+    """The counts ``[controller] weights`` may have for a controller on a vehicle model, and their order.
+
+    Parameters
+    ----------
+    kind : {"lqr", "lqg"}
+        The controller.
+    model : str or None
+        The (first) vehicle's model (``vehicle.VEHICLE_MODELS``); None: not known yet (the LQR's
+        widest rule).
+
+    Returns
+    -------
+    (tuple of int or None, str)
+        The allowed counts (``None``: 3, 4, or one per cost output, any count from 3 on; the design
+        checks the per-output count) and the rule in words.
+    """
+    if kind == "lqr" and model != "quarter-car":  # (None: a vehicle not yet known, the widest rule)
+        return None, WEIGHTS_MULTI
+    return (3,), WEIGHTS_THETA
+
+
+def check_weights(weights, kind: str, model: str, key: str = "controller.weights") -> None:
+    """Refuse weights whose count the controller on that vehicle does not take (:data:`WEIGHTS_THETA`).
+
+    Parameters
+    ----------
+    weights : sequence of float
+    kind : {"lqr", "lqg"}
+    model : str or None
+        The (first) vehicle's model (None: not known yet).
+    key : str
+        How the message names the weights (``--weights`` on the command line).
+
+    Returns
+    -------
+    None
+        Raises :class:`errors.ParameterError` with the expected count and order.
+    """
+    w = list(weights) if isinstance(weights, (tuple, list)) else None
+    if w is None or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in w):
+        return  # a batch or another type: the controller's own checks
+    counts, rule = weights_rule(kind, model)
+    if (len(w) in counts) if counts is not None else len(w) >= 3:
+        return
+    on = f" on a {model!r}" if model is not None else ""
+    raise ParameterError(f"{key} = {w!r} has {len(w)} number{'s' if len(w) != 1 else ''}: controller.kind = "
+                         f"{kind!r}{on} takes {rule}")
+
+
+#: The ``[controller]`` keys of a real actuator, read by every controller but the passive one.
+_ACTUATOR_KEYS = ("bandwidth", "rate_limit", "sample_rate", "delay")
+#: The ``[controller]`` keys each kind reads (``kind`` itself included).
+_CONTROLLER_KEYS = {
+    "passive": ("kind",),
+    "lqr": ("kind", "weights", "reading", "design", "schedule", "r", "force_limit", "preview", "preview_method",
+            *_ACTUATOR_KEYS),
+    "lqg": ("kind", "weights", "reading", "design", "r", "force_limit", "sensors", "noise", "noise_seed",
+            *_ACTUATOR_KEYS),
+    "skyhook": ("kind", "c_sky", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
+    "groundhook": ("kind", "c_ground", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
+    "hybrid": ("kind", "c_sky", "c_ground", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
+}
+
+
+def controller_keys(kind: str) -> tuple[str, ...]:
+    """The ``[controller]`` keys a controller kind reads (what a full scenario, e.g. ``best.toml``, records).
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`CONTROLLER_KINDS`.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return _CONTROLLER_KEYS[kind]
 
 
 #: The ``[controller] kind`` values.
@@ -622,6 +743,9 @@ class Scenario:
     vehicles: tuple = ()  # FleetEntry per [[vehicles]] table; empty: the one [vehicle]
 
     def __post_init__(self):
+        if self.controller.kind in ("lqr", "lqg"):
+            check_weights(self.controller.weights, self.controller.kind,
+                          self.vehicles[0].vehicle.model if self.vehicles else self.vehicle.model)
         if not self.vehicles:
             return
         object.__setattr__(self, "vehicles", tuple(self.vehicles))
@@ -654,9 +778,10 @@ class Scenario:
                                          f"[{b0:g}, {b1:g}] m): move their x_start apart")
         n = len(spans)
         if self.controller.kind == "lqr" and n > 1:  # (one vehicle of another model: build_controller)
-            raise ParameterError(f"controller.kind = 'lqr' designs the LQR of one quarter car; this scenario has "
-                                 f"{n} vehicles (LQR for several vehicles or actuators is not available yet): use "
-                                 "controller.kind = 'passive'")
+            raise ParameterError(f"controller.kind = 'lqr' designs the LQR of one vehicle (a quarter car, or one "
+                                 f"actuator per axle of a half car or a truck); this scenario has {n} vehicles: use "
+                                 "controller.kind = 'passive', or a hook law (skyhook, groundhook, hybrid) at every "
+                                 "suspension")
 
     @property
     def fleet(self) -> tuple:
@@ -972,9 +1097,11 @@ def to_dict(s: Scenario, full: bool = False) -> dict:
     sim["positions"] = list(sim["positions"])
     sim["position_quantities"] = list(sim["position_quantities"])
     ctrl = {k: v for k, v in asdict(s.controller).items() if v is not None}
-    ctrl["weights"] = list(ctrl["weights"])
-    ctrl["sensors"] = list(ctrl["sensors"])
-    ctrl["noise"] = list(ctrl["noise"])
+    if full:  # only the keys the chosen controller reads (a passive run records no LQR weights)
+        ctrl = {k: v for k, v in ctrl.items() if k in controller_keys(s.controller.kind)}
+    for k in ("weights", "sensors", "noise"):
+        if k in ctrl:
+            ctrl[k] = list(ctrl[k])
     pso = {k: v for k, v in asdict(s.pso).items() if v is not None}
     pso["road_seeds"] = list(pso["road_seeds"])
     return {"bridge": bridge, "road": road, "vehicles" if s.vehicles else "vehicle": vehicle, "simulation": sim,
@@ -1353,8 +1480,9 @@ def check_one_quarter_car(s: Scenario, what: str, actuator: bool = False) -> Non
     """
     fleet = s.fleet
     if len(fleet) > 1:
-        raise ParameterError(f"{what} tunes the LQR of one quarter car; this scenario has {len(fleet)} vehicles "
-                             "([[vehicles]]): LQR for several vehicles or actuators is not available yet")
+        raise ParameterError(f"{what} tunes the controller of one vehicle; this scenario has {len(fleet)} vehicles "
+                             "([[vehicles]]): tune one, as a quarter car or with one actuator per axle (a half "
+                             "car, a truck)")
     key, model = vehicle_model(s)
     if model != "quarter-car":
         raise ParameterError(f"{what} tunes the LQR of a quarter car; {key} = {model!r} (use 'quarter-car')")
@@ -1518,8 +1646,7 @@ def build_controller(s: Scenario, weights=None):
         # a vehicle with one actuator per axle: the multi-input LQR (control.MultiLQR, docs/model.md §9)
     law = s.controller.lqr(weights, n_min=s.road.n_min)
     if model == "quarter-car" and isinstance(law, control.MultiLQR):
-        raise ParameterError(f"controller.weights = {list(s.controller.weights)!r}: a quarter car takes three weights "
-                             "(theta_1, theta_2, theta_3); four or more are the per-kind or per-output weights of a "
-                             "vehicle with one actuator per axle")
+        raise ParameterError(f"controller.weights = {list(s.controller.weights)!r}: controller.kind = "
+                             f"{s.controller.kind!r} on a 'quarter-car' takes {WEIGHTS_THETA}")
     act = s.controller.actuator()
     return law if act is None else control.Actuated(law, act)

@@ -371,8 +371,9 @@ class _PSOLog:
 
     def __call__(self, it: int, state: dict):
         if it % self.every == 0 or it == self.total:
-            self.log(f"       {self.label}: iteration {it}/{self.total}, best fitness H {state['best_cost']:.5f}, "
-                     f"{state['elapsed']:.1f} s")
+            H = state.get("best_fitness", state["best_cost"])  # the result's fitness (tuning adds it)
+            self.log(f"       {self.label}: iteration {it}/{self.total}, best fitness H {H:.5f}"
+                     f"{'' if state.get('best_feasible', True) else ' (infeasible)'}, {state['elapsed']:.1f} s")
         return False
 
 

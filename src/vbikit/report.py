@@ -21,7 +21,8 @@ from .files import atomic_write_text, default_file_mode  # atomic_write_text re-
 from .metrics import amplitude_spectrum
 
 __all__ = ["preload_pyplot", "atomic_write_text", "atomic_savefig", "write_json", "plot_modes", "plot_road",
-           "plot_responses", "plot_metric", "plot_convergence", "plot_landscape", "LABELS", "SPECTRUM_DEFINITION",
+           "plot_responses", "output_label", "axis_label", "output_parts", "OutputParts", "QUANTITIES",
+           "plot_metric", "plot_convergence", "plot_landscape", "LABELS", "SPECTRUM_DEFINITION",
            "PlausibilityLimits", "Flag", "plausibility_flags", "TuningFiles", "tuning_record",
            "write_tuning_files", "markdown_to_html"]
 
@@ -72,6 +73,145 @@ LABELS = {
 }
 
 
+#: Each output quantity: its name in words, the unit it is shown in, and the factor from SI to that unit.
+QUANTITIES = {
+    "body_acceleration": ("body acceleration", "m/s^2", 1.0),
+    "pitch_acceleration": ("pitch acceleration", "rad/s^2", 1.0),
+    "suspension_travel": ("suspension travel", "mm", 1e3),
+    "suspension_velocity": ("suspension velocity", "m/s", 1.0),
+    "tire_deflection": ("tire deflection", "mm", 1e3),
+    "tire_force": ("tire force", "kN", 1e-3),
+    "contact_force": ("contact force (with the weight)", "kN", 1e-3),
+    "actuator_force": ("actuator force", "kN", 1e-3),
+    "airborne_share": ("airborne share", "-", 1.0),
+    "bridge_contact_displacement": ("bridge displacement under the wheel", "mm", 1e3),
+    "bridge_midspan_displacement": ("bridge displacement at midspan", "mm", 1e3),
+    "bridge_midspan_moment": ("bridge bending moment at midspan (sagging +)", "kN m", 1e-3),
+    "bridge_midspan_shear": ("bridge shear at midspan", "kN", 1e-3),
+    "bridge_midspan_acceleration": ("bridge acceleration at midspan", "m/s^2", 1.0),
+    "bridge_reaction": ("support reaction", "kN", 1e-3),
+}
+#: Position quantities (``bridge_<q>_at_<x>``): name, unit, factor.
+_AT = {"displacement": ("bridge displacement", "mm", 1e3),
+       "moment": ("bridge bending moment (sagging +)", "kN m", 1e-3),
+       "shear": ("bridge shear", "kN", 1e-3),
+       "acceleration": ("bridge acceleration", "m/s^2", 1.0)}
+#: What the number of a numbered quantity counts: axles (wheels), bodies or actuators.
+_COUNTS = {"body_acceleration": "body", "pitch_acceleration": "body", "actuator_force": "axle",
+           "suspension_travel": "axle", "suspension_velocity": "axle"}
+
+
+class OutputParts(NamedTuple):
+    """Whose each numbered output is (:func:`output_parts`): a name per body and per axle of the scenario.
+
+    Attributes
+    ----------
+    bodies : tuple of str
+        ``"tractor"``, ``"trailer"``, ``"vehicle 2"`` ... (empty names for one vehicle of one body).
+    axles : tuple of str
+        The same per axle (wheel), front to rear, vehicle by vehicle.
+    """
+
+    bodies: tuple
+    axles: tuple
+
+
+def output_parts(fleet) -> OutputParts:
+    """The names of the bodies and axles of a scenario's vehicles, in the numbering of the outputs.
+
+    Parameters
+    ----------
+    fleet : sequence of system.Placed
+        ``config.Scenario.fleet``.
+
+    Returns
+    -------
+    OutputParts
+        A tractor-trailer's bodies are ``tractor`` and ``trailer`` (and its axles theirs); with several
+        vehicles each name is prefixed by ``vehicle i``.
+    """
+    from .vehicle import MovingForce, MovingMass, TractorTrailer
+
+    bodies, axles = [], []
+    several = len(fleet) > 1
+    for i, p in enumerate(fleet, start=1):
+        v = p.vehicle
+        own = f"vehicle {i}" if several else ""
+        if isinstance(v, TractorTrailer):
+            nt, nr = len(v.tractor_axles), len(v.trailer_axles)
+            b = [f"{own} {n}".strip() for n in ("tractor", "trailer")]
+            bodies += b
+            axles += [b[0]] * nt + [b[1]] * nr
+            continue
+        n_w = v.matrices(gravity=False).n_wheels
+        if not isinstance(v, (MovingForce, MovingMass)):
+            bodies.append(own)
+        axles += [own] * n_w
+    return OutputParts(tuple(bodies), tuple(axles))
+
+
+def output_label(name: str, parts: OutputParts | None = None) -> tuple[str, str, float]:
+    """The words, unit and SI-to-unit factor of an output, for plots and tables.
+
+    Parameters
+    ----------
+    name : str
+        An output name (``tire_force_3``, ``bridge_moment_at_30``, ``body_acceleration_2``).
+    parts : OutputParts, optional
+        Whose each numbered output is (:func:`output_parts`).
+
+    Returns
+    -------
+    (str, str, float)
+        E.g. ``("tire force, axle 3 (trailer)", "kN", 1e-3)``; :func:`axis_label` joins the first two.
+
+    Examples
+    --------
+    >>> output_label("tire_force_3", OutputParts(("tractor", "trailer"), ("tractor",) * 2 + ("trailer",) * 3))
+    ('tire force, axle 3 (trailer)', 'kN', 0.001)
+    >>> output_label("bridge_moment_at_30")
+    ('bridge bending moment (sagging +) at x = 30 m', 'kN m', 0.001)
+    """
+    if name in QUANTITIES:
+        return QUANTITIES[name]
+    m = re.fullmatch(r"bridge_(displacement|moment|shear|acceleration)_at_(.+)", name)
+    if m:
+        words, unit, f = _AT[m.group(1)]
+        return f"{words} at x = {m.group(2)} m", unit, f
+    m = re.fullmatch(r"bridge_reaction_(.+)", name)
+    if m:
+        words, unit, f = QUANTITIES["bridge_reaction"]
+        return f"{words}, {m.group(1).replace('_', ' ')}", unit, f
+    m = re.fullmatch(r"(.+)_(\d+)", name)
+    if m and m.group(1) in QUANTITIES:
+        base, k = m.group(1), int(m.group(2))
+        words, unit, f = QUANTITIES[base]
+        what = _COUNTS.get(base, "axle")
+        names = (parts.bodies if what == "body" else parts.axles) if parts is not None else ()
+        if what == "body":
+            who = names[k - 1] if 0 < k <= len(names) and names[k - 1] else f"body {k}"
+            return f"{words}, {who}", unit, f
+        own = f" ({names[k - 1]})" if 0 < k <= len(names) and names[k - 1] else ""
+        return f"{words}, axle {k}{own}", unit, f
+    return name.replace("_", " "), "", 1.0
+
+
+def axis_label(name: str, parts: OutputParts | None = None) -> str:
+    """``"tire force, axle 3 (trailer) [kN]"``: :func:`output_label` as an axis label.
+
+    Parameters
+    ----------
+    name : str
+    parts : OutputParts, optional
+
+    Returns
+    -------
+    str
+    """
+    words, unit, _ = output_label(name, parts)
+    return f"{words} [{unit}]" if unit else words
+
+
 #: What the frequency-domain panels of :func:`plot_responses` show (``metrics.amplitude_spectrum``).
 SPECTRUM_DEFINITION = ("single-sided amplitude spectrum A(f) = 2 |Y(f)| / N of the whole record (Y the DFT of the "
                        "N samples; DC and Nyquist bins not doubled), in the units of the signal: a sinusoid of "
@@ -117,7 +257,7 @@ def atomic_savefig(fig, path, dpi: int = 110) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi, format="png")
+        fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")  # no label or legend cut off
         os.chmod(tmp, default_file_mode())  # mkstemp made it 0600
         os.replace(tmp, path)
     except BaseException:
@@ -217,7 +357,7 @@ def plot_road(x, r, n, psd, n_iso, g_iso, path, title="", band=None) -> None:
 
 
 def plot_responses(cases: dict, name: str, path, fmax: float = 30.0, scale: float = 1.0,
-                   unit: str | None = None, window=None) -> None:
+                   unit: str | None = None, window=None, parts: OutputParts | None = None) -> None:
     """Time history and single-sided amplitude spectrum of one output for several labelled cases.
 
     Parameters
@@ -237,6 +377,9 @@ def plot_responses(cases: dict, name: str, path, fmax: float = 30.0, scale: floa
     window : (float, float), optional
         Times (s) at which the vehicle enters and leaves the bridge: shaded in
         the time panel.
+    parts : OutputParts, optional
+        Whose each numbered output is; an output outside :data:`LABELS` is then labelled by
+        :func:`output_label` in its display unit (kN, mm; ``scale`` and ``unit`` ignored).
 
     Returns
     -------
@@ -247,8 +390,12 @@ def plot_responses(cases: dict, name: str, path, fmax: float = 30.0, scale: floa
     The spectrum is :data:`SPECTRUM_DEFINITION` (``metrics.amplitude_spectrum``).
     """
     plt = _pyplot()
-    title, u = LABELS.get(name, (name, ""))
-    unit = unit or u
+    if name in LABELS:
+        title, u = LABELS[name]
+        unit = unit or u
+    else:  # a numbered or positioned output: its words and display unit (tire force, axle 3 (trailer), kN)
+        title, unit, scale = output_label(name, parts)
+        title = title[0].upper() + title[1:]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.6))
     if window is not None:
         a1.axvspan(window[0], window[1], color="0.85", alpha=0.6, lw=0, label="vehicle on the bridge")

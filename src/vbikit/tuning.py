@@ -179,11 +179,12 @@ def _check_lqg(s: Scenario, schedule) -> None:
                              "(frozen); the schedule is an LQR option")
 
 
-def _passive_of(plan: Plan, E: np.ndarray):
-    """Passive RMS of ``RATIO_KEYS`` (S, 3) and ``W_k``-weighted body acceleration RMS (S,) of the roads."""
+def _passive_of(plan: Plan, E: np.ndarray, fb=None):
+    """Passive RMS of ``RATIO_KEYS`` (S, 3) and ``W_k``-weighted body acceleration RMS (S,) of the roads
+    (``fb``: the passive reference's feedback, a semi-active damper held at one setting; None: none)."""
     from .metrics import weighted_body_rms
 
-    res = simulate(plan, E, None, store=["body_acceleration"], outputs=RATIO_KEYS)
+    res = simulate(plan, E, fb, store=["body_acceleration"], outputs=RATIO_KEYS)
     rms = res.rms()
     return np.stack([rms[k] for k in RATIO_KEYS], axis=1), weighted_body_rms(res)
 
@@ -372,6 +373,36 @@ def _cost(ev: Evaluation) -> np.ndarray:
     return np.where(ev.ok, np.where(ev.feasible, ev.H, float(ev.ratios.shape[1]) + ev.H), np.inf)
 
 
+class _BestFitness:
+    """The fitness and feasibility of the swarm's best particle, for the progress callback.
+
+    The PSO ranks particles by :func:`_cost` (an infeasible particle costs ``n + H``), so its
+    ``best_cost`` is not the fitness a result reports. This wraps the objective, remembers the
+    ``H`` and feasibility of the lowest cost seen, and adds them to the callback's state as
+    ``"best_fitness"`` and ``"best_feasible"`` (the numbers the final result prints). After a
+    resume, whose best was evaluated before, the best position is evaluated once more.
+    """
+
+    def __init__(self, evaluate_fn, callback):
+        self.evaluate_fn, self.user = evaluate_fn, callback
+        self.best = (math.inf, math.nan, False)
+
+    def cost(self, params) -> np.ndarray:
+        ev = self.evaluate_fn(params)
+        c = _cost(ev)
+        if c.size and np.nanmin(c) < self.best[0]:
+            i = int(np.nanargmin(c))
+            self.best = (float(c[i]), float(ev.H[i]), bool(ev.feasible[i]))
+        return c
+
+    def callback(self, it: int, state: dict):
+        if state["best_cost"] != self.best[0] and np.isfinite(state["best_cost"]):  # a resumed run's best
+            ev = self.evaluate_fn(10.0 ** np.asarray(state["best_x"], dtype=float)[None, :])
+            self.best = (float(state["best_cost"]), float(ev.H[0]), bool(ev.feasible[0]))
+        state = {**state, "best_fitness": self.best[1], "best_feasible": self.best[2]}
+        return self.user(it, state)
+
+
 def fitness(problem: TuningProblem, log_theta) -> np.ndarray:
     """PSO cost of particles ``log_theta`` (P, 3): ``H`` if feasible, ``3 + H`` if not, ``inf`` if no design.
 
@@ -460,9 +491,11 @@ def tune(problem: TuningProblem, options: _pso.PSOOptions, seed: int = 0, callba
     """
     lo, hi = math.log10(problem.lower), math.log10(problem.upper)
     t0 = time.perf_counter()
+    track = _BestFitness(lambda theta: evaluate(problem, theta), callback)
     try:
-        res = _pso.minimize(lambda X: fitness(problem, X), [lo] * 3, [hi] * 3, options, seed=seed,
-                            callback=callback, checkpoint=checkpoint, resume=resume, tag=tag)
+        res = _pso.minimize(lambda X: track.cost(10.0 ** np.asarray(X, dtype=float)), [lo] * 3, [hi] * 3, options,
+                            seed=seed, callback=track.callback if callback is not None else None,
+                            checkpoint=checkpoint, resume=resume, tag=tag)
     except _pso.PSOError as e:
         raise TuningError(str(e)) from None
     if not np.isfinite(res.cost):
@@ -568,6 +601,7 @@ class HookProblem:
     upper: float
     force_penalty: float = 0.0
     keys: tuple = RATIO_KEYS  # the outputs of the H fitness (control.cost_outputs on several axles)
+    c_passive: float | None = None  # semi-active: the damper's setting on the passive reference car, N s/m
 
 
 def check_hook_scenario(s: Scenario, what: str, fitness: str = "H") -> bool:
@@ -607,6 +641,11 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
     passive one, plus ``force_penalty`` per kN of RMS actuator force, feasible when suspension travel
     and tire deflection do not exceed the passive car's. Infeasible particles cost 3 more.
 
+    The passive reference is the car without the law: with ``mode = "semi-active"`` that car keeps
+    its damper, held at ``[controller] c_passive`` (default the middle of ``[c_min, c_max]``), so
+    the tuned law is compared with the same damper used passively. A semi-active law's gains are
+    searched within the damper's range, ``[max(lower, c_min), min(upper, c_max)]``.
+
     Parameters
     ----------
     s : config.Scenario
@@ -644,19 +683,37 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
     smooth_or_file = s.road.file is not None or s.road.smooth
     prof = build_road(s, plan) if smooth_or_file else build_road(s, plan, seeds=list(seeds))
     E = road_inputs(plan, prof)
-    keys = RATIO_KEYS
-    if several:
-        keys, passive = _passive_rms(plan, E, seeds)
-        passive_wk = None
-    else:
-        passive, passive_wk = _passive_of(plan, E)
-        _check_passive(passive, seeds, s)
     c = s.controller
     cls = {"skyhook": control.Skyhook, "groundhook": control.Groundhook, "hybrid": control.Hybrid}[kind]
     law = cls(mode=c.mode, c_min=c.c_min, c_max=c.c_max, force_limit=c.force_limit)
+    ref = None
+    if c.mode == "semi-active":
+        # the passive reference is the car with its damper, held at c_passive (a passive damper in
+        # parallel with c_s), not the car without it; and the law's gains stay within the damper's range
+        ref = _held_damper(law.feedback(plan), c.passive_damping(), E.shape[2])
+        lower, upper = max(lower, c.c_min) if c.c_min > 0 else lower, min(upper, c.c_max)
+        if not lower < upper:
+            raise ParameterError(f"the damping search box [{lower!r}, {upper!r}] N s/m (within the damper's range "
+                                 f"[c_min, c_max] = [{c.c_min!r}, {c.c_max!r}]) is empty")
+    keys = RATIO_KEYS
+    if several:
+        keys, passive = _passive_rms(plan, E, seeds, ref)
+        passive_wk = None
+    else:
+        passive, passive_wk = _passive_of(plan, E, ref)
+        _check_passive(passive, seeds, s)
     return HookProblem(plan=plan, passive=passive, passive_wk=passive_wk, road_inputs=E, law=law,
                        parameters=HOOK_PARAMETERS[kind], fitness=fitness, lower=lower, upper=upper,
-                       force_penalty=force_penalty, keys=keys)
+                       force_penalty=force_penalty, keys=keys,
+                       c_passive=None if ref is None else c.passive_damping())
+
+
+def _held_damper(fb, c: float, S: int):
+    """The semi-active damper of ``fb`` held at ``c`` N s/m on ``S`` roads: a passive damper (no desired force,
+    ``c_min = c_max = c``; docs/model.md §19), the passive reference of a semi-active car."""
+    from .system import DamperFeedback
+
+    return DamperFeedback(g=np.repeat(np.zeros_like(fb.g), S, axis=0), s=fb.s, c_min=c, c_max=c)
 
 
 def _hook_feedback(problem: HookProblem, params: np.ndarray, S: int):
@@ -731,8 +788,9 @@ def _tune_log_box(evaluate_fn, d: int, lower: float, upper: float, options: _pso
     ``failure``: the message when no particle gave a finite cost."""
     lo, hi = math.log10(lower), math.log10(upper)
     t0 = time.perf_counter()
-    res = _pso.minimize(lambda X: _cost(evaluate_fn(10.0 ** np.asarray(X, dtype=float))), [lo] * d, [hi] * d,
-                        options, seed=seed, callback=callback)
+    track = _BestFitness(evaluate_fn, callback)
+    res = _pso.minimize(lambda X: track.cost(10.0 ** np.asarray(X, dtype=float)), [lo] * d, [hi] * d,
+                        options, seed=seed, callback=track.callback if callback is not None else None)
     if not np.isfinite(res.cost):
         raise NonFiniteError(failure)
     best = 10.0 ** np.asarray(res.x, dtype=float)
@@ -968,13 +1026,13 @@ def _ratio_fitness(res, P: int, S: int, keys, passive: np.ndarray, designed) -> 
     return Evaluation(ratios=ratios, per_seed=per_seed, H=ratios.sum(axis=1), feasible=feasible, ok=ok, M=M)
 
 
-def _passive_rms(plan: Plan, E: np.ndarray, seeds):
+def _passive_rms(plan: Plan, E: np.ndarray, seeds, fb=None):
     """``(keys, passive)``: the cost outputs of the plan's vehicle (``control.cost_outputs``) and their
-    passive RMS (S, ny), finite and > 0 (the generalised H divides by them)."""
+    passive RMS (S, ny), finite and > 0 (the generalised H divides by them; ``fb`` as :func:`_passive_of`)."""
     from .control import cost_outputs
 
     keys = cost_outputs(plan.system)[0]
-    rms = simulate(plan, E, None, store=False, outputs=keys).rms()
+    rms = simulate(plan, E, fb, store=False, outputs=keys).rms()
     passive = np.stack([rms[k] for k in keys], axis=1)
     bad = np.argwhere(~(np.isfinite(passive) & (passive > 0.0)))
     if bad.size:
