@@ -271,7 +271,7 @@ def test_help_and_version_return_0(capsys):
 @pytest.mark.parametrize("argv, config, key", [
     (["simulate", "--speed", "-3"], None, "simulation.speed"),
     (["simulate", "--road-class", "Q"], None, "road.class"),
-    (["road", "--seed", "-2"], None, "road.seed"),
+    (["road", "--road-seed", "-2"], None, "road.seed"),
     (["modes", "--modes", "0"], None, "bridge.n_modes"),
     (["simulate", "--controller", "lqr", "--weights", "1", "-1", "1"], None, "controller.weights"),
     (["modes"], "[bridge.left]\nk_r = -1\n", "bridge.left.k_r"),

@@ -188,17 +188,23 @@ def test_table2_units_significant_figures_paper_columns_and_notes(quick):
     summ = json.loads((quick / "summary.json").read_text())
     sec = md.split("**Table 2.**", 1)[1].split("## 3.", 1)[0].split("**Table 3.**", 1)[0]
     rows = [r for r in sec.splitlines() if r.startswith("| ")]
-    assert rows[0].split("|")[7:10] == [" paper: passive ", " paper: LQR ", " paper: PSO-LQR "]
+    # lift-off first (the physical model), then the linear reproduction, then the paper's columns
+    assert rows[0].split("|")[3:6] == [" passive ", " LQR ", " PSO-LQR "]
+    assert rows[0].split("|")[7:10] == [" linear: passive ", " linear: LQR ", " linear: PSO-LQR "]
+    assert rows[0].split("|")[10:13] == [" paper: passive ", " paper: LQR ", " paper: PSO-LQR "]
     body = {r.split("|")[1].strip(): [c.strip() for c in r.split("|")[2:-1]] for r in rows[1:]}
     assert body["Suspension travel"][0] == "mm" and body["Bridge displacement at contact"][0] == "mm"
-    assert body["Suspension travel"][5] == "9.64"  # the paper's 0.964 cm
+    assert body["Suspension travel"][8] == "9.64"  # the paper's 0.964 cm
     for label, cells in body.items():
-        for c in cells[1:4] + cells[5:8]:
+        if cells[0] in ("%", "-"):  # the airborne share and DAF rows
+            continue
+        for c in cells[1:4] + cells[5:11]:
             if c not in ("-", "0"):
                 digits = re.sub(r"e[+-]\d+$", "", c).lstrip("-").replace(".", "").lstrip("0")
                 assert len(digits) == 3, (label, c)  # three significant figures
     ours = summ["cases"]["passive"]["rms"]["body_acceleration"]
-    assert body["Body acceleration"][1] == paper._sig(ours)
+    assert body["Body acceleration"][5] == paper._sig(ours)
+    assert body["Body acceleration"][1] == paper._sig(summ["lift_off"]["passive"]["rms"]["body_acceleration"])
     # the bridge displacement is five orders above the paper's: the note points to its explanation
     assert "[D3](#d3-" in body["Bridge displacement at contact"][-1]
     assert "### " + paper._DIFF_TITLES["d3"] in md
@@ -327,9 +333,9 @@ def test_lift_off_cases_beside_the_linear_ones(quick):
     assert lo["passive"]["contact"]["min_contact_force"] >= 0.0 and not lo["passive"]["contact"]["tensile"]
     assert 0.01 < lo["passive"]["airborne_share"] < 0.5
     assert summ["cases"]["passive"]["contact"]["tensile"]  # the linear model pulls
-    sec = md.split("**Table 3.**", 1)[1].split("## 3.", 1)[0]
+    sec = md.split("**Table 2.**", 1)[1].split("## 3.", 1)[0]
     assert "lift-off" in sec.split("\n", 1)[0]
-    assert "| Wheel off the deck (share of the window) |" in sec
+    assert "| Wheel off the deck / pulling it (share of the window) |" in sec
 
 
 def test_controllers_a_car_can_run(quick):
@@ -366,3 +372,53 @@ def test_controllers_a_car_can_run(quick):
     assert "| skyhook, semi-active | skyhook, active |" in half and "| Actuator force peak, rear | kN |" in half
     assert "| Pitch acceleration, Monte Carlo | rad/s^2 |" in half
     assert "the LQG with the same weights from the default onboard sensors" in sec
+
+
+def _small_summary():
+    """The least a Table 2 needs: three linear cases, their lift-off crossings, the paper's values."""
+    keys = [k for k, *_ in paper.CASE_KEYS]
+    rms = {"passive": 1.0, "lqr": 0.5, "pso-lqr": 0.4}
+
+    def case(f, tensile):
+        return {"rms": {k: f * (i + 1) for i, k in enumerate(keys)}, "daf": {"bridge_midspan_moment": 1.2},
+                "peak": {"suspension_travel": 0.01, "actuator_force": 3e3 * f},
+                "contact": {"tensile_share": tensile, "min_contact_force": -1e3 if tensile else 1e3}}
+
+    cases = {k: case(f, 0.12 if k == "passive" else 0.0) for k, f in rms.items()}
+    lift = {k: {**case(0.9 * f if k == "passive" else f, 0.0), "airborne_share": 0.1 if k == "passive" else 0.0}
+            for k, f in rms.items()}
+    flags = {"passive": [{"kind": "contact-loss", "value": -1e3, "limit": 0.0, "message": "contact lost"}],
+             "lqr": [], "pso-lqr": []}
+    return {"cases": cases, "lift_off": lift, "paper_table2": paper.PAPER_TABLE2,
+            "controllers": {"lqr": {"weights": [1e8, 1e12, 1e14], "design": "coupled", "schedule": "frozen"},
+                            "pso-lqr": {"weights": [1e8, 2e14, 1e15]}},
+            "pso": {"particles": 4, "iterations_requested": 2},
+            "plausibility": {"limits": {"stroke_m": 0.1, "actuator_force_n": 5e3, "contact_force_n": 0.0},
+                             "flags": flags}}
+
+
+def test_table2_leads_with_the_lift_off_results_and_says_why():
+    """Table 2 (paper._table2, small inputs: no paper run): the lift-off crossings in the first three columns,
+    the linear reproduction and the paper's values beside them; the lift-off cases within the limits are
+    said to be so (not all flagged 'not physical'); the text says why the models differ, with the numbers."""
+    summ = _small_summary()
+    lines = paper._table2(summ, paper._Numbering())
+    text = "\n".join(lines)
+    header = next(r for r in lines if r.startswith("| RMS"))
+    assert header.split("|")[3:6] == [" passive ", " LQR ", " PSO-LQR "] and " linear: passive " in header
+    row = next(r for r in lines if r.startswith("| Body acceleration |")).split("|")
+    # body_acceleration is the third CASE_KEY: lift-off passive 0.9 * 3, linear 1.0 * 3, paper 8.15
+    assert [c.strip() for c in row[3:6]] == ["2.70", "1.50", "1.20"]
+    assert [c.strip() for c in row[7:10]] == ["3.00", "1.50", "1.20"] and row[10].strip() == "8.15"
+    assert "**passive, lift-off: within every plausibility limit.**" in text
+    assert "**LQR, lift-off: within every plausibility limit.**" in text
+    assert "**passive, linear model: not physical as computed:** contact lost" in text
+    assert text.count("not physical") == 1
+    assert "the linear tire pulls on 12.0 % of the window" in text and "leaves the deck for 10.0 %" in text
+    assert "2.70 m/s^2 against 3.00 m/s^2 linear (-10%)" in text
+    assert "LQR: the wheel stays on the deck, so both models give the same crossing" in text
+    assert "| Wheel off the deck / pulling it (share of the window) | % | 10.0 % airborne |" in text
+    # an actuator over the limit is still said, for the lift-off case too
+    summ["lift_off"]["lqr"]["peak"]["actuator_force"] = 9e4
+    text = "\n".join(paper._table2(summ, paper._Numbering()))
+    assert "**LQR, lift-off: outside a car's limits:** peak actuator force" in text

@@ -121,17 +121,18 @@ def test_hook_laws_through_the_config_and_cli(tmp_path, capsys):
 
 def test_pso_of_a_skyhook(tmp_path):
     """tuning.tune_hook: the PSO of a semi-active skyhook's c_sky on the car whose only damper it is; the
-    optimum beats the starting swarm's best and lies in the box; the comfort fitness ranks by W_k."""
+    optimum beats the starting swarm's best and lies in the box, which is within the damper's range; the
+    comfort fitness ranks by W_k. The passive reference is the car with that damper held at c_passive."""
     from vbikit import config, pso, tuning
 
     s = config.loads('[vehicle]\nb_s = 0\nc_s = 0\n[controller]\nkind = "skyhook"\nc_min = 200\nc_max = 6000\n'
-                     '[simulation]\ndt = 5e-4\n')
+                     'c_passive = 200\n[simulation]\ndt = 5e-4\n')
     prob = tuning.hook_problem(s, "skyhook", fitness="comfort", lower=1e2, upper=1e5)
-    assert prob.parameters == ("c_sky",)
-    ev = tuning.evaluate_hook(prob, [[1e2], [4e3]])
-    assert ev.H[1] < ev.H[0]  # more sky damping helps this car (the passive reference is its undamped self)
+    assert prob.parameters == ("c_sky",) and (prob.lower, prob.upper, prob.c_passive) == (200.0, 6000.0, 200.0)
+    ev = tuning.evaluate_hook(prob, [[2e2], [4e3]])
+    assert ev.H[1] < ev.H[0]  # more sky damping helps this car (against its damper held at the softest setting)
     r = tuning.tune_hook(prob, pso.PSOOptions(particles=8, iterations=5), seed=3)
-    assert 1e2 <= r.theta[0] <= 1e5 and r.feasible and r.H <= min(ev.H)
+    assert 200.0 <= r.theta[0] <= 6000.0 and r.feasible and r.H <= min(ev.H) and r.H < 1.0
     with pytest.raises(ParameterError, match="fitness"):
         tuning.hook_problem(s, "skyhook", fitness="speed")
 

@@ -31,7 +31,13 @@ def test_half_car_hook_fitness_equals_its_crossings(scenario, mode):
     c = np.array([[1500.0], [6000.0]])
     ev = tuning.evaluate_hook(prob, c)
     E = prob.road_inputs
-    pas = simulate.simulate(prob.plan, E, None, store=False, outputs=keys).rms()
+    # the passive reference: the car without the law; a semi-active car keeps its damper, held at c_passive
+    held = None
+    if mode == "semi-active":
+        law0 = control.Skyhook(mode=mode, c_min=200.0, c_max=6000.0)
+        held = tuning._held_damper(law0.feedback(prob.plan), s.controller.passive_damping(), 1)
+        assert prob.c_passive == s.controller.passive_damping() == 3100.0
+    pas = simulate.simulate(prob.plan, E, held, store=False, outputs=keys).rms()
     for i, (c_sky,) in enumerate(c):
         law = control.Skyhook(c_sky=c_sky, mode=mode, c_min=200.0, c_max=6000.0, force_limit=3000.0)
         act = simulate.simulate(prob.plan, E, law.feedback(prob.plan), store=False, outputs=keys).rms()

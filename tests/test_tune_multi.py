@@ -147,9 +147,10 @@ def test_cli_optimize_half_car(tmp_path, capsys):
 
 
 def test_quarter_car_takes_three_weights():
-    s = config.with_values(config.load(), {"controller.kind": "lqr", "controller.weights": [1e8, 1e8, 1e12, 1e14]})
-    with pytest.raises(config.ParameterError, match="quarter car takes three weights"):
-        config.build_controller(s)
+    from vbikit.errors import VbikitError
+
+    with pytest.raises(VbikitError, match=r"on a 'quarter-car' takes 3 \(theta_1 body acceleration"):
+        config.with_values(config.load(), {"controller.kind": "lqr", "controller.weights": [1e8, 1e8, 1e12, 1e14]})
     with pytest.raises(config.ParameterError, match="tuning_problem"):
         tuning.multi_problem(config.load())
 

@@ -137,13 +137,13 @@ def cmd_modes(args) -> int:
         raise VbikitError(f"bridge.length = {s.bridge.length!r} m: the support groups L^3 k_t / EI and L k_r / EI "
                           "overflow floating point; give the span and supports in m, N/m, N m/rad") from None
     if args.plot:
-        plot_modes([md], args.plot, labels=[f"{config.describe_supports(s.bridge)} ({md.method})"])
+        plot_modes([md], args.plot, labels=[f"{config.describe_bridge(s.bridge)} ({md.method})"])
     if args.json:
         print(json.dumps({"method": md.method, "frequencies_hz": [float(f) for f in md.freq_hz],
                           "omega_rad_s": [float(w) for w in md.omega], "rigid": [bool(r) for r in md.rigid],
                           "bridge": config.to_dict(s, full=True)["bridge"]}))
         return 0
-    print(f"Bridge modes ({md.method} method, {config.describe_supports(s.bridge)}, L = {s.bridge.length:g} m)")
+    print(f"Bridge modes ({md.method} method, {config.describe_bridge(s.bridge)})")
     print(f"{'mode':>4}  {'f (Hz)':>12}  {'omega (rad/s)':>14}")
     for i, (f, w, rg) in enumerate(zip(md.freq_hz, md.omega, md.rigid)):
         print(f"{i + 1:>4}  {f:12.5f}  {w:14.5f}{'  rigid-body' if rg else ''}")
@@ -421,12 +421,14 @@ def _common(p, road=False, sim=False, ctrl=False):
     p.add_argument("--config", metavar="FILE", help="TOML scenario (defaults: the paper's case)")
     if road:
         p.add_argument("--class", dest="road_class", metavar="C", help="ISO 8608 road class A..H")
-        p.add_argument("--seed", type=int, metavar="S", help="road seed")
+        p.add_argument("--road-seed", dest="road_seed", type=int, metavar="S", help="road seed ([road] seed)")
+        p.add_argument("--seed", type=int, metavar="S", help="deprecated: the road seed, now --road-seed")
     if sim:
         p.add_argument("--speed", type=float, metavar="V", help="vehicle speed, m/s")
         p.add_argument("--road-class", dest="road_class", metavar="C", help="ISO 8608 road class A..H")
         p.add_argument("--road-file", metavar="CSV", help="measured profile (columns x_m, elevation_m)")
-        p.add_argument("--seed", type=int, metavar="S", help="road seed")
+        p.add_argument("--road-seed", dest="road_seed", type=int, metavar="S", help="road seed ([road] seed)")
+        p.add_argument("--seed", type=int, metavar="S", help="deprecated: the road seed, now --road-seed")
         p.add_argument("--dt", type=float, help="time step, s")
     if ctrl:
         p.add_argument("--controller", choices=["passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid"])
@@ -548,8 +550,8 @@ RUN_FORMAT = "vbikit.optimize.run/2"
 _SCENARIO_FLAGS = (("config", "--config"), ("speed", "--speed"), ("road_class", "--road-class"),
                    ("road_file", "--road-file"), ("road_seed", "--road-seed"), ("dt", "--dt"),
                    ("reading", "--reading"), ("design", "--design"), ("schedule", "--schedule"))
-#: PSO options of a run, resolved (``pso_seed`` is ``--seed``).
-_RUN_OPTIONS = (("particles", "--particles"), ("iterations", "--iterations"), ("pso_seed", "--seed"),
+#: PSO options of a run, resolved (``pso_seed`` is ``--pso-seed``).
+_RUN_OPTIONS = (("particles", "--particles"), ("iterations", "--iterations"), ("pso_seed", "--pso-seed"),
                 ("landscape", "--landscape"))
 
 
@@ -975,7 +977,9 @@ def _add_optimize(sub):
     p.add_argument("--dt", type=float, help="time step, s")
     p.add_argument("--particles", type=int, metavar="N", help="swarm size (default [pso] particles)")
     p.add_argument("--iterations", type=int, metavar="N", help="PSO iterations (default [pso] iterations)")
-    p.add_argument("--seed", dest="pso_seed", type=int, metavar="S", help="PSO seed (default [pso] seed)")
+    p.add_argument("--pso-seed", dest="pso_seed", type=int, metavar="S", help="PSO seed (default [pso] seed)")
+    p.add_argument("--seed", dest="pso_seed_alias", type=int, metavar="S",
+                   help="deprecated: the PSO seed, now --pso-seed")
     p.add_argument("--reading", choices=["road-aware", "road-blind"])
     p.add_argument("--design", choices=["coupled", "vehicle"])
     p.add_argument("--schedule", choices=["frozen", "constant"],
@@ -1292,6 +1296,19 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"vbikit: warning: {message}", file=sys.stderr)
 
 
+def _deprecated_seed(args) -> None:
+    """``--seed``, the old name of ``--road-seed`` (simulate, road) and of ``--pso-seed`` (optimize): still
+    accepted, with a note on stderr; one name per concept from here on ([road] seed, [pso] seed)."""
+    for old, new, attr in (("seed", "--road-seed", "road_seed"), ("pso_seed_alias", "--pso-seed", "pso_seed")):
+        v = getattr(args, old, None)
+        if v is None:
+            continue
+        print(f"vbikit: note: --seed is deprecated here and will be removed: use {new} {v}", file=sys.stderr)
+        if getattr(args, attr, None) is None:
+            setattr(args, attr, v)
+        setattr(args, old, None)
+
+
 def main(argv=None) -> int:
     """Run the ``vbikit`` command line.
 
@@ -1317,6 +1334,7 @@ def main(argv=None) -> int:
     except SystemExit as e:
         return int(e.code or 0)
     args.argv = list(argv)
+    _deprecated_seed(args)
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning

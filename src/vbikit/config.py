@@ -50,6 +50,7 @@ __all__ = [
     "check_weights",
     "weights_rule",
     "controller_keys",
+    "describe_bridge",
     "load",
     "loads",
     "from_dict",
@@ -1191,6 +1192,40 @@ def describe_supports(b: BridgeConfig) -> str:
         return "supports: " + "; ".join(f"{name} {values(v) if v else 'free'}" for name, v in ends)
     name, over = ("left", b.left) if b.left else ("right", b.right)
     return f"supports {b.supports!r} with {name} {values(over)}"
+
+
+def describe_bridge(b: BridgeConfig) -> str:
+    """One phrase naming the bridge: a single span or a continuous beam, its length and supports.
+
+    Parameters
+    ----------
+    b : BridgeConfig
+        The ``[bridge]`` section.
+
+    Returns
+    -------
+    str
+        ``"single span, L = 45 m, supports 'paper'"`` or ``"continuous beam, spans 30 + 40 + 30 m (L = 100 m),
+        interior supports at x = 30, 70 m (rigid pin; elastic bearing), end supports 'simply-supported'"``.
+
+    Examples
+    --------
+    >>> describe_bridge(BridgeConfig(spans=(30.0, 40.0, 30.0), supports="simply-supported"))
+    "continuous beam, spans 30 + 40 + 30 m (L = 100 m), interior supports at x = 30, 70 m (rigid pins), end \
+supports 'simply-supported'"
+    """
+    ends = describe_supports(b)
+    if not b.spans:
+        return f"single span, L = {b.length:g} m, {ends}"
+    xs, x = [], 0.0
+    for Ls in b.spans[:-1]:
+        x += Ls
+        xs.append(f"{x:g}")
+    kinds = ([("rigid pin" if not dict(t) else "elastic bearing") for t in b.interior] if b.interior
+             else ["rigid pins"])
+    what = "; ".join(kinds) if b.interior else kinds[0]
+    return (f"continuous beam, spans {' + '.join(f'{Ls:g}' for Ls in b.spans)} m (L = {b.length:g} m), interior "
+            f"supports at x = {', '.join(xs)} m ({what}), end {ends}")
 
 
 def toml_value(v) -> str:

@@ -955,6 +955,7 @@ def _settings(run: PaperRun) -> dict:
 
     s, plan, md = run.s, run.plan, run.modes
     d = config.to_dict(s, full=True)  # every parameter the report used
+    d["simulation"]["dt"] = plan.dt  # the step every crossing of the report ran with (the controlled one): one dt
     d["derived"] = {
         "dt_s": plan.dt, "n_steps": plan.nt, "t_end_s": float(plan.t[-1]),
         "on_bridge_samples": int(plan.on_bridge.sum()), "road_rms_on_bridge_m": run.road_rms,
@@ -1073,10 +1074,25 @@ def _markdown(summary) -> str:
     L.append(_heading(9) + "\n")
     L.extend(_differences(summary))
     L.append("\n" + _heading(10) + "\n")
-    L.append("Every parameter actually used (the scenario in the TOML keys of `vbikit simulate --config`), the derived "
-             "grid and the software versions.\n")
-    L.append("```json\n" + json.dumps(st, indent=1) + "\n```\n")
+    L.extend(_settings_md(st))
     return "\n".join(L) + "\n"
+
+
+def _settings_md(st: dict) -> list[str]:
+    """The settings dump, grouped: the scenario (TOML sections, ``vbikit simulate --config``), the derived grid,
+    the values of the paper's Table 1 and the software versions; the time step once (``simulation.dt``)."""
+    groups = {k: v for k, v in st.items() if k not in ("derived", "values_used", "versions")}
+    derived = {k: v for k, v in st.get("derived", {}).items() if k != "dt_s"}  # (= simulation.dt)
+    L = ["Every parameter actually used, grouped. The scenario in the TOML sections of `vbikit simulate --config` "
+         "(the time step `simulation.dt` is the one every crossing ran with):\n"]
+    L.append("```json\n" + json.dumps(groups, indent=1) + "\n```\n")
+    for title, part in (("The derived grid and run sizes", derived), ("The paper's Table 1 inputs, as used",
+                                                                       st.get("values_used", {})),
+                        ("Software versions", st.get("versions", {}))):
+        if part:
+            L.append(f"{title}:\n")
+            L.append("```json\n" + json.dumps(part, indent=1) + "\n```\n")
+    return L
 
 
 def _inputs_table(summary, num) -> list[str]:
@@ -1113,6 +1129,8 @@ def _inputs_table(summary, num) -> list[str]:
 
 
 def _table2(summary, num) -> list[str]:
+    if summary.get("lift_off"):  # the physically valid results lead, beside the paper's linear model
+        return _table2_lift_off(summary, num)
     cs = summary["cases"]
     pap = summary["paper_table2"]
     ctl = summary["controllers"]
@@ -1156,8 +1174,98 @@ def _table2(summary, num) -> list[str]:
         if fl:
             L.append(f"- **{_NAMES[k]}: not physical as computed:** {_flag_text(fl)} (section 3).")
     L.append("")
-    L.extend(_lift_off_md(summary, num))
+    L.extend(_lift_off_md(summary, num))  # (no lift-off crossings: nothing)
     return L
+
+
+def _controllers_line(summary) -> str:
+    ctl, pso = summary["controllers"], summary["pso"]
+    return (f"LQR = untuned baseline weights theta = ({', '.join(f'{x:.3g}' for x in ctl['lqr']['weights'])}); "
+            f"PSO-LQR = theta = ({', '.join(f'{x:.4g}' for x in ctl['pso-lqr']['weights'])}) from a "
+            f"{pso['particles']} x {pso['iterations_requested']} PSO (road-aware reading, {ctl['lqr']['design']} "
+            f"design, {ctl['lqr']['schedule']} schedule).\n")
+
+
+def _table2_lift_off(summary, num) -> list[str]:
+    """Table 2 led by the physically valid crossings (unilateral tires: lift-off on), beside our reproduction of
+    the paper's linear model and the paper's values, and why the two models differ (small inputs suffice:
+    ``summary`` needs ``cases``, ``lift_off``, ``paper_table2``, ``controllers``, ``pso``, ``plausibility``)."""
+    cs, lo, pap = summary["cases"], summary["lift_off"], summary["paper_table2"]
+    ks = ("passive", "lqr", "pso-lqr")
+    L = [_controllers_line(summary)]
+    L.append(num("Table", "RMS of the performance indicators over the on-bridge window, three significant figures. "
+                          "First the physically valid model: unilateral tires (lift-off on: the contact force is "
+                          "max(0, W - F_t), a wheel that would pull leaves the deck); then our reproduction of the "
+                          "paper's linear model (the tire pulls the wheel and the deck together) and the paper's "
+                          "values (its Table 2 and Sec. 4); the LQR gains are the linear designs.") + "\n")
+    L.append("| RMS | unit | passive | LQR | PSO-LQR | PSO-LQR vs passive | linear: passive | linear: LQR "
+             "| linear: PSO-LQR | paper: passive | paper: LQR | paper: PSO-LQR | note |")
+    L.append("|---|---|" + "---:|" * 10 + "---|")
+    noted = {}
+    for key, label, unit, sc in CASE_KEYS:
+        w = [lo[k]["rms"].get(key) for k in ks]
+        v = [cs[k]["rms"].get(key) for k in ks]
+        p = [pap[k].get(key) for k in ks]
+        big = [abs(a / b - 1) > LARGE_DIFFERENCE for a, b in zip(v, p) if a is not None and b]
+        note = "-"
+        if any(big):
+            d = _EXPLAINED_BY.get(key, "d1")
+            note = f"[{d.upper()}]({_anchor(d)})"
+            noted.setdefault(d, []).append(label.lower())
+        L.append(f"| {label} | {unit} | {' | '.join(_sig(x, sc) for x in w)} | {_pct(w[2], w[0])} | "
+                 f"{' | '.join(_sig(x, sc) for x in v)} | {' | '.join(_sig(x, sc) for x in p)} | {note} |")
+    air = [f"{100 * lo[k]['airborne_share']:.1f} % airborne" for k in ks]
+    pull = [f"{100 * cs[k]['contact']['tensile_share']:.1f} % tensile" if cs[k].get("contact") else "-" for k in ks]
+    L.append(f"| Wheel off the deck / pulling it (share of the window) | % | {' | '.join(air)} | - | "
+             f"{' | '.join(pull)} | - | - | - | - |")
+    if all(lo[k].get("daf") and cs[k].get("daf") for k in ks):
+        d_lo = " | ".join(f"{lo[k]['daf']['bridge_midspan_moment']:.3f}" for k in ks)
+        d_lin = " | ".join(f"{cs[k]['daf']['bridge_midspan_moment']:.3f}" for k in ks)
+        L.append(f"| DAF of the midspan moment | - | {d_lo} | - | {d_lin} | - | - | - | - |")
+    L.append("")
+    L.extend(_why_lift_off(cs, lo))
+    if noted:
+        L.append(f"Note: rows whose linear value differs from the paper's by more than {100 * LARGE_DIFFERENCE:.0f}% "
+                 f"point to their explanation in section {_SEC_DIFFERENCES}: "
+                 + "; ".join(f"[{d.upper()}]({_anchor(d)}) {_DIFF_TITLES[d].split('. ', 1)[1]} ({', '.join(rows)})"
+                             for d, rows in sorted(noted.items())) + ".\n")
+    lim = summary["plausibility"]["limits"]
+    limits = report.PlausibilityLimits(stroke=lim["stroke_m"], actuator_force=lim["actuator_force_n"],
+                                       contact_force=lim["contact_force_n"])
+    for k in ks:
+        fl = [f._asdict() for f in report.plausibility_flags(lo[k], limits)]
+        L.append(f"- **{_NAMES[k]}, lift-off: " + (f"outside a car's limits:** {_flag_text(fl)} (section 3)."
+                                                   if fl else "within every plausibility limit.**"))
+    for k in ks:
+        fl = summary["plausibility"]["flags"].get(k)
+        if fl:
+            L.append(f"- **{_NAMES[k]}, linear model: not physical as computed:** {_flag_text(fl)} (section 3).")
+    L.append("")
+    return L
+
+
+def _why_lift_off(cs, lo) -> list[str]:
+    """Why the lift-off and the linear crossings differ, in the numbers of this run."""
+    out = []
+    for k in ("passive", "lqr", "pso-lqr"):
+        c = cs[k].get("contact") or {}
+        a, b = cs[k]["rms"].get("body_acceleration"), lo[k]["rms"].get("body_acceleration")
+        share, air = c.get("tensile_share", 0.0), lo[k]["airborne_share"]
+        if a is None or b is None:
+            continue
+        if share > 0 or air > 0:
+            out.append(f"{_NAMES[k][0].upper() + _NAMES[k][1:]}: the linear tire pulls on {100 * share:.1f} % of the window (minimum contact "
+                       f"force {c.get('min_contact_force', float('nan')) / 1e3:.3g} kN); with lift-off the wheel "
+                       f"leaves the deck for {100 * air:.1f} % and lands again, and the body acceleration RMS is "
+                       f"{_sig(b)} m/s^2 against {_sig(a)} m/s^2 linear ({_pct(b, a)})")
+        else:
+            out.append(f"{_NAMES[k][0].upper() + _NAMES[k][1:]}: the wheel stays on the deck, so both models give the same crossing "
+                       f"(body acceleration {_sig(b)} m/s^2)")
+    return ["Why the two models differ: a tire can push the wheel off the deck but cannot pull it back. The "
+            "paper's linear model lets the contact force turn negative (the tire holds the wheel to the deck), "
+            "which no tire does; where the linear contact force never turns negative the two models are the same "
+            "crossing. " + "; ".join(out) + ". The paper's own numbers are those of the linear model, so they are "
+            "compared with our linear columns (notes D1-D3).\n"]
 
 
 def _lift_off_md(summary, num) -> list[str]:

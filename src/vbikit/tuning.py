@@ -379,8 +379,9 @@ class _BestFitness:
     The PSO ranks particles by :func:`_cost` (an infeasible particle costs ``n + H``), so its
     ``best_cost`` is not the fitness a result reports. This wraps the objective, remembers the
     ``H`` and feasibility of the lowest cost seen, and adds them to the callback's state as
-    ``"best_fitness"`` and ``"best_feasible"`` (the numbers the final result prints). After a
-    resume, whose best was evaluated before, the best position is evaluated once more.
+    ``"best_fitness"`` and ``"best_feasible"`` (the numbers the final result prints). When the
+    objective does not go through :meth:`cost` (:func:`tune`, whose objective is :func:`fitness`),
+    or after a resume, the best position is evaluated once more whenever it changes.
     """
 
     def __init__(self, evaluate_fn, callback):
@@ -491,10 +492,11 @@ def tune(problem: TuningProblem, options: _pso.PSOOptions, seed: int = 0, callba
     """
     lo, hi = math.log10(problem.lower), math.log10(problem.upper)
     t0 = time.perf_counter()
+    # the progress callback gets the best particle's fitness, evaluated again when the best changes
     track = _BestFitness(lambda theta: evaluate(problem, theta), callback)
     try:
-        res = _pso.minimize(lambda X: track.cost(10.0 ** np.asarray(X, dtype=float)), [lo] * 3, [hi] * 3, options,
-                            seed=seed, callback=track.callback if callback is not None else None,
+        res = _pso.minimize(lambda X: fitness(problem, X), [lo] * 3, [hi] * 3, options, seed=seed,
+                            callback=track.callback if callback is not None else None,
                             checkpoint=checkpoint, resume=resume, tag=tag)
     except _pso.PSOError as e:
         raise TuningError(str(e)) from None
@@ -793,7 +795,7 @@ def _tune_log_box(evaluate_fn, d: int, lower: float, upper: float, options: _pso
                         options, seed=seed, callback=track.callback if callback is not None else None)
     if not np.isfinite(res.cost):
         raise NonFiniteError(failure)
-    best = 10.0 ** np.asarray(res.x, dtype=float)
+    best = np.clip(10.0 ** np.asarray(res.x, dtype=float), lower, upper)  # (10**log10(upper) may round above it)
     ev = evaluate_fn(best[None, :])
     return TuningResult(theta=best, H=float(ev.H[0]), ratios=ev.ratios[0], feasible=bool(ev.feasible[0]), pso=res,
                         elapsed=time.perf_counter() - t0)
