@@ -216,3 +216,38 @@ def test_daf_vs_speed_script_peaks_near_fryba():
 
     w, _ = mod.daf(0.618, vehicle.MovingForce())
     assert w == pytest.approx(1.732, abs=2e-3)
+
+
+# ------------------------------------------------------------------ the words around them (item 8)
+
+def test_labels_name_the_quantity_the_axle_and_its_vehicle_with_units():
+    from vbikit import report
+
+    tt = config.loads("[vehicle]\nmodel = 'tractor-trailer'\n")
+    parts = report.output_parts(tt.fleet)
+    assert parts == report.OutputParts(("tractor", "trailer"), ("tractor",) * 2 + ("trailer",) * 3)
+    assert report.axis_label("tire_force_3", parts) == "tire force, axle 3 (trailer) [kN]"
+    assert report.axis_label("body_acceleration_2", parts) == "body acceleration, trailer [m/s^2]"
+    assert report.axis_label("bridge_moment_at_30") == "bridge bending moment (sagging +) at x = 30 m [kN m]"
+    assert report.output_label("suspension_travel_1", parts) == ("suspension travel, axle 1 (tractor)", "mm", 1e3)
+    two = report.output_parts(config.load(EX / "two_vehicles.toml").fleet)
+    assert report.axis_label("contact_force_2", two) == "contact force (with the weight), axle 2 (vehicle 2) [kN]"
+    # the text table: the tractor and the trailer by name, not "vehicle 1/2"
+    assert cli._label("body_acceleration_2", None, parts)[0] == "Body acceleration, trailer"
+    assert report._metric_label("rms_tire_force_3", parts) == "RMS tire force, axle 3 (trailer) (N)"
+
+
+def test_modes_of_a_continuous_bridge_say_so(capsys):
+    out = _run(["modes", "--config", EX / "continuous_bridge.toml"], capsys).out
+    assert out.splitlines()[0] == ("Bridge modes (exact method, continuous beam, spans 30 + 40 + 30 m (L = 100 m), "
+                                   "interior supports at x = 30, 70 m (rigid pin; elastic bearing), end supports "
+                                   "'simply-supported')")
+    assert "single span, L = 45 m" in _run(["modes"], capsys).out.splitlines()[0]
+
+
+def test_seed_is_the_road_seed_under_one_name(capsys):
+    """--road-seed everywhere for the road; the old --seed still works, with a deprecation note."""
+    new = _run(["road", "--road-seed", "3", "--length", "50", "--json"], capsys)
+    old = _run(["road", "--seed", "3", "--length", "50", "--json"], capsys)
+    assert _strict(new.out) == _strict(old.out) and _strict(new.out)["seed"] == 3
+    assert new.err == "" and "--seed is deprecated here and will be removed: use --road-seed 3" in old.err

@@ -500,7 +500,7 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _metric_label(metric: str) -> str:
+def _metric_label(metric: str, parts: OutputParts | None = None) -> str:
 
     for prefix, what in (("rms_", "RMS"), ("peak_", "peak")):
         if metric.startswith(prefix) and metric[len(prefix):] in LABELS:
@@ -509,6 +509,11 @@ def _metric_label(metric: str) -> str:
     if metric.startswith("daf_") and metric[4:] in LABELS:
         lab = LABELS[metric[4:]][0]
         return f"dynamic amplification of the {lab[0].lower()}{lab[1:]} (-)"
+    si = {"kN": "N", "mm": "m", "kN m": "N m"}  # the study tables hold SI values
+    for prefix, what in (("rms_", "RMS"), ("peak_", "peak"), ("daf_", "dynamic amplification of the")):
+        words, unit, _ = output_label(metric[len(prefix):], parts)
+        if metric.startswith(prefix) and unit:  # numbered and positioned outputs: their words, SI unit
+            return f"{what} {words} ({'-' if prefix == 'daf_' else si.get(unit, unit)})"
     return {
         "wk_rms_body_acceleration": "ISO 2631-1 $W_k$ body acceleration RMS (m/s$^2$)",
         "tensile_share": "share of the crossing with tensile contact force",
@@ -579,7 +584,9 @@ def plot_metric(study, summary, metric: str, axis: str | None, path) -> None:
         ax.set_xlabel(axis)
         if others:
             ax.legend(fontsize=8)
-    ax.set_ylabel(_metric_label(metric))
+    # whose each numbered output is: tractor, trailer, vehicle 2 (the base scenario's numbering)
+    parts = output_parts(study.base.fleet) if hasattr(study, "base") else None
+    ax.set_ylabel(_metric_label(metric, parts))
     ax.grid(True, alpha=0.3)
     ax.set_title(f"mean and +/- 1 std over {study.seeds} road seed{'s' if study.seeds != 1 else ''}", fontsize=9)
     fig.tight_layout()
