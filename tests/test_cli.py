@@ -32,7 +32,7 @@ def test_modes_json_and_plot(tmp_path, capsys):
 
 def test_road_json_csv_plot(tmp_path, capsys):
     csv = tmp_path / "road.csv"
-    code, out, err = run(["road", "--class", "B", "--seed", "3", "--length", "100", "--out", str(csv), "--json",
+    code, out, err = run(["road", "--class", "B", "--road-seed", "3", "--length", "100", "--out", str(csv), "--json",
                           "--plot", str(tmp_path / "road.png")], capsys)
     assert code == 0
     d = json.loads(out)
@@ -318,7 +318,7 @@ def test_best_toml_records_the_pso_options_run_and_every_parameter(tmp_path, cap
     cfg = tmp_path / "s.toml"
     cfg.write_text("[road]\nn_harmonics = 200\n[simulation]\nt_after = 0.2\n[vehicle]\nb_s = 250\n"
                    "[bridge.left]\nk_r = 1e11\n")
-    assert cli.main(["optimize", "--config", str(cfg), "--particles", "4", "--iterations", "2", "--seed", "3",
+    assert cli.main(["optimize", "--config", str(cfg), "--particles", "4", "--iterations", "2", "--pso-seed", "3",
                      "--landscape", "0", "--schedule", "constant", "--out", str(tmp_path / "a")]) == 0
     best = tomllib.loads((tmp_path / "a" / "best.toml").read_text())
     assert (best["pso"]["particles"], best["pso"]["iterations"], best["pso"]["seed"]) == (4, 2, 3)

@@ -812,7 +812,7 @@ def cmd_optimize(args) -> int:
           f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
     print(f"  weights theta = ({', '.join(f'{x:.4g}' for x in best['weights'])}); "
           f"theta2/theta1 = {best['weight_ratios']['theta2/theta1']:.4g}, theta3/theta1 = {best['weight_ratios']['theta3/theta1']:.4g}")
-    print(f"  fitness {best['fitness_kind']} = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
+    print(f"  fitness {best['fitness_kind']} = {best['fitness']:.5f} ({_verdict(best)}): "
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in r.items()))
     files = "best.json, best.toml, history.csv, convergence.png" + (", landscape.csv, landscape.png" if options["landscape"] else "")
     print(f"results written to {out} ({files})")
@@ -905,6 +905,7 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
             "reading": c.reading, "design": c.design, "schedule": c.schedule, "weighting": prob.weighting,
             "weights": dict(zip(prob.names, weights)), "fitness": float(res.H), "feasible": bool(res.feasible),
             "ratios": {k: float(v) for k, v in zip(prob.keys, res.ratios)},
+            "improves_on_passive": _improves("H", res.ratios),
             "passive_rms": {k: float(v) for k, v in zip(prob.keys, prob.passive.mean(axis=0))},
             "start": {"weights": dict(zip(prob.names, map(float, prob.start))),
                       "fitness": float(tuning.evaluate_multi(prob, prob.start).H[0])},
@@ -960,7 +961,7 @@ def _cmd_optimize_multi(args) -> int:
           f"{best['schedule']}): {best['particles']} particles x {best['iterations']} iterations in "
           f"{best['elapsed_s']:.1f} s")
     print("  weights " + ", ".join(f"{k} {v:.4g}" for k, v in best["weights"].items())
-          + f"; fitness H = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}; "
+          + f"; fitness H = {best['fitness']:.5f} ({_verdict(best)}; "
           f"scenario's weights: {best['start']['fitness']:.5f})")
     print("  " + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
     print(f"results written to {out} (best.json, best.toml, history.csv, run.json)")

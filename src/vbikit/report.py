@@ -500,6 +500,12 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+#: The study axes' labels with their units (others: the dotted key itself).
+_AXIS_UNITS = {"simulation.speed": "simulation.speed, vehicle speed (m/s)", "simulation.dt": "simulation.dt (s)",
+               "bridge.length": "bridge.length (m)", "bridge.damping_ratio": "bridge.damping_ratio (-)",
+               "controller.force_limit": "controller.force_limit (N)", "road.seed": "road.seed"}
+
+
 def _metric_label(metric: str, parts: OutputParts | None = None) -> str:
 
     for prefix, what in (("rms_", "RMS"), ("peak_", "peak")):
@@ -581,12 +587,14 @@ def plot_metric(study, summary, metric: str, axis: str | None, path) -> None:
         if not numeric:
             ax.set_xticks(range(len(xs)), [str(x) for x in xs])
             ax.set_xlim(-0.5, len(xs) - 0.5)
-        ax.set_xlabel(axis)
+        ax.set_xlabel(_AXIS_UNITS.get(axis, axis))
         if others:
             ax.legend(fontsize=8)
     # whose each numbered output is: tractor, trailer, vehicle 2 (the base scenario's numbering)
     parts = output_parts(study.base.fleet) if hasattr(study, "base") else None
-    ax.set_ylabel(_metric_label(metric, parts))
+    import textwrap
+
+    ax.set_ylabel("\n".join(textwrap.wrap(_metric_label(metric, parts), 52)))  # a long name wraps, not cut off
     ax.grid(True, alpha=0.3)
     ax.set_title(f"mean and +/- 1 std over {study.seeds} road seed{'s' if study.seeds != 1 else ''}", fontsize=9)
     fig.tight_layout()
@@ -742,6 +750,9 @@ def tuning_record(problem, result, options, seed: int) -> dict:
     best["particles"], best["iterations_requested"] = options.particles, options.iterations
     best["passive_rms"] = {k: float(v) for k, v in zip(tuning.RATIO_KEYS, problem.passive.mean(axis=0))}
     best.update(_tuning_kind(problem, best))
+    # beats the passive car in what its fitness optimises: W_k comfort, or the sum of the ratios (H < 3)
+    r = [float(x) for x in result.ratios]
+    best["improves_on_passive"] = bool(r[0] < 1.0 if best["fitness_kind"] == "comfort" else sum(r) < len(r))
     return best
 
 
