@@ -380,7 +380,7 @@ def _small_summary():
     rms = {"passive": 1.0, "lqr": 0.5, "pso-lqr": 0.4}
 
     def case(f, tensile):
-        return {"rms": {k: f * (i + 1) for i, k in enumerate(keys)}, "daf": {"bridge_midspan_moment": 1.2},
+        return {"rms": {k: f * (i + 1) for i, k in enumerate(keys)}, "daf": {"bridge_midspan_moment": 1.2, "bridge_midspan_displacement": 1.1},
                 "peak": {"suspension_travel": 0.01, "actuator_force": 3e3 * f},
                 "contact": {"tensile_share": tensile, "min_contact_force": -1e3 if tensile else 1e3}}
 

@@ -1223,6 +1223,13 @@ def _table2_lift_off(summary, num) -> list[str]:
         d_lin = " | ".join(f"{cs[k]['daf']['bridge_midspan_moment']:.3f}" for k in ks)
         L.append(f"| DAF of the midspan moment | - | {d_lo} | - | {d_lin} | - | - | - | - |")
     L.append("")
+    if all(lo[k].get("daf") and cs[k].get("daf") for k in ks):
+        L.append("Dynamic amplification (max over the record / max of the same axle load crossing quasi-statically, "
+                 "exact influence lines; the paper gives none), lift-off / linear: "
+                 + "; ".join(lab + " " + " / ".join(f"{lo[k]['daf'][key]:.3f} / {cs[k]['daf'][key]:.3f}" for k in ks)
+                             for key, lab in (("bridge_midspan_displacement", "midspan displacement"),
+                                              ("bridge_midspan_moment", "midspan moment")))
+                 + " (passive, LQR, PSO-LQR).\n")
     L.extend(_why_lift_off(cs, lo))
     if noted:
         L.append(f"Note: rows whose linear value differs from the paper's by more than {100 * LARGE_DIFFERENCE:.0f}% "
@@ -1262,7 +1269,7 @@ def _why_lift_off(cs, lo) -> list[str]:
             out.append(f"{_NAMES[k][0].upper() + _NAMES[k][1:]}: the wheel stays on the deck, so both models give the same crossing "
                        f"(body acceleration {_sig(b)} m/s^2)")
     return ["Why the two models differ: a tire can push the wheel off the deck but cannot pull it back. The "
-            "paper's linear model lets the contact force turn negative (the tire holds the wheel to the deck), "
+            "paper's linear model lets the contact force turn negative (the tire pulls the wheel down onto the deck), "
             "which no tire does; where the linear contact force never turns negative the two models are the same "
             "crossing. " + "; ".join(out) + ". The paper's own numbers are those of the linear model, so they are "
             "compared with our linear columns (notes D1-D3).\n"]
