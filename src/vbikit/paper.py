@@ -1218,18 +1218,14 @@ def _table2_lift_off(summary, num) -> list[str]:
     pull = [f"{100 * cs[k]['contact']['tensile_share']:.1f} % tensile" if cs[k].get("contact") else "-" for k in ks]
     L.append(f"| Wheel off the deck / pulling it (share of the window) | % | {' | '.join(air)} | - | "
              f"{' | '.join(pull)} | - | - | - | - |")
-    if all(lo[k].get("daf") and cs[k].get("daf") for k in ks):
-        d_lo = " | ".join(f"{lo[k]['daf']['bridge_midspan_moment']:.3f}" for k in ks)
-        d_lin = " | ".join(f"{cs[k]['daf']['bridge_midspan_moment']:.3f}" for k in ks)
-        L.append(f"| DAF of the midspan moment | - | {d_lo} | - | {d_lin} | - | - | - | - |")
     L.append("")
     if all(lo[k].get("daf") and cs[k].get("daf") for k in ks):
         L.append("Dynamic amplification (max over the record / max of the same axle load crossing quasi-statically, "
-                 "exact influence lines; the paper gives none), lift-off / linear: "
-                 + "; ".join(lab + " " + " / ".join(f"{lo[k]['daf'][key]:.3f} / {cs[k]['daf'][key]:.3f}" for k in ks)
+                 "exact influence lines; the paper gives none), with lift-off: "
+                 + "; ".join(lab + " " + ", ".join(f"{_NAMES[k]} {lo[k]['daf'][key]:.3f} (linear {cs[k]['daf'][key]:.3f})"
+                                                   for k in ks)
                              for key, lab in (("bridge_midspan_displacement", "midspan displacement"),
-                                              ("bridge_midspan_moment", "midspan moment")))
-                 + " (passive, LQR, PSO-LQR).\n")
+                                              ("bridge_midspan_moment", "midspan moment"))) + ".\n")
     L.extend(_why_lift_off(cs, lo))
     if noted:
         L.append(f"Note: rows whose linear value differs from the paper's by more than {100 * LARGE_DIFFERENCE:.0f}% "
@@ -1239,14 +1235,19 @@ def _table2_lift_off(summary, num) -> list[str]:
     lim = summary["plausibility"]["limits"]
     limits = report.PlausibilityLimits(stroke=lim["stroke_m"], actuator_force=lim["actuator_force_n"],
                                        contact_force=lim["contact_force_n"])
+    forced = False
     for k in ks:
         fl = [f._asdict() for f in report.plausibility_flags(lo[k], limits)]
+        forced |= any(f["kind"] == "actuator" for f in fl)
         L.append(f"- **{_NAMES[k]}, lift-off: " + (f"outside a car's limits:** {_flag_text(fl)} (section 3)."
                                                    if fl else "within every plausibility limit.**"))
     for k in ks:
         fl = summary["plausibility"]["flags"].get(k)
         if fl:
             L.append(f"- **{_NAMES[k]}, linear model: not physical as computed:** {_flag_text(fl)} (section 3).")
+    if forced:
+        L.append(f"\nAn LQR that asks for more force than a car's actuator gives is run within a force limit, "
+                 f"through a real actuator, in section {_SECTIONS.index('Controllers a car can run') + 1}.")
     L.append("")
     return L
 
