@@ -934,8 +934,9 @@ def _cmd_optimize_multi(args) -> int:
     if args.fitness not in (None, "H"):
         raise VbikitError(f"--fitness {args.fitness}: the multi-input LQR tuning uses the generalised H")
     if getattr(args, "controller", None) == "lqg":
-        raise VbikitError("--controller lqg: the LQG runs on one quarter car; a vehicle with several actuators "
-                          "tunes the multi-input LQR (--controller lqr)")
+        raise VbikitError("--controller lqg: the LQG's weights are tuned on a quarter car (on a vehicle with several "
+                          "actuators the LQG simulates, with design = 'vehicle', but is not tuned); a vehicle with "
+                          "several actuators tunes the multi-input LQR (--controller lqr)")
     if getattr(args, "force_penalty", None) is not None:
         raise VbikitError("--force-penalty: a term of the comfort fitness, which the multi-input LQR tuning does not "
                           "have; bound the force with [controller] force_limit")
