@@ -283,7 +283,9 @@ def _print_summary(summ: dict, title: str, units: dict | None = None, parts=None
         print(f"  {lab:<36} {summ['rms'][k]:13.5g} {summ['peak'][k]:13.5g}  {unit}")
     for k, v in summ.items():
         if k.startswith("wk_rms_"):
-            lab = "ISO 2631-1 W_k body acceleration" + (f", vehicle {k.rsplit('_', 1)[1]}" if k[-1].isdigit() else "")
+            lab = "ISO 2631-1 W_k body acceleration" + (
+                _label(f"body_acceleration_{k.rsplit('_', 1)[1]}", None, parts)[0][len("Body acceleration"):]
+                if k[-1].isdigit() else "")
             print(f"  {lab:<36} {v:13.5g} {'':>13}  m/s^2")
     if "mean_actuator_power" in summ:
         print(f"  {'mean actuator power (|P|)':<36} {summ['mean_actuator_power']:13.5g} {summ['mean_abs_actuator_power']:13.5g}  W")
