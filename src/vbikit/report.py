@@ -777,7 +777,11 @@ def _tuning_kind(problem, best: dict) -> dict:
 
 
 def history_rows(pso_result) -> list[str]:
-    """The lines of a tuning's ``history.csv``: best and mean fitness of every PSO iteration.
+    """The lines of a tuning's ``history.csv``: best and mean PSO cost of every PSO iteration.
+
+    The cost is the fitness ``H`` of a feasible particle and ``n + H`` of an infeasible one (``n``
+    ratios; ``tuning._cost``), hence the column names ``best_cost``, ``mean_cost``: a cost above
+    ``n`` is an infeasible best, whose fitness is the cost minus ``n``.
 
     Parameters
     ----------
@@ -789,7 +793,7 @@ def history_rows(pso_result) -> list[str]:
     list of str
         The header and one line per iteration.
     """
-    return ["iteration,best_fitness,mean_fitness"] + [
+    return ["iteration,best_cost,mean_cost"] + [
         f"{i + 1},{b:.12g},{m:.12g}" for i, (b, m) in enumerate(zip(pso_result.best_cost, pso_result.mean_cost))]
 
 
