@@ -30,7 +30,10 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "half_car_optimize.
 
 @pytest.fixture(scope="module")
 def scenario():
-    return config.with_values(config.load(EXAMPLE), {"road.n_harmonics": 400})
+    # the example's former weights and box (these tests' numbers; the example now starts feasible)
+    return config.with_values(config.load(EXAMPLE), {"road.n_harmonics": 400,
+                                                     "controller.weights": [1e8, 1.96e8, 1e12, 1e14],
+                                                     "pso.lower": 1e5, "pso.upper": 1e15})
 
 
 @pytest.fixture(scope="module")
@@ -144,9 +147,10 @@ def test_cli_optimize_half_car(tmp_path, capsys):
 
 
 def test_quarter_car_takes_three_weights():
-    s = config.with_values(config.load(), {"controller.kind": "lqr", "controller.weights": [1e8, 1e8, 1e12, 1e14]})
-    with pytest.raises(config.ParameterError, match="quarter car takes three weights"):
-        config.build_controller(s)
+    from vbikit.errors import VbikitError
+
+    with pytest.raises(VbikitError, match=r"on a 'quarter-car' takes 3 \(theta_1 body acceleration"):
+        config.with_values(config.load(), {"controller.kind": "lqr", "controller.weights": [1e8, 1e8, 1e12, 1e14]})
     with pytest.raises(config.ParameterError, match="tuning_problem"):
         tuning.multi_problem(config.load())
 

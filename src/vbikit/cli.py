@@ -151,7 +151,7 @@ def cmd_modes(args) -> int:
         raise VbikitError(f"bridge.length = {s.bridge.length!r} m: the support groups L^3 k_t / EI and L k_r / EI "
                           "overflow floating point; give the span and supports in m, N/m, N m/rad") from None
     if args.plot:
-        plot_modes([md], args.plot, labels=[f"{config.describe_supports(s.bridge)} ({md.method})"])
+        plot_modes([md], args.plot, labels=[f"{config.describe_bridge(s.bridge)} ({md.method})"])
     if args.json:
         from .files import encode_infinite, strict_json_dumps
 
@@ -159,7 +159,7 @@ def cmd_modes(args) -> int:
                                  "omega_rad_s": [float(w) for w in md.omega], "rigid": [bool(r) for r in md.rigid],
                                  "bridge": encode_infinite(config.to_dict(s, full=True)["bridge"])}))
         return 0
-    print(f"Bridge modes ({md.method} method, {config.describe_supports(s.bridge)}, L = {s.bridge.length:g} m)")
+    print(f"Bridge modes ({md.method} method, {config.describe_bridge(s.bridge)})")
     print(f"{'mode':>4}  {'f (Hz)':>12}  {'omega (rad/s)':>14}")
     for i, (f, w, rg) in enumerate(zip(md.freq_hz, md.omega, md.rigid)):
         print(f"{i + 1:>4}  {f:12.5f}  {w:14.5f}{'  rigid-body' if rg else ''}")
@@ -269,8 +269,9 @@ def _split_numbered(name: str) -> tuple[str, str]:
     return name, ""
 
 
-def _label(name: str, unit: str | None = None) -> tuple[str, str]:
-    """Label and unit of an output for the CLI's table (a numbered output: its quantity's, with what it counts)."""
+def _label(name: str, unit: str | None = None, parts=None) -> tuple[str, str]:
+    """Label and unit of an output for the CLI's table (a numbered output: its quantity's, with what it counts;
+    ``parts``, ``report.output_parts``: the tractor, the trailer, the vehicle an axle belongs to, by name)."""
     from .report import LABELS
 
     from .system import OUTPUTS
@@ -279,7 +280,11 @@ def _label(name: str, unit: str | None = None) -> tuple[str, str]:
     if num:  # the unit of the quantity (a numbered name is not in system.OUTPUTS)
         unit = "rad/s^2" if base == "pitch_acceleration" else OUTPUTS.get(base, unit)
     lab, u = LABELS.get(base, (base if num else name, unit or _bridge_unit(base)))
-    if num:
+    if num and parts is not None:  # whose: "body acceleration, trailer", "tire force, axle 3 (trailer)"
+        from .report import output_label
+
+        lab = lab + output_label(name, parts)[0][len(output_label(base)[0]):]
+    elif num:
         lab = f"{lab}, {_NUMBERED_BY.get(base, 'wheel')} {num}"
     return lab, (unit or u).replace("$^2$", "^2")
 
@@ -330,6 +335,13 @@ def cmd_simulate(args) -> int:
                            text=out is not None)
     with _lock(out, args) if out is not None else contextlib.nullcontext():
         return _simulate(args, s, out, metrics, plot_responses, sections)
+
+
+def _parts(s):
+    """Whose each numbered output is (tractor, trailer, vehicle 2 ...), for the plots' labels."""
+    from .report import output_parts
+
+    return output_parts(s.fleet)
 
 
 def crossing_summary(plan, res, ctl, sections=None) -> tuple[dict, object]:
@@ -394,11 +406,11 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
             _write_histories(fs.path("histories.csv"), res)
             if env is not None:
                 fs.write_text("envelope.csv", _envelope_csv(summ["envelope"]))
-            _write_plots(fs, names, res, ctl, env if args.plot else None, plot_responses)
+            _write_plots(fs, names, res, ctl, env if args.plot else None, plot_responses, _parts(s))
     elif args.plot:  # not scattered in the working folder: one named folder, written as a set like --out
         folder = Path(PLOT_FOLDER)
         with _lock(folder, args, flag="--plot"), FileSet(folder) as fs:
-            _write_plots(fs, names, res, ctl, env, plot_responses)
+            _write_plots(fs, names, res, ctl, env, plot_responses, _parts(s))
         print(f"figures ({len(fs.names)}) written to {folder.resolve()}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
         from .files import strict_json_dumps
@@ -412,7 +424,7 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
     lift = ", lift-off" if s.simulation.lift_off else ""
     units = dict(zip(res.names, res.units))
     hide = _envelope_outputs(s, sections) if sections is not None else set()
-    _print_crossing(summ, f"Crossing {who}, {ctl.describe()}{lift}, dt = {plan.dt:g} s", units, hide)
+    _print_crossing(summ, f"Crossing {who}, {ctl.describe()}{lift}, dt = {plan.dt:g} s", units, hide, _parts(s))
     if env is not None:
         _print_envelope(summ["envelope"], out)
     if out is not None:
@@ -424,10 +436,12 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
 PLOT_FOLDER = "vbikit-plots"
 
 
-def _write_plots(fs, names, res, ctl, env, plot_responses) -> None:
-    """The figures of ``simulate --plot`` into the file set ``fs``: one per plotted output, the envelope."""
+def _write_plots(fs, names, res, ctl, env, plot_responses, parts=None) -> None:
+    """The figures of ``simulate --plot`` into the file set ``fs``: one per plotted output, the envelope
+    (``parts``: whose each numbered output is, for the labels)."""
     for name in names:
-        plot_responses({ctl.describe(): (res.t, res.histories[name][0], res.dt)}, name, fs.path(f"{name}.png"))
+        plot_responses({ctl.describe(): (res.t, res.histories[name][0], res.dt)}, name, fs.path(f"{name}.png"),
+                       parts=parts)
     if env is not None:
         from .report import plot_envelope
 
@@ -458,19 +472,19 @@ def _num_text(v, scale: float = 1.0, width: int = 11) -> str:
     return f"{v * scale:{width}.5g}"
 
 
-def _print_crossing(summ: dict, title: str, units: dict, hide=frozenset()) -> None:
+def _print_crossing(summ: dict, title: str, units: dict, hide=frozenset(), parts=None) -> None:
     """The crossing's table: signed maximum and minimum with their times, RMS, DAF (where a static
     reference exists) and unit of every output (forces in kN, moments in kN·m); ``hide``: outputs not
     listed (the envelope's sections, summarised by :func:`_print_envelope`)."""
     ext, daf = summ.get("extremes", {}), summ.get("daf") or {}
     shown = [k for k in summ["rms"] if _split_numbered(k)[0] != "suspension_velocity" and k not in hide]
-    lw = max([40] + [len(_label(k, units.get(k))[0]) for k in shown])
+    lw = max([40] + [len(_label(k, units.get(k), parts)[0]) for k in shown])
     print(title)
     print(f"Extremes and RMS over the {summ['window']} window (t: when the extreme occurs; DAF: max |R| over the "
-          "whole record / max |R| of the static load crossing)")
+          "whole record over the static extreme of the same sign that governs)")
     print(f"  {'output':<{lw}} {'max':>11} {'at t (s)':>9} {'min':>11} {'at t (s)':>9} {'RMS':>11} {'DAF':>7}  unit")
     for k in shown:
-        lab, unit = _label(k, units.get(k))
+        lab, unit = _label(k, units.get(k), parts)
         scale, u = _text_unit(unit)
         e = ext.get(k, {})
         d = daf.get(k)
@@ -480,7 +494,9 @@ def _print_crossing(summ: dict, title: str, units: dict, hide=frozenset()) -> No
     blank = f"{'':>11} {'':>9} {'':>11} {'':>9}"
     for k, v in summ.items():
         if k.startswith("wk_rms_"):
-            lab = "ISO 2631-1 W_k body acceleration" + (f", vehicle {k.rsplit('_', 1)[1]}" if k[-1].isdigit() else "")
+            lab = "ISO 2631-1 W_k body acceleration" + (
+                _label(f"body_acceleration_{k.rsplit('_', 1)[1]}", None, parts)[0][len("Body acceleration"):]
+                if k[-1].isdigit() else "")
             print(f"  {lab:<{lw}} {blank} {v:11.5g} {'':>7}  m/s^2")
     if "mean_actuator_power" in summ:
         print(f"  {'mean actuator power P (mean |P|)':<{lw}} {blank} {summ['mean_actuator_power']:11.5g} "
@@ -587,16 +603,20 @@ def _common(p, road=False, sim=False, ctrl=False):
     p.add_argument("--config", metavar="FILE", help="TOML scenario (defaults: the paper's case)")
     if road:
         p.add_argument("--class", dest="road_class", metavar="C", help="ISO 8608 road class A..H")
-        p.add_argument("--seed", type=int, metavar="S", help="road seed")
+        p.add_argument("--road-seed", dest="road_seed", type=int, metavar="S", help="road seed ([road] seed)")
+        p.add_argument("--seed", type=int, metavar="S", help="deprecated: the road seed, now --road-seed")
     if sim:
         p.add_argument("--speed", type=float, metavar="V", help="vehicle speed, m/s")
         p.add_argument("--road-class", dest="road_class", metavar="C", help="ISO 8608 road class A..H")
         p.add_argument("--road-file", metavar="CSV", help="measured profile (columns x_m, elevation_m)")
-        p.add_argument("--seed", type=int, metavar="S", help="road seed")
+        p.add_argument("--road-seed", dest="road_seed", type=int, metavar="S", help="road seed ([road] seed)")
+        p.add_argument("--seed", type=int, metavar="S", help="deprecated: the road seed, now --road-seed")
         p.add_argument("--dt", type=float, help="time step, s")
     if ctrl:
         p.add_argument("--controller", choices=["passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid"])
-        p.add_argument("--weights", type=float, nargs=3, metavar=("T1", "T2", "T3"))
+        p.add_argument("--weights", type=float, nargs="+", metavar="W",
+                       help="LQR/LQG weights, as [controller] weights (config.WEIGHTS_THETA): theta_1 theta_2 "
+                            "theta_3; a half car's or truck's LQR also takes 4 per kind or one per cost output")
         p.add_argument("--reading", choices=["road-aware", "road-blind"])
         p.add_argument("--design", choices=["coupled", "vehicle"])
         p.add_argument("--schedule", choices=["frozen", "constant"])
@@ -692,7 +712,12 @@ class _Progress:
         el = state["elapsed"]
         done = max(it - state.get("start_iteration", 0), 1)
         rem = el / done * (self.total - it)
-        msg = f"iteration {it}/{self.total}  best fitness {state['best_cost']:.5f}  elapsed {el:.1f} s  remaining {rem:.1f} s"
+        # the fitness the result reports (tuning adds it; the PSO's cost ranks an infeasible particle n higher)
+        if "best_fitness" in state:
+            best = f"best fitness {state['best_fitness']:.5f} ({'feasible' if state['best_feasible'] else 'infeasible'})"
+        else:
+            best = f"best cost {state['best_cost']:.5f}"
+        msg = f"iteration {it}/{self.total}  {best}  elapsed {el:.1f} s  remaining {rem:.1f} s"
         if self.tty:
             w = 24
             fill = int(w * it / self.total)
@@ -710,8 +735,8 @@ RUN_FORMAT = "vbikit.optimize.run/2"
 _SCENARIO_FLAGS = (("config", "--config"), ("speed", "--speed"), ("road_class", "--road-class"),
                    ("road_file", "--road-file"), ("road_seed", "--road-seed"), ("dt", "--dt"),
                    ("reading", "--reading"), ("design", "--design"), ("schedule", "--schedule"))
-#: PSO options of a run, resolved (``pso_seed`` is ``--seed``).
-_RUN_OPTIONS = (("particles", "--particles"), ("iterations", "--iterations"), ("pso_seed", "--seed"),
+#: PSO options of a run, resolved (``pso_seed`` is ``--pso-seed``).
+_RUN_OPTIONS = (("particles", "--particles"), ("iterations", "--iterations"), ("pso_seed", "--pso-seed"),
                 ("landscape", "--landscape"))
 
 
@@ -863,8 +888,11 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
             "parameters": params,
             "fitness": float(res.H), "feasible": bool(res.feasible),
             "ratios": {k: float(v) for k, v in zip(ratio_names, res.ratios)},
+            "improves_on_passive": _improves(fitness, res.ratios),
             "particles": opts.particles, "iterations": int(res.pso.iterations), "pso_seed": seed,
             "elapsed_s": float(res.elapsed), "vbikit": __version__}
+    if prob.c_passive is not None:
+        best["c_passive"] = prob.c_passive  # the damper's setting on the passive reference car, N s/m
     best_s = config.with_values(s, {"controller.kind": kind, **{f"controller.{k}": v for k, v in params.items()}})
     rows = report.history_rows(res.pso)
     with FileSet(out) as fs:
@@ -873,6 +901,22 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
         fs.write_text("best.toml", f"# written by vbikit {__version__}: the tuned {kind} law and every parameter "
                       "of the run\n" + config.to_toml(best_s, full=True))
     return best
+
+
+def _improves(fitness: str, ratios) -> bool:
+    """Whether a tuned controller beats the passive car in what its fitness optimises: the ``W_k``-weighted
+    body acceleration (comfort, the first ratio) or the sum of the RMS ratios (H, below their count)."""
+    r = [float(x) for x in ratios]
+    return bool(r[0] < 1.0) if fitness == "comfort" else bool(sum(r) < len(r))
+
+
+def _verdict(best: dict) -> str:
+    """``feasible``/``INFEASIBLE``, and whether the tuning beats the passive car in its objective."""
+    if not best["feasible"]:
+        return "INFEASIBLE: a constraint is not met"
+    if best.get("improves_on_passive", True):
+        return "feasible"
+    return "feasible, but no better than the passive car in its objective"
 
 
 def _tuning_choice(args, stored=None) -> dict:
@@ -953,7 +997,7 @@ def cmd_optimize(args) -> int:
           f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
     print(f"  weights theta = ({', '.join(f'{x:.4g}' for x in best['weights'])}); "
           f"theta2/theta1 = {best['weight_ratios']['theta2/theta1']:.4g}, theta3/theta1 = {best['weight_ratios']['theta3/theta1']:.4g}")
-    print(f"  fitness {best['fitness_kind']} = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
+    print(f"  fitness {best['fitness_kind']} = {best['fitness']:.5f} ({_verdict(best)}): "
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in r.items()))
     files = "best.json, best.toml, history.csv, convergence.png" + (", landscape.csv, landscape.png" if options["landscape"] else "")
     print(f"results written to {out} ({files})")
@@ -983,8 +1027,10 @@ def _cmd_optimize_hook(args) -> int:
     print(f"PSO of the {best['mode']} {best['controller']} ({fitness} fitness): {best['particles']} particles x "
           f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
     print("  " + ", ".join(f"{k} = {v:.4g} N s/m" for k, v in best["parameters"].items())
-          + f"; fitness {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}): "
+          + f"; fitness {best['fitness']:.5f} ({_verdict(best)}): "
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
+    if "c_passive" in best:
+        print(f"  passive reference: the same car with its damper held at c_passive = {best['c_passive']:.4g} N s/m")
     print(f"results written to {out} (best.json, best.toml, history.csv)")
     return 0
 
@@ -1044,6 +1090,7 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
             "reading": c.reading, "design": c.design, "schedule": c.schedule, "weighting": prob.weighting,
             "weights": dict(zip(prob.names, weights)), "fitness": float(res.H), "feasible": bool(res.feasible),
             "ratios": {k: float(v) for k, v in zip(prob.keys, res.ratios)},
+            "improves_on_passive": _improves("H", res.ratios),
             "passive_rms": {k: float(v) for k, v in zip(prob.keys, prob.passive.mean(axis=0))},
             "start": {"weights": dict(zip(prob.names, map(float, prob.start))),
                       "fitness": float(tuning.evaluate_multi(prob, prob.start).H[0])},
@@ -1072,8 +1119,9 @@ def _cmd_optimize_multi(args) -> int:
     if args.fitness not in (None, "H"):
         raise VbikitError(f"--fitness {args.fitness}: the multi-input LQR tuning uses the generalised H")
     if getattr(args, "controller", None) == "lqg":
-        raise VbikitError("--controller lqg: the LQG runs on one quarter car; a vehicle with several actuators "
-                          "tunes the multi-input LQR (--controller lqr)")
+        raise VbikitError("--controller lqg: the LQG's weights are tuned on a quarter car (on a vehicle with several "
+                          "actuators the LQG simulates, with design = 'vehicle', but is not tuned); a vehicle with "
+                          "several actuators tunes the multi-input LQR (--controller lqr)")
     if getattr(args, "force_penalty", None) is not None:
         raise VbikitError("--force-penalty: a term of the comfort fitness, which the multi-input LQR tuning does not "
                           "have; bound the force with [controller] force_limit")
@@ -1100,7 +1148,7 @@ def _cmd_optimize_multi(args) -> int:
           f"{best['schedule']}): {best['particles']} particles x {best['iterations']} iterations in "
           f"{best['elapsed_s']:.1f} s")
     print("  weights " + ", ".join(f"{k} {v:.4g}" for k, v in best["weights"].items())
-          + f"; fitness H = {best['fitness']:.5f} ({'feasible' if best['feasible'] else 'INFEASIBLE'}; "
+          + f"; fitness H = {best['fitness']:.5f} ({_verdict(best)}; "
           f"scenario's weights: {best['start']['fitness']:.5f})")
     print("  " + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
     print(f"results written to {out} (best.json, best.toml, history.csv, run.json)")
@@ -1117,7 +1165,9 @@ def _add_optimize(sub):
     p.add_argument("--dt", type=float, help="time step, s")
     p.add_argument("--particles", type=int, metavar="N", help="swarm size (default [pso] particles)")
     p.add_argument("--iterations", type=int, metavar="N", help="PSO iterations (default [pso] iterations)")
-    p.add_argument("--seed", dest="pso_seed", type=int, metavar="S", help="PSO seed (default [pso] seed)")
+    p.add_argument("--pso-seed", dest="pso_seed", type=int, metavar="S", help="PSO seed (default [pso] seed)")
+    p.add_argument("--seed", dest="pso_seed_alias", type=int, metavar="S",
+                   help="deprecated: the PSO seed, now --pso-seed")
     p.add_argument("--reading", choices=["road-aware", "road-blind"])
     p.add_argument("--design", choices=["coupled", "vehicle"])
     p.add_argument("--schedule", choices=["frozen", "constant"],
@@ -1439,6 +1489,19 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"vbikit: warning: {message}", file=sys.stderr)
 
 
+def _deprecated_seed(args) -> None:
+    """``--seed``, the old name of ``--road-seed`` (simulate, road) and of ``--pso-seed`` (optimize): still
+    accepted, with a note on stderr; one name per concept from here on ([road] seed, [pso] seed)."""
+    for old, new, attr in (("seed", "--road-seed", "road_seed"), ("pso_seed_alias", "--pso-seed", "pso_seed")):
+        v = getattr(args, old, None)
+        if v is None:
+            continue
+        print(f"vbikit: note: --seed is deprecated here and will be removed: use {new} {v}", file=sys.stderr)
+        if getattr(args, attr, None) is None:
+            setattr(args, attr, v)
+        setattr(args, old, None)
+
+
 def main(argv=None) -> int:
     """Run the ``vbikit`` command line.
 
@@ -1464,6 +1527,7 @@ def main(argv=None) -> int:
     except SystemExit as e:
         return int(e.code or 0)
     args.argv = list(argv)
+    _deprecated_seed(args)
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
