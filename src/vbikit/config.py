@@ -455,10 +455,25 @@ class ControllerConfig:
     noise_seed: int = 0
     preview: int = 0
     preview_method: str = "chain"
+    A: tuple = ()
+    B: tuple = ()
+    C: tuple = ()
+    D: tuple = ()
+    inputs: tuple = ()
+    dt: float | None = None
+    x0: tuple = ()
 
     def __post_init__(self):
         if self.kind not in CONTROLLER_KINDS:
             raise ParameterError(f"controller.kind = {self.kind!r} must be one of {', '.join(CONTROLLER_KINDS)}")
+        law_keys = [k for k in ("A", "B", "C", "D", "inputs", "x0") if getattr(self, k)] + (
+            ["dt"] if self.dt is not None else [])
+        if self.kind != "state-space" and law_keys:
+            raise ParameterError(f"controller.{law_keys[0]} belongs to a state-space law: set controller.kind = "
+                                 f"'state-space' (got {self.kind!r})")
+        if self.kind == "state-space":
+            self.state_space()
+            return
         self.lqr()  # control.LQR validates every other key
         if self.preview and self.kind != "lqr":
             raise ParameterError(f"controller.preview = {self.preview!r} is a wheelbase preview of the LQR: it needs "
@@ -534,6 +549,37 @@ class ControllerConfig:
         return LQG(weights=self.weights, sensors=self.sensors, seed=self.noise_seed, reading=self.reading,
                    design=self.design, road_class=road_class, r=self.r, force_limit=self.force_limit, n_min=n_min, **kw)
 
+    def state_space(self):
+        """The :class:`control.StateSpaceLaw` these settings describe (``kind = "state-space"``).
+
+        Returns
+        -------
+        control.StateSpaceLaw
+        """
+        from .control import StateSpaceLaw
+
+        if not self.D or not self.inputs:
+            raise ParameterError("controller.kind = 'state-space' needs D (one row per actuator, one column per input) "
+                                 "and inputs (the measured output names); A, B, C for a law with states")
+        return StateSpaceLaw(A=self.A, B=self.B, C=self.C, D=self.D, inputs=self.inputs, dt=self.dt,
+                             force_limit=self.force_limit, x0=self.x0 or None)
+
+    def clipped(self, weights=None, n_min: float = _road.RoadSpec.n_min):
+        """The :class:`control.ClippedOptimal` damper these settings describe (``kind = "clipped-optimal"``):
+        the LQR of these settings as the desired force, a damper ``c_min .. c_max`` per suspension.
+
+        Parameters
+        ----------
+        weights, n_min : as for :meth:`lqr`
+
+        Returns
+        -------
+        control.ClippedOptimal
+        """
+        from .control import ClippedOptimal
+
+        return ClippedOptimal(self.lqr(weights, n_min=n_min), c_min=self.c_min, c_max=self.c_max)
+
     def hook(self):
         """The skyhook, groundhook or hybrid law these settings describe (``kind`` one of them).
 
@@ -549,7 +595,7 @@ class ControllerConfig:
 
 
 #: The ``[controller] kind`` values.
-CONTROLLER_KINDS = ("passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid")
+CONTROLLER_KINDS = ("passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid", "clipped-optimal", "state-space")
 _HOOKS = ("skyhook", "groundhook", "hybrid")
 
 
@@ -695,12 +741,14 @@ _SECTIONS = ("bridge", "road", "vehicle", "vehicles", "simulation", "controller"
 
 #: Value kinds of the keys that are not plain numbers (everything else is a float).
 _INT_KEYS = {"delay", "noise_seed", "n_modes", "particles", "iterations", "seed", "elite", "n_harmonics", "preview"}
-_LIST_KEYS = {"positions": float, "road_seeds": int, "weights": float, "noise": float,
+_LIST_KEYS = {"positions": float, "road_seeds": int, "weights": float, "noise": float, "x0": float,
               "rayleigh_frequencies": float, "modal_damping_ratios": float, "spans": float}
 _STR_KEYS = {"supports", "method", "road_class", "file", "kind", "reading", "design", "schedule", "mode",
              "preview_method"}
 _BOOL_KEYS = {"gravity", "smooth", "strict_dt", "lift_off"}
-_STR_LIST_KEYS = {"position_quantities", "sensors"}
+_STR_LIST_KEYS = {"position_quantities", "sensors", "inputs"}
+#: Matrices (lists of rows of numbers): a state-space law's A, B, C, D.
+_MATRIX_KEYS = {"A", "B", "C", "D"}
 
 
 def _coerce(section: str, d: dict) -> dict:
@@ -719,6 +767,13 @@ def _coerce(section: str, d: dict) -> dict:
             if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
                 raise ConfigError(f"[{section}] {k} = {v!r} must be a list of strings")
             out[k] = tuple(v)
+        elif k in _MATRIX_KEYS:
+            rows = [v] if isinstance(v, (list, tuple)) and v and not isinstance(v[0], (list, tuple)) else v
+            if not isinstance(rows, (list, tuple)) or not all(isinstance(r, (list, tuple)) for r in rows):
+                raise ConfigError(f"[{section}] {k} = {v!r} must be a matrix: a list of rows, e.g. [[1.0, 0.0]]")
+            if len({len(r) for r in rows}) > 1:
+                raise ConfigError(f"[{section}] {k}: every row must have the same length; got {[len(r) for r in rows]}")
+            out[k] = tuple(tuple(_num(section, f"{k}[{i}][{j}]", x) for j, x in enumerate(r)) for i, r in enumerate(rows))
         elif k in _STR_KEYS:
             if not isinstance(v, str):
                 raise ConfigError(f"[{section}] {k} = {v!r} must be a string")
@@ -1504,6 +1559,11 @@ def build_controller(s: Scenario, weights=None):
         lqg = s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
         act = s.controller.actuator()
         return lqg if act is None else control.Actuated(lqg, act)
+    if s.controller.kind == "state-space" and weights is None:
+        return s.controller.state_space()
+    if s.controller.kind == "clipped-optimal":
+        _check_hook_vehicles(s)
+        return s.controller.clipped(weights, n_min=s.road.n_min)
     if s.controller.kind in _HOOKS and weights is None:
         _check_hook_vehicles(s)
         law = s.controller.hook()

@@ -61,6 +61,8 @@ from .model import DEFAULT_N_MIN, DESIGNS, READINGS, DesignModel, decoupled_mode
 from .riccati import CareBatch, CareSolution, care, care_batch
 from .semiactive import HOOK_MODES, Groundhook, Hook, Hybrid, Skyhook, hook_rows
 from .actuation import Actuated
+from .clipped import ClippedOptimal, PassiveFeedback
+from .statespace import StateSpaceLaw
 from .lqg_feedback import DISCRETISATIONS, IDEAL_SENSORS, LQG, SENSORS, LQGDesign, foh, sensor_rows, trapezoidal
 from .lqg_feedback import GENERAL_SENSORS
 from .lqg_general import general_sensor_rows
@@ -74,7 +76,7 @@ from .riccati import RESIDUAL_TOL as RESIDUAL_TOL
 #: The controllers by the name a scenario gives them (``[controller] kind``): a new controller is one
 #: class with ``feedback(plan)`` and ``describe()``, added here.
 CONTROLLERS = {"passive": Passive, "lqr": LQR, "lqg": LQG, "skyhook": Skyhook, "groundhook": Groundhook,
-               "hybrid": Hybrid}
+               "hybrid": Hybrid, "clipped-optimal": ClippedOptimal, "state-space": StateSpaceLaw}
 
 __all__ = [
     "Passive",
@@ -86,6 +88,9 @@ __all__ = [
     "HOOK_MODES",
     "hook_rows",
     "Actuated",
+    "ClippedOptimal",
+    "PassiveFeedback",
+    "StateSpaceLaw",
     "care",
     "CareSolution",
     "design_model",

@@ -50,11 +50,14 @@ from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
 from .lanes_feedback import run_lanes_feedback
-from .general_control import MDampers, run_actuated_cases, run_damper_cases
+from .general_control import run_actuated_cases
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator, run_estimator_actuated
 from .general_estimator import GEstimator, run_estimator_cases
-from .preview import PreviewFilter, run_preview_cases
+from ..control.clipped import PassiveFeedback
+from ..control.statespace import StateSpaceLaw
+from . import laws
+from .loop import LawData, run_cases as run_law_cases
 from .semiactive import Damper, run_damper, run_damper_blocks
 from .kernels import (KERNELS, Accumulators, Gains, OutputRows, Record, Steps, batch_kernel, columns, run_blocks,
                       run_cases, window_stats)
@@ -125,6 +128,7 @@ class PlanCache:
     designs: dict = field(default_factory=dict)
     noise: dict = field(default_factory=dict)
     columns: dict = field(default_factory=dict)
+    general: Plan | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,6 +177,8 @@ class Plan:
     general: CSteps | None = field(default=None, repr=False)  # the compressed steps of a general plan (prepare)
     lift_off: bool = False
     general_outputs: GeneralOutputs | None = field(default=None, repr=False)  # its compressed outputs
+    positions: tuple = ()                    # the extra deck positions of prepare (m)
+    position_quantities: tuple | None = None  # and their quantities
 
     def output_arrays(self, sel: tuple) -> OutputRows:
         """Contiguous output matrices of the outputs ``sel`` (computed once per selection).
@@ -774,7 +780,8 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     return Plan(system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out, T_unique=np.zeros((0, n, nz)),
                 Gr_unique=np.zeros((0, n, 2 * ne)), Fs_unique=np.zeros((0, n)), w_unique=np.zeros((0, n)),
                 step_row=rows.astype(np.int64), z0_road=s0[:, 0].copy() if nw else np.zeros(nz), x_start=x_start,
-                t_after=t_after, X=X, general=st, lift_off=lift_off, general_outputs=outs)
+                t_after=t_after, X=X, general=st, lift_off=lift_off, general_outputs=outs, positions=tuple(positions),
+                position_quantities=None if quantities is None else tuple(quantities))
 
 
 def prepare(
@@ -842,6 +849,7 @@ def prepare(
         check_dt(system, dt, n_max_road, strict=strict)
     if lift_off or not system.single:
         return _prepare_general(system, dt, x_start, t_after, positions, bool(lift_off), position_quantities)
+    pq = None if position_quantities is None else tuple(position_quantities)
     t, x_c = time_grid(L, v, dt, x_start, t_after)
     nt = t.size
     on_bridge = (x_c >= 0.0) & (x_c <= L + 1e-9 * L)
@@ -882,8 +890,31 @@ def prepare(
     return Plan(
         system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
         T_unique=T, Gr_unique=Gr, Fs_unique=Fs, w_unique=w, step_row=rows.astype(np.int64), z0_road=z0_road,
-        x_start=x_start, t_after=t_after,
+        x_start=x_start, t_after=t_after, positions=tuple(positions), position_quantities=pq,
     )
+
+
+def general_plan(plan: Plan) -> Plan:
+    """The same crossing as a general plan (compressed maps, the one loop): ``plan`` itself if it is one.
+
+    A one-wheel linear plan runs its fast kernels; a law that only the one loop runs (a state-space law,
+    a clipped-optimal damper) runs on this twin, with the same time grid, outputs and numbers.
+
+    Parameters
+    ----------
+    plan : Plan
+
+    Returns
+    -------
+    Plan
+        Kept in ``plan.cache`` (built once).
+    """
+    if plan.general is not None:
+        return plan
+    if plan.cache.general is None:
+        plan.cache.general = _prepare_general(plan.system, plan.dt, plan.x_start, plan.t_after, plan.positions,
+                                              False, plan.position_quantities)
+    return plan.cache.general
 
 
 @dataclass(frozen=True, eq=False)
@@ -1422,8 +1453,6 @@ def simulate(
     if plan.general is not None:
         if isinstance(feedback, EstimatorFeedback):
             return _simulate_general_estimator(plan, road, feedback, store, chunk, nw, outputs)
-        if isinstance(feedback, DamperFeedback):
-            return _simulate_general_damper(plan, road, feedback, store, chunk, nw, outputs)
         if isinstance(feedback, Feedback) and feedback.actuator is not None and not feedback.actuator.ideal:
             if isinstance(feedback, PreviewFeedback):
                 raise ParameterError("wheelbase preview runs with an ideal actuator (no bandwidth, rate limit, "
@@ -1432,6 +1461,8 @@ def simulate(
         return _simulate_general(plan, road, feedback, store, chunk, nw, outputs)
     if isinstance(feedback, PreviewFeedback):
         raise ParameterError("wheelbase preview needs a vehicle with two or more contact points (a general plan)")
+    if isinstance(feedback, _LOOP_ONLY):  # laws the one-wheel kernels do not run: the same crossing, general
+        return _simulate_general(general_plan(plan), road, feedback, store, chunk, nw, outputs)
     E_all = _road_inputs(plan, road, nw, check=False)  # checked below, by the batch kernel as it reads it
     if isinstance(feedback, DamperFeedback):
         _check_road(E_all)
@@ -1691,10 +1722,11 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     """:func:`simulate` on a general plan (:func:`_prepare_general`): the kernels of :mod:`.compressed`
     (``dense``: the reference kernel of :mod:`.general` on the dense maps, the same numbers to rounding;
     ``runner(st, oy, ct, g, rec, E, acc, lo, hi)``: another kernel on the cases ``lo:hi``, as
-    :func:`_simulate_general_damper` and :func:`_simulate_general_actuated` pass)."""
-    if runner is None and feedback is not None and not isinstance(feedback, Feedback):
-        raise ParameterError("a vehicle with several contact points or actuators (or lift-off) takes a "
-                             "system.Feedback or no feedback; callable controllers need a one-wheel linear crossing")
+    :func:`_simulate_general_actuated` passes)."""
+    if runner is None and feedback is not None and callable(feedback) and not _is_law(feedback):
+        raise ParameterError("a vehicle with several contact points or actuators (or lift-off) takes a controller's "
+                             "feedback or none; callable controllers need a one-wheel linear crossing (or give the "
+                             "law as data: control.StateSpaceLaw)")
     E_all = _road_inputs_general(plan, road, workers)
     Bc = 1 if feedback is None else feedback.batch
     Br = E_all.shape[2]
@@ -1703,10 +1735,11 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     B = max(Br, Bc)
     if Br == 1 and B > 1:
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, E_all.shape[:2] + (B,)))
-    g = _general_gains(plan, feedback if isinstance(feedback, Feedback) else None, B)
-    pv = _preview_filter(plan, feedback, B) if isinstance(feedback, PreviewFeedback) else None
-    if pv is not None and dense:
-        raise ParameterError("the dense reference kernel runs no preview filter")
+    plain = type(feedback) is Feedback  # a linear state feedback: the lane kernel serves its batches
+    g = _general_gains(plan, feedback if isinstance(feedback, Feedback) and runner is not None or plain else None, B)
+    if dense and not (feedback is None or plain):
+        raise ParameterError("the dense reference kernel runs linear state feedback only")
+    law = None if (runner is not None or dense) else laws.law_data(plan, feedback, B, _law_context(plan))
     out = plan.outputs
     sel, names, units, stored, store_idx, _, _ = _outputs_of_run(out, outputs, store)
     ny = len(names)
@@ -1729,8 +1762,8 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
         st, oy, ct = _dense_general(plan, sel)
     else:
         st, oy, ct = _compressed_steps(plan), _compressed_outputs(plan, sel), _compressed_contact(plan)
-    lanes = (runner is None and not dense and not g.active and not plan.lift_off)
-    fb_lanes = (runner is None and not dense and g.active and not plan.lift_off)  # linear feedback: the tuning swarm
+    lanes = (runner is None and not dense and feedback is None and not plan.lift_off)
+    fb_lanes = (runner is None and not dense and plain and not plan.lift_off)  # linear feedback: the tuning swarm
     accs = GAccumulators(hist=np.zeros((len(stored), B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
                          s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
                          s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
@@ -1744,12 +1777,6 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
         Ec = np.ascontiguousarray(E_all[:, :, sl])
         if runner is not None:
             runner(st, oy, ct, gc, rec, Ec, part, lo, hi)
-        elif pv is not None:
-            tr = np.zeros((0, 0, 0)) if trace is None else np.zeros((hi - lo,) + trace.shape[1:])
-            run_preview_cases(st, oy, ct, gc, pv._replace(H=np.ascontiguousarray(pv.H[..., sl]), trace=tr), rec, Ec,
-                              part)
-            if trace is not None:
-                trace[sl] = tr
         elif dense:
             run_general(st, oy, ct, gc, rec, Ec, part)
         elif lanes and hi - lo >= SMALL_BATCH:
@@ -1758,7 +1785,10 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
             width = FEEDBACK_LANES[1] if hi - lo >= FEEDBACK_LANES[1] // 2 else FEEDBACK_LANES[0]
             run_lanes_feedback(st, oy, gc, rec, Ec, part, (0.0,) * width)
         else:
-            compressed.run_cases(st, oy, ct, gc, rec, Ec, part)
+            tr = np.zeros((0, 0, 0)) if trace is None else np.zeros((hi - lo,) + trace.shape[1:])
+            run_law_cases(st, oy, ct, _law_cases(law, lo, hi, tr), rec, Ec, part)
+            if trace is not None:
+                trace[sl] = tr
         accs.hist[:, sl] = part.hist
         for a, p in zip(accs[1:], part[1:]):
             a[..., sl] = p
@@ -1775,28 +1805,27 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
                    dt=plan.dt, airborne=accs.air if plan.lift_off else None, wheel_names=wheel_names)
 
 
-def _preview_filter(plan: Plan, fb: PreviewFeedback, B: int) -> PreviewFilter:
-    """The kernel's :class:`~.preview.PreviewFilter` of a preview feedback on a general plan (trace empty)."""
-    vm = plan.system.vehicle
-    m, nwh = vm.actuators.shape[1], vm.n_wheels
-    A, b, H, S = fb.A_f, fb.b_f, fb.H_f, fb.S_f
-    nf = A.shape[0]
-    if H.shape[1] != m or S.shape[1] != nwh:
-        raise ParameterError(f"preview feedback H_f must be (B, {m}, n_f) and S_f (n_f, {nwh}) on this plan; "
-                             f"got {H.shape} and {S.shape}")
-    if H.shape[0] not in (1, B):
-        raise ParameterError(f"preview feedback batch {H.shape[0]} does not match the batch {B}")
-    h2 = 0.5 * plan.dt
-    I = np.eye(nf)
-    Lm, Nm, gam = I - h2 * A, I + h2 * A, h2 * b
-    if np.any(np.triu(A, 1) != 0.0):  # not triangular (the Pade's companion form): the step matrix itself
-        Nm, gam = np.linalg.solve(Lm, Nm), np.linalg.solve(Lm, gam)
-        Lm = I
-    d = np.diag(Lm).copy()
-    Hk = np.ascontiguousarray(np.broadcast_to(H, (B,) + H.shape[1:]).transpose(1, 2, 0))
-    return _writable(PreviewFilter(L=compressed.compress_parts([(np.tril(Lm, -1)[None], 0)]), d=d,
-                                   N=compressed.compress_parts([(Nm[None], 0)]), gam=np.ascontiguousarray(gam),
-                                   S0=np.ascontiguousarray(S), H=Hk, trace=np.zeros((0, 0, 0))))
+def _law_cases(law: LawData, lo: int, hi: int, trace: np.ndarray) -> LawData:
+    """The law's case arrays of the cases ``lo:hi`` (contiguous), its trace buffer set."""
+    def cut(a):
+        return np.ascontiguousarray(a[..., lo:hi])
+
+    return law._replace(C=cut(law.C), D=cut(law.D), CLB=cut(law.CLB), c_min=cut(law.c_min), c_max=cut(law.c_max), trace=trace)
+
+
+#: Laws that only the one loop runs (on a one-wheel plan, through :func:`general_plan`).
+_LOOP_ONLY = (StateSpaceLaw, PassiveFeedback)
+
+
+def _is_law(feedback) -> bool:
+    """``feedback`` is data the one loop runs (a registered law type)."""
+    return any(k in laws.LAWS for k in type(feedback).__mro__)
+
+
+def _law_context(plan: Plan) -> laws.LawContext:
+    """What the law builders read of ``plan``: its gain tables and compressed output rows."""
+    return laws.LawContext(gains=lambda fb, B: _general_gains(plan, fb, B),
+                           outputs=lambda sel: _compressed_outputs(plan, sel), writable=_writable)
 
 
 class PreviewTrace(NamedTuple):
@@ -1839,31 +1868,6 @@ def preview_trace(plan: Plan, road, feedback: PreviewFeedback, store=True, outpu
     tr = np.zeros((B, feedback.A_f.shape[0], plan.nt))
     res = _simulate_general(plan, E, feedback, store, 256, nw, outputs, trace=tr)
     return PreviewTrace(xi=tr, results=res)
-
-
-def _simulate_general_damper(plan: Plan, road, fb: DamperFeedback, store, chunk: int, workers: int,
-                             outputs) -> Results:
-    """:func:`simulate` on a general plan under one semi-active damper per actuator
-    (:func:`.general_control.run_damper_cases`; docs/model.md §19, "Several dampers")."""
-    vm, nz = plan.system.vehicle, plan.system.n_state
-    m = vm.actuators.shape[1]
-    g, sv = np.asarray(fb.g, dtype=float), np.asarray(fb.s, dtype=float)
-    if g.ndim == 2:  # a one-wheel law (quarter car) on a general plan
-        g, sv = g[:, None, :], sv[None, :]
-    if m == 0 or g.shape[1:] != (m, nz) or sv.shape != (m, nz):
-        raise ParameterError(f"damper gains must have shape (B, {m}, {nz}) and the velocity rows ({m}, {nz}) "
-                             f"(one damper per actuator); got {g.shape} and {sv.shape}")
-    lim = -1.0 if fb.force_limit is None else float(fb.force_limit)
-
-    def runner(st, oy, ct, g0, rec, Ec, part, lo, hi):
-        def cases(a):  # the law's rows of cases lo:hi (a batch of 1 serves every case)
-            return np.ascontiguousarray(np.broadcast_to(a, (max(a.shape[0], hi),) + a.shape[1:])[lo:hi])
-
-        dm = _writable(MDampers(g=cases(g), s=np.ascontiguousarray(sv), c_min=cases(fb.c_min), c_max=cases(fb.c_max),
-                                limit=lim))
-        run_damper_cases(st, oy, ct, dm, g0, rec, Ec, part)
-
-    return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
 
 
 def _simulate_general_actuated(plan: Plan, road, fb: Feedback, store, chunk: int, workers: int,

@@ -15,10 +15,11 @@ so a velocity row of the step, ``T_k z_k + G_k [e_k; e_{k+1}] + W_a F_k + f_k``,
 only while a wheel flies or at the new time level (``W_a`` for ``F_{k+1}``, ``W_c`` at both levels,
 ``D_c``) are compressed by column (the rows they touch), and the linear tire force by wheel.
 
-:func:`run_cases` runs any case (feedback, lift-off), one after the other; :func:`run_lanes` runs
-passive linear cases in blocks of ``W = len(lanes)`` with every loop over a block's cases innermost
-(as :func:`vbikit.simulate.kernels.run_blocks`), each case through the same operations in the same
-order as :func:`run_cases`, so a case's numbers do not depend on its batch.
+:func:`vbikit.simulate.loop.run_cases` (the one loop) runs any case (any law, lift-off) one after the
+other on these rows and the step helpers here; :func:`run_lanes` runs passive linear cases in blocks of
+``W = len(lanes)`` with every loop over a block's cases innermost (as
+:func:`vbikit.simulate.kernels.run_blocks`), each case through the same operations in the same order as
+the loop, so a case's numbers do not depend on its batch.
 """
 
 from __future__ import annotations
@@ -28,9 +29,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .general import _solve_new_level
 
-__all__ = ["Rows", "CSteps", "COutputs", "CContact", "compress_parts", "share_equal_rows", "run_cases", "run_lanes"]
+__all__ = ["Rows", "CSteps", "COutputs", "CContact", "compress_parts", "share_equal_rows", "run_lanes"]
 
 class Rows(NamedTuple):
     """Compressed rows (or columns) of a stack of matrices, flattened: row ``q`` of matrix ``p`` is ``p R + q``.
@@ -589,95 +589,6 @@ def _apply_new_level(P, Waf, Wcf, F, c, A, m, na, z):  # pragma: no cover - comp
         for l1 in range(na):
             zi += Wcf[i, A[l1]] * c[A[l1]]
         z[i] = zi
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _step_new_level(k, b, st, ct, g, E, P, z, F, c, ws, m):  # pragma: no cover - compiled
-    """The new time level with feedback and/or lift-off: ``z``, ``F``, ``c`` at ``k + 1``; returns clipped."""
-    Waf, Wcf, Kk, S, rhs, A, isair, fP = ws
-    nw = ct.W.size
-    na = _airborne_at_prediction(k, b, E, ct, P, isair, A, fP, m)
-    if na < 0:  # passive, every wheel on the deck and none pulling: the linear step
-        z[:] = P
-        return False
-    _full_columns(st, k, Waf, Wcf)
-    if m > 0:
-        _gain_rows(g, k + 1, b, Kk)
-    clipped = False
-    for _it in range(2 * nw + 4):
-        _new_level_system(k, b, E, ct, Kk, m, P, Waf, Wcf, A, na, fP, S, rhs)
-        clipped = _solve_new_level(S, rhs, m, na, A, g.limit, F, c)
-        _apply_new_level(P, Waf, Wcf, F, c, A, m, na, z)
-        if not ct.on:
-            break
-        na = _update_active(k, b, E, ct, z, c, isair, A)
-        if na < 0:
-            break
-    for j in range(nw):
-        isair[j] = c[j] < 0.0
-    return clipped
-
-
-@numba.njit(cache=True, nogil=True)
-def run_cases(st, oy, ct, g, rec, E, acc):  # pragma: no cover - compiled
-    """Step every case of ``E`` through all steps, one after the other (feedback and lift-off allowed).
-
-    Parameters
-    ----------
-    st : CSteps
-    oy : COutputs
-    ct : CContact
-    g : general.GGains
-        Its ``table`` holds exactly the cases of ``E``.
-    rec : general.GRecord
-    E : ndarray (nt, 2 n_w, B)
-        Road elevation (m) and slope under each contact point.
-    acc : general.GAccumulators
-        Written.
-
-    Returns
-    -------
-    None
-    """
-    nt, ne, B = E.shape
-    nw = ne // 2
-    nz = st.s0.shape[0]
-    ma = st.m
-    m = ma if g.active else 0
-    x = np.zeros(nz + 2 * ne + ma + 1)
-    z = x[:nz]
-    P = np.zeros(nz)
-    y = np.zeros(oy.ny)
-    F = np.zeros(max(ma, 1))
-    c = np.zeros(max(nw, 1))
-    ws = (np.zeros((nz, max(ma, 1))), np.zeros((nz, max(nw, 1))), np.zeros((max(m, 1), nz + nw)),
-          np.zeros((max(m + nw, 1), max(m + nw, 1))), np.zeros(max(m + nw, 1)), np.zeros(max(nw, 1), dtype=np.int64),
-          np.zeros(max(nw, 1), dtype=np.bool_), np.zeros(max(nw, 1)))
-    k_off = _first_off(rec.win)
-    ny = oy.ny
-    q = (np.zeros((2, ny)), np.zeros((2, ny)), np.zeros((2, ny)), np.zeros((2, ny)), np.zeros((2, ny), dtype=np.int64),
-         np.zeros((2, 2)), np.zeros((2, max(nw, 1)), dtype=np.int64))
-    for b in range(B):
-        c[:] = 0.0
-        ws[6][:] = False
-        if _start_case(st, g, E, b, x, F, ws[2], m, g.limit):
-            acc.sat[b] += 1
-        _reset(q)
-        linear = m == 0 and not ct.on
-        for k in range(nt):
-            _load_level(k, E, b, F, x, nz, ma)
-            _outputs(k, oy, x, c, y, rec, acc, ct.W, b)
-            _accumulate(k, k_off, y, c, rec, q)
-            if k == nt - 1:
-                break
-            _predict(k, st, x, c, P)
-            if linear or (m == 0 and _holds(k, b, E, ct, P, ws[6])):
-                z[:] = P
-            elif _step_new_level(k, b, st, ct, g, E, P, z, F, c, ws, m):
-                acc.sat[b] += 1
-        if k_off == nt:
-            _copy_window(q)
-        _write_case(q, acc, b)
 
 
 # --------------------------------------------------------------------------- passive linear, in lanes

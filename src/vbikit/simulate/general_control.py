@@ -1,23 +1,9 @@
-"""Semi-active dampers and real actuators on general plans (several actuators, lift-off; docs/model.md §19, §20).
+"""Real actuators on general plans (several actuators, lift-off; docs/model.md §20).
 
 The general step of :mod:`vbikit.simulate.compressed` (the compressed rows, the new-level system of
 the actuator forces and the lift-off corrections, its active-set iteration), with the actuator
 forces of the new level given by
 
-- a semi-active damper per actuator (:func:`run_damper_cases`): the law of damper ``a``,
-  ``F_a = -c v_a`` with ``c = clip(-F_d,a / v_a, c_min, c_max)`` (``c_min`` when ``F_d,a v_a >= 0``),
-  is in each of its three regimes a linear feedback row, ``F_a = -g_a . z`` (the desired force),
-  ``F_a = -c_min s_a . z`` (the softest damper) or ``F_a = -c_max s_a . z`` (the hardest). With the
-  regime of every damper fixed the new level is the linear system of the linear feedback, solved
-  exactly together with the lift-off corrections; the regimes are then found by an active-set
-  iteration, as the airborne set is (from the previous step's regimes: each damper takes the regime
-  its own ``F_d,a`` and ``v_a`` of the new level select, until none changes). The dampers couple
-  through the step (each force moves every velocity of the coupled block at the new level), so
-  they are solved together, not one by one. A force limit is two more regimes of the same active
-  set, the force held at ``+F_max`` or ``-F_max`` (a zero row and the force), entered when the law's
-  force at the new level is beyond it: for one damper this is clipping the law's force (the law's
-  force moves by a small fraction of a change of ``F``), with several it keeps every other damper
-  exactly on its law.
 - linear feedback through a real actuator per actuator (:func:`run_actuated_cases`): commands
   ``u = -(K z + H r)`` sampled with zero-order hold and an optional one-sample delay, a
   first-order lag ``F_{k+1} = a F_k + (1 - a) u`` per actuator, then rate and size limits. At a
@@ -27,13 +13,13 @@ forces of the new level given by
   is held at the limit and the others (and the corrections) re-solved, until no further force is
   beyond its limit (at most ``m`` rounds).
 
-A one-wheel plan gives the numbers of :mod:`vbikit.simulate.semiactive` and
-:mod:`vbikit.simulate.actuator` to rounding (tests/test_general_control.py).
+A one-wheel plan gives the numbers of :mod:`vbikit.simulate.actuator` to rounding
+(tests/test_general_control.py). The semi-active dampers of general plans run in the one loop
+(:mod:`vbikit.simulate.loop`, the passivity constraint).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -43,151 +29,7 @@ from .compressed import (_accumulate, _airborne_at_prediction, _apply_new_level,
                          _start_case, _update_active, _write_case)
 from .general import _solve_new_level
 
-__all__ = ["MDampers", "run_damper_cases", "run_actuated_cases"]
-
-
-class MDampers(NamedTuple):
-    """One semi-active damper per actuator, in the general kernel's layout.
-
-    Attributes
-    ----------
-    g : ndarray (B, m, nz)
-        Desired-force gains (``F_d,a = -g_a . z``), N per unit state.
-    s : ndarray (m, nz)
-        Suspension velocity rows (``v_a = s_a . z``, m/s).
-    c_min, c_max : ndarray (B,)
-        Damping range, N s/m.
-    limit : float
-        Force limit, N (< 0: none).
-    """
-
-    g: np.ndarray
-    s: np.ndarray
-    c_min: np.ndarray
-    c_max: np.ndarray
-    limit: float
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _regime(Fd, v, cmin, cmax):  # pragma: no cover - compiled
-    """The regime of the damper law for the desired force ``Fd`` and the velocity ``v``:
-    0 the desired force, 1 the softest damper, 2 the hardest."""
-    if Fd * v >= 0.0:
-        return 1
-    c = -Fd / v
-    if c < cmin:
-        return 1
-    if c > cmax:
-        return 2
-    return 0
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _law_regime(Fd, v, cmin, cmax, lim):  # pragma: no cover - compiled
-    """The regime of the limited law ``F = clip(phi(F_d, v), -lim, lim)``: :func:`_regime`'s, or 3 / 4 when the
-    law's force is beyond ``+lim`` / ``-lim`` (held there)."""
-    r = _regime(Fd, v, cmin, cmax)
-    if lim > 0.0:
-        F = Fd if r == 0 else -(cmin if r == 1 else cmax) * v
-        if F > lim:
-            return 3
-        if F < -lim:
-            return 4
-    return r
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _law_values(dm, b, a, z, nz):  # pragma: no cover - compiled
-    """``F_d,a`` and ``v_a`` of damper ``a`` of case ``b`` at state ``z``."""
-    Fd = 0.0
-    v = 0.0
-    for j in range(nz):
-        Fd -= dm.g[b, a, j] * z[j]
-        v += dm.s[a, j] * z[j]
-    return Fd, v
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _regime_rows(dm, b, reg, Kk, off, nz):  # pragma: no cover - compiled
-    """The linear feedback rows of the dampers' regimes into ``Kk`` (road columns zero) and the offsets of
-    their right-hand sides (a held force: a zero row and the force)."""
-    Kk[:, :] = 0.0
-    for a in range(reg.size):
-        r = reg[a]
-        off[a] = 0.0
-        if r == 0:
-            for j in range(nz):
-                Kk[a, j] = dm.g[b, a, j]
-        elif r <= 2:
-            c = dm.c_min[b] if r == 1 else dm.c_max[b]
-            for j in range(nz):
-                Kk[a, j] = c * dm.s[a, j]
-        else:
-            off[a] = dm.limit if r == 3 else -dm.limit
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _update_regimes(dm, b, z, reg, nz):  # pragma: no cover - compiled
-    """Every damper's regime at the new level; returns whether one changed."""
-    changed = False
-    for a in range(reg.size):
-        Fd, v = _law_values(dm, b, a, z, nz)
-        r = _law_regime(Fd, v, dm.c_min[b], dm.c_max[b], dm.limit)
-        if r != reg[a]:
-            reg[a] = r
-            changed = True
-    return changed
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _damper_level(k, b, st, ct, dm, E, P, z, F, c, ws, reg, off, m):  # pragma: no cover - compiled
-    """The new level under the dampers (regimes and airborne set by active sets); returns whether a force
-    is held at the limit."""
-    Waf, Wcf, Kk, S, rhs, A, isair, fP = ws
-    nz = P.size
-    nw = ct.W.size
-    na = _airborne_at_prediction(k, b, E, ct, P, isair, A, fP, m)
-    _full_columns(st, k, Waf, Wcf)
-    for _it in range(2 * nw + 4 * m + 4):
-        _regime_rows(dm, b, reg, Kk, off, nz)
-        _new_level_system(k, b, E, ct, Kk, m, P, Waf, Wcf, A, na, fP, S, rhs)
-        for a in range(m):
-            rhs[a] += off[a]
-        _solve_new_level(S, rhs, m, na, A, -1.0, F, c)
-        _apply_new_level(P, Waf, Wcf, F, c, A, m, na, z)
-        changed = _update_regimes(dm, b, z, reg, nz)
-        if ct.on:
-            na2 = _update_active(k, b, E, ct, z, c, isair, A)
-            if na2 >= 0:
-                na = na2
-                changed = True
-        if not changed:
-            break
-    for j in range(nw):
-        isair[j] = c[j] < 0.0
-    held = False
-    for a in range(m):
-        if reg[a] >= 3:
-            held = True
-    return held
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _damper_start(dm, b, z, F, reg, m, nz):  # pragma: no cover - compiled
-    """The dampers' forces and regimes on the initial state; returns whether a force was clipped."""
-    clipped = False
-    for a in range(m):
-        Fd, v = _law_values(dm, b, a, z, nz)
-        r = _law_regime(Fd, v, dm.c_min[b], dm.c_max[b], dm.limit)
-        reg[a] = r
-        if r == 0:
-            F[a] = Fd
-        elif r <= 2:
-            F[a] = -(dm.c_min[b] if r == 1 else dm.c_max[b]) * v
-        else:
-            F[a] = dm.limit if r == 3 else -dm.limit
-            clipped = True
-    return clipped
+__all__ = ["run_actuated_cases"]
 
 
 def _workspace(nz, nw, m):
@@ -206,65 +48,6 @@ def _stats(ny, nw):
 
 
 _stats_jit = numba.njit(cache=True, nogil=True, inline="always")(_stats)
-
-
-@numba.njit(cache=True, nogil=True)
-def run_damper_cases(st, oy, ct, dm, g0, rec, E, acc):  # pragma: no cover - compiled
-    """Step every case of ``E`` under its dampers, one after the other (lift-off allowed).
-
-    Parameters
-    ----------
-    st : compressed.CSteps
-    oy : compressed.COutputs
-    ct : compressed.CContact
-    dm : MDampers
-        One law per actuator; its ``g``, ``c_min``, ``c_max`` hold exactly the cases of ``E``.
-    g0 : general.GGains
-        Inactive gains (the initial state's layout).
-    rec : general.GRecord
-    E : ndarray (nt, 2 n_w, B)
-        Road elevation (m) and slope under each contact point.
-    acc : general.GAccumulators
-        Written (``sat``: steps at which a force was clipped).
-
-    Returns
-    -------
-    None
-    """
-    nt, ne, B = E.shape
-    nw = ne // 2
-    nz = st.s0.shape[0]
-    m = st.m
-    x = np.zeros(nz + 2 * ne + m + 1)
-    z = x[:nz]
-    P = np.zeros(nz)
-    y = np.zeros(oy.ny)
-    F = np.zeros(max(m, 1))
-    c = np.zeros(max(nw, 1))
-    reg = np.zeros(m, dtype=np.int64)
-    off = np.zeros(max(m, 1))
-    ws = _workspace_jit(nz, nw, m)
-    k_off = _first_off(rec.win)
-    q = _stats_jit(oy.ny, nw)
-    for b in range(B):
-        c[:] = 0.0
-        ws[6][:] = False
-        _start_case(st, g0, E, b, x, F, ws[2], 0, -1.0)
-        if _damper_start(dm, b, z, F, reg, m, nz):
-            acc.sat[b] += 1
-        _reset(q)
-        for k in range(nt):
-            _load_level(k, E, b, F, x, nz, m)
-            _outputs(k, oy, x, c, y, rec, acc, ct.W, b)
-            _accumulate(k, k_off, y, c, rec, q)
-            if k == nt - 1:
-                break
-            _predict(k, st, x, c, P)
-            if _damper_level(k, b, st, ct, dm, E, P, z, F, c, ws, reg, off, m):
-                acc.sat[b] += 1
-        if k_off == nt:
-            _copy_window(q)
-        _write_case(q, acc, b)
 
 
 # --------------------------------------------------------------------------- real actuators

@@ -1,0 +1,346 @@
+"""Controllers as data for the one time loop: each law type's :class:`~.loop.LawData`, by a registry.
+
+A law is linear dynamics over measured outputs plus constraints (:mod:`.loop`, docs/model.md §22).
+Each controller's feedback type has one builder here, registered with :func:`law_builder`; a new law
+is one builder (and, if it needs a design, one controller class in :mod:`vbikit.control`), no new
+compiled code:
+
+- no feedback: ``m = 0``, the passive crossing (lift-off if the plan asks for it);
+- ``system.Feedback`` (LQR, active hook laws): ``D = -[K H]`` over the coupled state and the road
+  under each contact point, scheduled over the position;
+- ``system.PreviewFeedback``: the same plus the preview filter's states, driven by the front road
+  elevation (``B_0 = B_1 = L^-1 dt/2 b_f``), ``C = -H_f``;
+- ``control.PassiveFeedback`` (clipped-optimal; the hook laws' dampers, ``system.DamperFeedback``):
+  the desired force's ``D`` with the passivity constraint on the suspension velocities;
+- ``control.StateSpaceLaw``: the user's matrices over named outputs, continuous laws by the plant's
+  trapezoidal rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from ..control.clipped import PassiveFeedback
+from ..control.statespace import StateSpaceLaw
+from ..errors import ParameterError
+from ..system import DamperFeedback, Feedback, PreviewFeedback
+from . import compressed
+from .loop import LawData
+
+__all__ = ["LawContext", "law_builder", "law_data", "LAWS"]
+
+
+class LawContext(NamedTuple):
+    """What a builder reads of the plan besides the plan itself.
+
+    Attributes
+    ----------
+    gains : callable (feedback, B) -> general.GGains
+        The scheduled gain table of a linear feedback (``K``, ``h`` over the span; off-span row).
+    outputs : callable (list of output rows) -> compressed.COutputs
+        The plan's compressed rows of the given outputs.
+    writable : callable (bundle) -> bundle
+        Read-only arrays replaced by writable copies (one compiled version of the loop).
+    """
+
+    gains: Callable
+    outputs: Callable
+    writable: Callable
+
+
+#: The builders by feedback type (most derived first when looked up along the type's MRO).
+LAWS: dict[type, Callable] = {}
+
+
+def law_builder(kind: type):
+    """Register the builder of a feedback type: ``builder(plan, feedback, B, ctx) -> LawData``.
+
+    Parameters
+    ----------
+    kind : type
+
+    Returns
+    -------
+    callable
+        The decorator.
+    """
+    def register(fn):
+        LAWS[kind] = fn
+        return fn
+    return register
+
+
+def law_data(plan, feedback, B: int, ctx: LawContext) -> LawData:
+    """The loop's data of ``feedback`` (``None``: passive) on ``plan`` for ``B`` cases.
+
+    Parameters
+    ----------
+    plan : simulate.Plan
+        A general plan.
+    feedback : object or None
+        A feedback type of :data:`LAWS`.
+    B : int
+    ctx : LawContext
+
+    Returns
+    -------
+    LawData
+    """
+    if feedback is None:
+        return ctx.writable(_empty(plan, B))
+    for kind in type(feedback).__mro__:
+        if kind in LAWS:
+            return ctx.writable(LAWS[kind](plan, feedback, B, ctx))
+    raise ParameterError(f"simulate cannot run a {type(feedback).__name__}: give a controller's feedback "
+                         f"({', '.join(sorted(k.__name__ for k in LAWS))}) or None")
+
+
+# --------------------------------------------------------------------------- pieces
+
+
+def _rows(R: np.ndarray) -> compressed.Rows:
+    """Compressed rows of one dense matrix (R, Q) (exact zeros dropped)."""
+    R = np.ascontiguousarray(R, dtype=float)
+    return compressed.compress_parts([(R[None], 0)])
+
+
+def _no_states(ny: int, m: int, nw: int, B: int) -> dict:
+    """The state part of a law without states."""
+    z = _rows(np.zeros((0, 1)))
+    zy = _rows(np.zeros((0, max(ny, 1))))
+    return dict(Ll=z, d=np.zeros(0), N=z, B0=zy, B1=zy, C=np.zeros((m, 0, B)), CLB=np.zeros((m, max(ny, 1), B)),
+                x0=np.zeros(0), S0=np.zeros((0, nw)), trace=np.zeros((0, 0, 0)))
+
+
+def _constraints(m: int, B: int, limit: float) -> dict:
+    """No passivity; the force limit."""
+    return dict(limit=limit, passive=False, pvel=np.zeros(max(m, 1), dtype=np.int64), c_min=np.zeros((m, B)),
+                c_max=np.zeros((m, B)))
+
+
+def _state_road_rows(plan, extra=None) -> tuple:
+    """Constant measurement rows: the coupled state, the road elevation under each contact point, then the
+    rows ``extra`` (k, nz) over the state; their (empty) lift-off columns."""
+    nz = plan.system.n_state
+    nw = plan.system.vehicle.n_wheels
+    ne = 2 * nw
+    ma = plan.system.vehicle.actuators.shape[1]
+    nk = 0 if extra is None else extra.shape[0]
+    R = np.zeros((nz + nw + nk, nz + ne + ma + 1))
+    R[np.arange(nz), np.arange(nz)] = 1.0
+    R[nz + np.arange(nw), nz + 2 * np.arange(nw)] = 1.0
+    if nk:
+        R[nz + nw:, :nz] = extra
+    return _rows(R), _rows(np.zeros((nw, 1))), nz + nw + nk
+
+
+def _empty(plan, B: int) -> LawData:
+    nw = plan.system.vehicle.n_wheels
+    meas, mdc, ny = _rows(np.zeros((0, 1))), _rows(np.zeros((nw, 1))), 0
+    return LawData(m=0, meas=meas, mdc=mdc, mstride=0, ny=ny, D=np.zeros((1, 0, 0, B)),
+                   idx=np.zeros((plan.nt, 4), dtype=np.int64), wts=np.zeros((plan.nt, 4)),
+                   **_no_states(0, 0, nw, B), **_constraints(0, B, -1.0))
+
+
+def _feedthrough(g, B: int, extra: int = 0) -> np.ndarray:
+    """``D = -[K H]`` of a gain table (G, m, nz + n_w, B), with ``extra`` zero columns for further measurements."""
+    D = -g.table
+    if extra:
+        D = np.concatenate([D, np.zeros(D.shape[:2] + (extra, D.shape[3]))], axis=2)
+    return np.ascontiguousarray(D)
+
+
+# --------------------------------------------------------------------------- the builders
+
+
+@law_builder(Feedback)
+def _linear(plan, fb: Feedback, B: int, ctx: LawContext) -> LawData:
+    """A linear state feedback ``F = -(K z + H r)`` with an ideal actuator."""
+    if fb.actuator is not None and not fb.actuator.ideal:
+        raise ParameterError("internal: a real actuator runs its own step")  # routed before (simulate)
+    g = ctx.gains(fb, B)
+    m = plan.system.vehicle.actuators.shape[1]
+    nw = plan.system.vehicle.n_wheels
+    meas, mdc, ny = _state_road_rows(plan)
+    return LawData(m=m, meas=meas, mdc=mdc, mstride=0, ny=ny, D=_feedthrough(g, B), idx=g.idx, wts=g.wts,
+                   **_no_states(ny, m, nw, B), **_constraints(m, B, g.limit))
+
+
+@law_builder(PreviewFeedback)
+def _preview(plan, fb: PreviewFeedback, B: int, ctx: LawContext) -> LawData:
+    """Linear feedback with wheelbase preview: the filter's states driven by the front road elevation."""
+    if fb.actuator is not None and not fb.actuator.ideal:
+        raise ParameterError("wheelbase preview runs with an ideal actuator (no bandwidth, rate limit, "
+                             "sampling or delay)")
+    base = _linear(plan, Feedback(K=fb.K, h=fb.h, grid=fb.grid, force_limit=fb.force_limit, K_off=fb.K_off,
+                                  h_off=fb.h_off), B, ctx)
+    vm = plan.system.vehicle
+    m, nwh, nz = vm.actuators.shape[1], vm.n_wheels, plan.system.n_state
+    A, b, H, S = fb.A_f, fb.b_f, fb.H_f, fb.S_f
+    nf = A.shape[0]
+    if H.shape[1] != m or S.shape[1] != nwh:
+        raise ParameterError(f"preview feedback H_f must be (B, {m}, n_f) and S_f (n_f, {nwh}) on this plan; "
+                             f"got {H.shape} and {S.shape}")
+    if H.shape[0] not in (1, B):
+        raise ParameterError(f"preview feedback batch {H.shape[0]} does not match the batch {B}")
+    h2 = 0.5 * plan.dt
+    I = np.eye(nf)
+    Lm, Nm, gam = I - h2 * A, I + h2 * A, h2 * b
+    if np.any(np.triu(A, 1) != 0.0):  # not triangular (the Pade's companion form): the step matrix itself
+        Nm, gam = np.linalg.solve(Lm, Nm), np.linalg.solve(Lm, gam)
+        Lm = I
+    ny = base.ny
+    Bg = np.zeros((nf, ny))
+    Bg[:, nz] = gam  # the front contact point's road elevation
+    C = -np.ascontiguousarray(np.broadcast_to(H, (B,) + H.shape[1:]).transpose(1, 2, 0))  # (m, nf, B)
+    LB = np.linalg.solve(Lm, Bg)  # L^-1 B_1
+    CLB = np.ascontiguousarray(np.einsum("afb,fy->ayb", C, LB))
+    D = base.D + CLB[None]
+    return base._replace(Ll=_rows(np.tril(Lm, -1)), d=np.diag(Lm).copy(), N=_rows(Nm), B0=_rows(Bg), B1=_rows(Bg),
+                         C=np.ascontiguousarray(C), x0=np.zeros(nf), S0=np.ascontiguousarray(S, dtype=float),
+                         D=np.ascontiguousarray(D), CLB=CLB)
+
+
+def _passive_law(plan, fb: Feedback, s: np.ndarray, c_min, c_max, B: int, ctx: LawContext) -> LawData:
+    """The desired force of ``fb`` through one damper per actuator (velocity rows ``s`` (m, nz) on the state)."""
+    vm = plan.system.vehicle
+    m, nz = vm.actuators.shape[1], plan.system.n_state
+    s = np.asarray(s, dtype=float).reshape(-1, nz)
+    if s.shape[0] != m:
+        raise ParameterError(f"a damper per actuator: {m} velocity rows needed, got {s.shape[0]}")
+    base = _linear(plan, fb, B, ctx)
+    meas, mdc, ny = _state_road_rows(plan, s)
+    D = _feedthrough(ctx.gains(fb, B), B, extra=m)
+    cmin = np.ascontiguousarray(np.broadcast_to(np.asarray(c_min, dtype=float).reshape(-1), (B,))[None].repeat(m, 0))
+    cmax = np.ascontiguousarray(np.broadcast_to(np.asarray(c_max, dtype=float).reshape(-1), (B,))[None].repeat(m, 0))
+    return base._replace(meas=meas, mdc=mdc, ny=ny, D=D, B0=_rows(np.zeros((0, ny))), B1=_rows(np.zeros((0, ny))),
+                         passive=True, pvel=np.arange(ny - m, ny, dtype=np.int64), c_min=cmin, c_max=cmax)
+
+
+@law_builder(PassiveFeedback)
+def _clipped(plan, fb: PassiveFeedback, B: int, ctx: LawContext) -> LawData:
+    """Clipped-optimal: the linear feedback's force made passive by a damper per actuator."""
+    return _passive_law(plan, fb.feedback, fb.s, fb.c_min, fb.c_max, B, ctx)
+
+
+@law_builder(DamperFeedback)
+def _damper(plan, fb: DamperFeedback, B: int, ctx: LawContext) -> LawData:
+    """Semi-active dampers: the desired force ``F_d = -g z`` made passive (hook laws, docs/model.md §19)."""
+    vm = plan.system.vehicle
+    m, nz, nwh = vm.actuators.shape[1], plan.system.n_state, vm.n_wheels
+    g, sv = np.asarray(fb.g, dtype=float), np.asarray(fb.s, dtype=float)
+    if g.ndim == 2:  # a one-wheel law (quarter car) on a general plan
+        g, sv = g[:, None, :], sv[None, :]
+    if m == 0 or g.shape[1:] != (m, nz) or sv.shape != (m, nz):
+        raise ParameterError(f"damper gains must have shape (B, {m}, {nz}) and the velocity rows ({m}, {nz}) "
+                             f"(one damper per actuator); got {g.shape} and {sv.shape}")
+    lin = Feedback(K=g[:, None], h=np.zeros((g.shape[0], 1, m, nwh)), grid=np.array([0.5 * plan.system.length]),
+                   force_limit=fb.force_limit, K_off=g, h_off=np.zeros((g.shape[0], m, nwh)))
+    return _passive_law(plan, lin, sv, fb.c_min, fb.c_max, B, ctx)
+
+
+def _input_rows(plan, law: StateSpaceLaw, ctx: LawContext):
+    """Measurement rows of a state-space law's named inputs (per step) and their lift-off columns."""
+    sysm = plan.system
+    nz, nw = sysm.n_state, sysm.vehicle.n_wheels
+    ne, ma = 2 * nw, sysm.vehicle.actuators.shape[1]
+    names = plan.outputs.names
+    out_idx = [names.index(s) for s in law.inputs if s in names]
+    oy = ctx.outputs(out_idx) if out_idx else None
+    nt, ny = plan.nt, len(law.inputs)
+    j_out = 0
+    const = np.zeros((ny, nz + ne + ma + 1))
+    use = np.zeros(ny, dtype=bool)
+    for i, s in enumerate(law.inputs):
+        if s in names:
+            use[i] = True
+            continue
+        if s.startswith("road_") and s[5:].isdigit() and 1 <= int(s[5:]) <= nw:
+            const[i, nz + 2 * (int(s[5:]) - 1)] = 1.0
+            continue
+        try:
+            const[i, sysm.state_index(s)] = 1.0
+        except ParameterError:
+            raise ParameterError(f"controller.inputs: {s!r} is neither an output of this crossing "
+                                 f"({', '.join(names)}), a state name (q_1, ..., {', '.join(sysm.vehicle.dof_names)}, "
+                                 f"' for a velocity) nor road_1 .. road_{nw}") from None
+    if oy is None:  # every input constant: one set of rows for every step
+        return _rows(const), _rows(np.zeros((nw, 1))), 0
+    # per step: the outputs' rows where named, the constant rows elsewhere
+    per = []
+    for i in range(ny):
+        if use[i]:
+            per.append(("out", j_out))
+            j_out += 1
+        else:
+            per.append(("const", i))
+    cptr, cidx, cval = [], [], []
+    for k in range(nt):
+        for kind, j in per:
+            if kind == "out":
+                q = k * oy.ny + j
+                a, e = oy.rows.start[q], oy.rows.end[q]
+                cidx.append(oy.rows.idx[a:e])
+                cval.append(oy.rows.val[a:e])
+            else:
+                nzc = np.flatnonzero(const[j])
+                cidx.append(nzc.astype(np.int32))
+                cval.append(const[j, nzc])
+            cptr.append(cidx[-1].size)
+    ptr = np.zeros(len(cptr) + 1, dtype=np.int64)
+    np.cumsum(cptr, out=ptr[1:])
+    meas = compressed.Rows(start=ptr[:-1], end=ptr[1:], idx=np.concatenate(cidx).astype(np.int32),
+                           val=np.concatenate(cval).astype(float))
+    # lift-off columns: column w of step k touches the input rows of the outputs it touches
+    pos = np.full(oy.ny, -1, dtype=np.int64)
+    pos[np.arange(oy.ny)] = np.flatnonzero(use)
+    dptr, didx, dval = [0], [], []
+    for q in range(nt * nw):
+        a, e = oy.dc.start[q], oy.dc.end[q]
+        didx.append(pos[oy.dc.idx[a:e]].astype(np.int32))
+        dval.append(oy.dc.val[a:e])
+        dptr.append(dptr[-1] + (e - a))
+    ptr = np.asarray(dptr, dtype=np.int64)
+    mdc = compressed.Rows(start=ptr[:-1], end=ptr[1:], idx=np.concatenate(didx).astype(np.int32),
+                          val=np.concatenate(dval).astype(float))
+    return compressed.share_equal_rows(meas), mdc, 1
+
+
+@law_builder(StateSpaceLaw)
+def _state_space(plan, law: StateSpaceLaw, B: int, ctx: LawContext) -> LawData:
+    """The user's linear law over named outputs (continuous: the plant's trapezoidal rule)."""
+    law.feedback(plan)  # checks the actuator count
+    m, nw = law.D.shape[0], plan.system.vehicle.n_wheels
+    ny, nc = law.D.shape[1], law.n_states
+    meas, mdc, stride = _input_rows(plan, law, ctx)
+    if nc == 0:
+        Lm, Nm, B0, B1 = np.eye(0), np.zeros((0, 0)), np.zeros((0, ny)), np.zeros((0, ny))
+    elif law.dt is None:
+        h2 = 0.5 * plan.dt
+        I = np.eye(nc)
+        Lm, Nm, B0 = I - h2 * law.A, I + h2 * law.A, h2 * law.B
+        if np.any(np.triu(law.A, 1) != 0.0):  # not lower triangular: the step matrix itself
+            Nm, B0 = np.linalg.solve(Lm, Nm), np.linalg.solve(Lm, B0)
+            Lm = I
+        B1 = B0
+    else:
+        if abs(law.dt - plan.dt) > 1e-9 * plan.dt:
+            raise ParameterError(f"controller.dt = {law.dt:g} s: a discrete law runs at the simulation step "
+                                 f"(simulation.dt = {plan.dt:g} s); give that dt, or the continuous law")
+        Lm, Nm, B0, B1 = np.eye(nc), law.A, law.B, np.zeros((nc, ny))
+    CLB = law.C @ np.linalg.solve(Lm, B1) if nc else np.zeros((m, ny))
+    D = np.broadcast_to((law.D + CLB)[None, :, :, None], (2, m, ny, B))  # one gain row on and off the span
+    idx = np.zeros((plan.nt, 4), dtype=np.int64)
+    wts = np.zeros((plan.nt, 4))
+    wts[:, 0] = 1.0
+    states = _no_states(ny, m, nw, B) if nc == 0 else dict(
+        Ll=_rows(np.tril(Lm, -1)), d=np.diag(Lm).copy(), N=_rows(Nm), B0=_rows(B0), B1=_rows(B1),
+        C=np.broadcast_to(law.C[:, :, None], (m, nc, B)), CLB=np.broadcast_to(CLB[:, :, None], (m, ny, B)),
+        x0=law.x0.copy(), S0=np.zeros((nc, nw)), trace=np.zeros((0, 0, 0)))
+    lim = -1.0 if law.force_limit is None else float(law.force_limit)
+    return LawData(m=m, meas=meas, mdc=mdc, mstride=stride, ny=ny, D=np.ascontiguousarray(D), idx=idx, wts=wts,
+                   **{k: np.ascontiguousarray(v) if isinstance(v, np.ndarray) else v for k, v in states.items()},
+                   **_constraints(m, B, lim))
