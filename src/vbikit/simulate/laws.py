@@ -122,25 +122,24 @@ def _constraints(m: int, B: int, limit: float) -> dict:
 
 
 def _state_road_rows(plan, extra=None) -> tuple:
-    """Constant measurement rows: the coupled state, the road elevation under each contact point, then the
-    rows ``extra`` (k, nz) over the state; their (empty) lift-off columns."""
+    """Measurements: the coupled state and the road elevation under each contact point (read directly by the
+    loop: ``nd = nz + n_w``), then the rows ``extra`` (k, nz) over the state; returns their rows, lift-off
+    columns, ``ny`` and ``nd``."""
     nz = plan.system.n_state
     nw = plan.system.vehicle.n_wheels
     ne = 2 * nw
     ma = plan.system.vehicle.actuators.shape[1]
     nk = 0 if extra is None else extra.shape[0]
-    R = np.zeros((nz + nw + nk, nz + ne + ma + 1))
-    R[np.arange(nz), np.arange(nz)] = 1.0
-    R[nz + np.arange(nw), nz + 2 * np.arange(nw)] = 1.0
+    R = np.zeros((nk, nz + ne + ma + 1))
     if nk:
-        R[nz + nw:, :nz] = extra
-    return _rows(R), _rows(np.zeros((nw, 1))), nz + nw + nk
+        R[:, :nz] = extra
+    return _rows(R), _rows(np.zeros((nw, 1))), nz + nw + nk, nz + nw
 
 
 def _empty(plan, B: int) -> LawData:
     nw = plan.system.vehicle.n_wheels
     meas, mdc, ny = _rows(np.zeros((0, 1))), _rows(np.zeros((nw, 1))), 0
-    return LawData(m=0, meas=meas, mdc=mdc, mstride=0, ny=ny, D=np.zeros((1, 0, 0, B)),
+    return LawData(m=0, meas=meas, mdc=mdc, mstride=0, ny=ny, nd=0, D=np.zeros((1, 0, 0, B)),
                    idx=np.zeros((plan.nt, 4), dtype=np.int64), wts=np.zeros((plan.nt, 4)),
                    **_no_states(0, 0, nw, B), **_constraints(0, B, -1.0))
 
@@ -164,8 +163,8 @@ def _linear(plan, fb: Feedback, B: int, ctx: LawContext) -> LawData:
     g = ctx.gains(fb, B)
     m = plan.system.vehicle.actuators.shape[1]
     nw = plan.system.vehicle.n_wheels
-    meas, mdc, ny = _state_road_rows(plan)
-    return LawData(m=m, meas=meas, mdc=mdc, mstride=0, ny=ny, D=_feedthrough(g, B), idx=g.idx, wts=g.wts,
+    meas, mdc, ny, nd = _state_road_rows(plan)
+    return LawData(m=m, meas=meas, mdc=mdc, mstride=0, ny=ny, nd=nd, D=_feedthrough(g, B), idx=g.idx, wts=g.wts,
                    **_no_states(ny, m, nw, B), **_constraints(m, B, g.limit))
 
 
@@ -212,11 +211,12 @@ def _passive_law(plan, fb: Feedback, s: np.ndarray, c_min, c_max, B: int, ctx: L
     if s.shape[0] != m:
         raise ParameterError(f"a damper per actuator: {m} velocity rows needed, got {s.shape[0]}")
     base = _linear(plan, fb, B, ctx)
-    meas, mdc, ny = _state_road_rows(plan, s)
+    meas, mdc, ny, nd = _state_road_rows(plan, s)
     D = _feedthrough(ctx.gains(fb, B), B, extra=m)
     cmin = np.ascontiguousarray(np.broadcast_to(np.asarray(c_min, dtype=float).reshape(-1), (B,))[None].repeat(m, 0))
     cmax = np.ascontiguousarray(np.broadcast_to(np.asarray(c_max, dtype=float).reshape(-1), (B,))[None].repeat(m, 0))
-    return base._replace(meas=meas, mdc=mdc, ny=ny, D=D, B0=_rows(np.zeros((0, ny))), B1=_rows(np.zeros((0, ny))),
+    zy = _rows(np.zeros((0, ny)))
+    return base._replace(meas=meas, mdc=mdc, ny=ny, nd=nd, D=D, B0=zy, B1=zy,
                          passive=True, pvel=np.arange(ny - m, ny, dtype=np.int64), c_min=cmin, c_max=cmax)
 
 
@@ -341,6 +341,6 @@ def _state_space(plan, law: StateSpaceLaw, B: int, ctx: LawContext) -> LawData:
         C=np.broadcast_to(law.C[:, :, None], (m, nc, B)), CLB=np.broadcast_to(CLB[:, :, None], (m, ny, B)),
         x0=law.x0.copy(), S0=np.zeros((nc, nw)), trace=np.zeros((0, 0, 0)))
     lim = -1.0 if law.force_limit is None else float(law.force_limit)
-    return LawData(m=m, meas=meas, mdc=mdc, mstride=stride, ny=ny, D=np.ascontiguousarray(D), idx=idx, wts=wts,
+    return LawData(m=m, meas=meas, mdc=mdc, mstride=stride, ny=ny, nd=0, D=np.ascontiguousarray(D), idx=idx, wts=wts,
                    **{k: np.ascontiguousarray(v) if isinstance(v, np.ndarray) else v for k, v in states.items()},
                    **_constraints(m, B, lim))

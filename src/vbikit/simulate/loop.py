@@ -66,6 +66,9 @@ class LawData(NamedTuple):
         1: measurement rows per step; 0: the same rows at every step.
     ny : int
         Measurements.
+    nd : int
+        The first ``nd`` measurements are the coupled state and then the road elevation under each contact
+        point, read directly (``nd = nz + n_w``, or 0); ``meas`` and ``mdc`` hold the other ``ny - nd``.
     Ll : compressed.Rows
         Strictly lower part of ``L``, ``n_c`` rows over ``xi``.
     d : ndarray (n_c,)
@@ -101,6 +104,7 @@ class LawData(NamedTuple):
     mdc: tuple
     mstride: int
     ny: int
+    nd: int
     Ll: tuple
     d: np.ndarray
     N: tuple
@@ -139,38 +143,35 @@ def _gain(law, k, b, Dk):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _measure(law, k, xv, out):  # pragma: no cover - compiled
-    """``out = meas_k . xv`` (the lift-off columns not included)."""
-    q0 = k * law.mstride * law.ny
-    for i in range(law.ny):
-        out[i] = _dot(law.meas, q0 + i, xv)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _measure_columns(law, k, nz, ne, Waf, Wcf, Gm, Gc):  # pragma: no cover - compiled
-    """The measurements' coefficients of the new level's forces ``Gm`` (ny, m) and corrections ``Gc`` (ny, n_w)."""
-    m = law.m
+def _correction_columns(law, k, nz, Wcf, Dk, Gc, LSc):  # pragma: no cover - compiled
+    """The measurements' coefficients of the corrections ``Gc`` (ny, n_w) and the law rows' ``LSc = -D Gc``
+    (needed only while a wheel flies)."""
     nw = Wcf.shape[1]
-    Gm[:, :] = 0.0
     Gc[:, :] = 0.0
-    q0 = k * law.mstride * law.ny
-    for i in range(law.ny):
-        q = q0 + i
+    nd = law.nd
+    for i in range(min(nd, nz)):
+        for w in range(nw):
+            Gc[i, w] = Wcf[i, w]
+    q0 = k * law.mstride * (law.ny - nd)
+    for i in range(nd, law.ny):
+        q = q0 + i - nd
         for p in range(law.meas.start[q], law.meas.end[q]):
             j = law.meas.idx[p]
-            v = law.meas.val[p]
             if j < nz:
-                for a in range(m):
-                    Gm[i, a] += v * Waf[j, a]
+                v = law.meas.val[p]
                 for w in range(nw):
                     Gc[i, w] += v * Wcf[j, w]
-            elif j >= nz + ne and j < nz + ne + m:
-                Gm[i, j - nz - ne] += v
     q0 = k * law.mstride * nw
     for w in range(nw):
         q = q0 + w
         for p in range(law.mdc.start[q], law.mdc.end[q]):
-            Gc[law.mdc.idx[p], w] += law.mdc.val[p]
+            Gc[nd + law.mdc.idx[p], w] += law.mdc.val[p]
+    for a in range(law.m):
+        for w in range(nw):
+            s = 0.0
+            for i in range(law.ny):
+                s -= Dk[a, i] * Gc[i, w]
+            LSc[a, w] = s
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -191,9 +192,9 @@ def _state_rhs(law, xi, ym, rx):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _law_rows(law, b, Dk, xi, yp, Gm, Gc, LS, LSc, lr):  # pragma: no cover - compiled
-    """The law's rows of the new level: ``LS u + LSc c = lr`` with ``LS = I - D Gm``, ``LSc = -D Gc``,
-    ``lr = C xi_p + D y_p``."""
+def _law_rows(law, b, Dk, xi, yp, Gm, LS, lr):  # pragma: no cover - compiled
+    """The law's rows of the new level: ``LS u + LSc c = lr`` with ``LS = I - D Gm``, ``lr = C xi_p + D y_p``
+    (``LSc``: :func:`_correction_columns`)."""
     m = law.m
     nc = xi.size
     for a in range(m):
@@ -208,11 +209,63 @@ def _law_rows(law, b, Dk, xi, yp, Gm, Gc, LS, LSc, lr):  # pragma: no cover - co
             for i in range(law.ny):
                 s -= Dk[a, i] * Gm[i, a2]
             LS[a, a2] = s
-        for w in range(Gc.shape[1]):
-            s = 0.0
-            for i in range(law.ny):
-                s -= Dk[a, i] * Gc[i, w]
-            LSc[a, w] = s
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _prelude(D, idx, wts, mst, men, mix, mva, C, k1, q0, b, m, ny, nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS,  # noqa: C901
+             lr):  # pragma: no cover - compiled
+    """The law at the new level ``k1`` on plain arrays (a bundle's fields passed to an inlined helper keep
+    the compiler from hoisting their loads): the feedthrough ``Dk``, the predicted measurements ``y_p``, their
+    force columns ``Gm`` and the law rows ``LS u = lr`` (:func:`_gain`, :func:`_measure`,
+    :func:`_measure_columns`, :func:`_law_rows`, the same operations in the same order)."""
+    for i in range(m):
+        for j in range(ny):
+            Dk[i, j] = 0.0
+    for s in range(4):
+        a = wts[k1, s]
+        if a == 0.0:
+            continue
+        im = idx[k1, s]
+        for i in range(m):
+            for j in range(ny):
+                Dk[i, j] += a * D[im, i, j, b]
+    for i in range(nd):  # the state and the road under each wheel, directly
+        if i < nz:
+            yp[i] = xn[i]
+            for a in range(m):
+                Gm[i, a] = Waf[i, a]
+        else:
+            yp[i] = xn[nz + 2 * (i - nz)]
+            for a in range(m):
+                Gm[i, a] = 0.0
+    for i in range(nd, ny):
+        q = q0 + i - nd
+        t = 0.0
+        for a in range(m):
+            Gm[i, a] = 0.0
+        for p in range(mst[q], men[q]):
+            j = mix[p]
+            v = mva[p]
+            t += v * xn[j]
+            if j < nz:
+                for a in range(m):
+                    Gm[i, a] += v * Waf[j, a]
+            elif j >= nz + ne and j < nz + ne + m:
+                Gm[i, j - nz - ne] += v
+        yp[i] = t
+    nc = xi.size
+    for a in range(m):
+        t = 0.0
+        for l1 in range(nc):
+            t += C[a, l1, b] * xi[l1]
+        for i in range(ny):
+            t += Dk[a, i] * yp[i]
+        lr[a] = t
+        for a2 in range(m):
+            t = 1.0 if a == a2 else 0.0
+            for i in range(ny):
+                t -= Dk[a, i] * Gm[i, a2]
+            LS[a, a2] = t
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -328,18 +381,22 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
         return False
     _full_columns(st, k, Waf, Wcf)
     if m > 0:
-        _gain(law, k + 1, b, Dk)
         xn[:nz] = P
         for cc in range(ne):
             xn[nz + cc] = E[k + 1, cc, b]
         xn[nz + ne:nz + ne + m] = 0.0
         xn[nz + ne + m] = 1.0
-        _measure(law, k + 1, xn, yp)
-        _measure_columns(law, k + 1, nz, ne, Waf, Wcf, Gm, Gc)
-        _law_rows(law, b, Dk, xi, yp, Gm, Gc, LS, LSc, lr)
+        mr = law.meas
+        _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
+                 (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS,
+                 lr)
+    cols = False  # Gc, LSc computed at this step (read only for airborne wheels)
     lim = -1.0 if law.passive else law.limit
     clipped = False
     for _it in range(2 * nw + 4 * m + 4):
+        if na > 0 and m > 0 and not cols:
+            _correction_columns(law, k + 1, nz, Wcf, Dk, Gc, LSc)
+            cols = True
         _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg, S, rhs)
         clipped = _solve_new_level(S, rhs, m, na, A, lim, F, c)
         _apply(P, Waf, Wcf, F, c, A, m, na, z)
@@ -356,7 +413,7 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
             break
     for j in range(nw):
         isair[j] = c[j] < 0.0
-    if m > 0:
+    if m > 0 and (xi.size > 0 or law.passive):  # the measurements of the new level: the law's next step
         _new_measure(yp, Gm, Gc, F, c, m, yn)
     if law.passive:
         for a in range(m):
@@ -398,20 +455,16 @@ def _start_forces(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compil
         x[nz + cc] = E[0, cc, b]
     x[nz + ne:nz + ne + m] = 0.0
     x[nz + ne + m] = 1.0
-    _gain(law, 0, b, Dk)
+    mr = law.meas
+    Wz = np.zeros((nz, m))  # the initial state is given: only the forces' own columns
+    _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, 0, 0, b, m, law.ny, law.nd, nz, ne,
+             x, Wz, xi, Dk, yp, Gm, LS, lr)
     if xi.size > 0:  # D = D_eff - C L^-1 B_1 at the start (xi_0 is the whole state)
         for a in range(m):
             for i in range(law.ny):
                 Dk[a, i] -= law.CLB[a, i, b]
-    _measure(law, 0, x, yp)
-    Gm[:, :] = 0.0  # the initial state is given: only the forces' own columns
-    for i in range(law.ny):
-        for p in range(law.meas.start[i], law.meas.end[i]):
-            j = law.meas.idx[p]
-            if j >= nz + ne and j < nz + ne + m:
-                Gm[i, j - nz - ne] += law.meas.val[p]
+        _law_rows(law, b, Dk, xi, yp, Gm, LS, lr)
     Gc[:, :] = 0.0
-    _law_rows(law, b, Dk, xi, yp, Gm, Gc, LS, LSc, lr)
     for a in range(m):
         rhs[a] = lr[a]
         for a2 in range(m):
