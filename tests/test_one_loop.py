@@ -266,3 +266,23 @@ def test_state_space_toml_bad_input(tmp_path, capsys, body, msg):
     assert cli.main(["simulate", "--config", str(p), "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and msg in err[0]
+
+
+@pytest.mark.parametrize("name", ["state_space", "clipped_optimal"])
+def test_loop_examples_keep_their_claim(capsys, name):
+    """examples/state_space.toml and clipped_optimal.toml: the law lowers the body acceleration RMS below the
+    passive car's (the same car, its passive damper c_s = 300 N s/m), forces within the limit, the damper
+    dissipates (measured: 0.445 and 0.541 against 0.914 m/s^2; mean power -26.5 W and -96.0 W)."""
+    from pathlib import Path
+
+    ex = str(Path(__file__).resolve().parents[1] / "examples" / f"{name}.toml")
+
+    def run(*extra):
+        assert cli.main(["simulate", "--config", ex, "--json", *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    law, passive = run(), run("--controller", "passive")
+    assert law["rms"]["body_acceleration"] < 0.7 * passive["rms"]["body_acceleration"]
+    assert law["mean_actuator_power"] < 0.0
+    if name == "state_space":
+        assert max(law["peak"]["actuator_force_1"], law["peak"]["actuator_force_2"]) <= 3000.0 * (1 + 1e-12)

@@ -466,8 +466,7 @@ class ControllerConfig:
     def __post_init__(self):
         if self.kind not in CONTROLLER_KINDS:
             raise ParameterError(f"controller.kind = {self.kind!r} must be one of {', '.join(CONTROLLER_KINDS)}")
-        law_keys = [k for k in ("A", "B", "C", "D", "inputs", "x0") if getattr(self, k)] + (
-            ["dt"] if self.dt is not None else [])
+        law_keys = [k for k in _LAW_KEYS if k != "dt" and getattr(self, k)] + (["dt"] if self.dt is not None else [])
         if self.kind != "state-space" and law_keys:
             raise ParameterError(f"controller.{law_keys[0]} belongs to a state-space law: set controller.kind = "
                                  f"'state-space' (got {self.kind!r})")
@@ -593,6 +592,9 @@ class ControllerConfig:
         kw = {k: getattr(self, k) for k in ("c_sky", "c_ground") if getattr(self, k) is not None}
         return cls(mode=self.mode, c_min=self.c_min, c_max=self.c_max, force_limit=self.force_limit, **kw)
 
+
+#: The keys of a state-space law (``kind = "state-space"``).
+_LAW_KEYS = ("A", "B", "C", "D", "inputs", "x0", "dt")
 
 #: The ``[controller] kind`` values.
 CONTROLLER_KINDS = ("passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid", "clipped-optimal", "state-space")
@@ -1295,6 +1297,10 @@ def with_values(s: Scenario, values: dict) -> Scenario:
                     raise ConfigError(f"unknown key {key!r}")
             cur = cur[p]
         cur[parts[-1]] = value
+    ctrl = d.get("controller", {})
+    if "controller.kind" in named and ctrl.get("kind") != "state-space":  # another law: the matrices go
+        for k in _LAW_KEYS:
+            ctrl.pop(k, None)
     try:
         return from_dict(d, base_dir=s.base_dir)
     except ConfigError as e:
