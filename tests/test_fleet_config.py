@@ -198,8 +198,8 @@ BAD = [
     (FAST + "[[vehicles]]\nk_ss = 1\n", "unknown key 'vehicles.1.k_ss' (did you mean 'k_s'?)"),
     (FAST + "[[vehicles]]\nm_s = -1\n", "vehicles.1.m_s = -1.0 must be > 0 kg"),
     (FAST + "[vehicles]\nmodel = 'quarter-car'\n", "[vehicles] must be an array of tables"),
-    (FAST + "[[vehicles]]\n[[vehicles]]\nx_start = -20\n[controller]\nkind = 'lqr'\n",
-     "controller.kind = 'lqr' designs the LQR of one quarter car; this scenario has 2 vehicles"),
+    (FAST + "[[vehicles]]\n[[vehicles]]\nx_start = -20\nspeed = 30\n[controller]\nkind = 'lqr'\n",
+     "controller.design = 'coupled' places every vehicle on the bridge at once"),
     (FAST + "[vehicle]\nmodel = 'moving-mass'\n[controller]\nkind = 'lqr'\n",
      "controller.kind = 'lqr' needs a vehicle with actuators; vehicle.model = 'moving-mass'"),
     (FAST + "[[vehicles]]\nmodel = 'moving-force'\n[controller]\nkind = 'lqr'\n",
@@ -244,10 +244,12 @@ def test_list_parameters_pass_through_and_name_the_table(tmp_path, capsys, axle_
         assert (code, stdout) == (2, "") and err.count("\n") == 1 and message in err, err
 
 
-def test_lqr_and_pso_stay_quarter_car_only(tmp_path, capsys):
+def test_lqr_of_several_vehicles_and_pso_quarter_car_only(tmp_path, capsys):
+    """The LQR of several vehicles at different speeds is the vehicle-only design (each vehicle its own,
+    tests/test_one_loop.py); the coupled one is one line; the tuning stays the quarter car's."""
     cfg = _write(tmp_path, TWO)
     code, _, err = run(["simulate", "--config", cfg, "--controller", "lqr"], capsys)
-    assert code == 2 and "designs the LQR of one quarter car; this scenario has 2 vehicles" in err
+    assert code == 2 and "use controller.design = 'vehicle'" in err
     out = tmp_path / "pso"
     code, _, err = run(["optimize", "--config", cfg, "--out", out, "--iterations", "1"], capsys)
     assert code == 2 and err.count("\n") == 1 and "vbikit optimize tunes the LQR of one quarter car" in err

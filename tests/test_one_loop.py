@@ -286,3 +286,31 @@ def test_loop_examples_keep_their_claim(capsys, name):
     assert law["mean_actuator_power"] < 0.0
     if name == "state_space":
         assert max(law["peak"]["actuator_force_1"], law["peak"]["actuator_force_2"]) <= 3000.0 * (1 + 1e-12)
+
+
+def test_lqr_of_a_fleet_is_each_vehicles_own_design(beam_modes):
+    """Two half cars at different speeds (no refusal): the vehicle-only multi-input LQR of the fleet is
+    block diagonal, each block the vehicle's own design to 1e-9 (the vehicles are uncoupled on the
+    rigid road, and the per-kind weights weigh each vehicle's outputs alike); both vehicles' actuators act."""
+    beam, md = beam_modes
+    hc = vehicle.HalfCar(c_s=300.0)
+    W = (1e8, 1.96e8, 1e10, 1e12)
+    fleet = [system.Placed(hc, 0.0, 20.0), system.Placed(hc, -20.0, 25.0)]
+    sf = system.coupled_system(beam, fleet=fleet, modes=md)
+    pf = simulate.prepare(sf, DT)
+    fb = control.MultiLQR(weights=W, design="vehicle").feedback(pf)
+    p1 = simulate.prepare(system.coupled_system(beam, hc, 20.0, modes=md), DT)
+    f1 = control.MultiLQR(weights=W, design="vehicle").feedback(p1)
+    K, K1 = np.asarray(fb.K)[0, 0], np.asarray(f1.K)[0, 0]  # (4, nz) and (2, nz1)
+    N, n1 = sf.n_modes, hc.matrices().n_dof
+    nd = sf.n_dof
+    for v in range(2):  # vehicle v's actuators on vehicle v's states (positions, velocities); zero elsewhere
+        cols = np.r_[N + v * n1 + np.arange(n1), nd + N + v * n1 + np.arange(n1)]
+        cols1 = np.r_[N + np.arange(n1), p1.system.n_dof + N + np.arange(n1)]
+        rows = slice(2 * v, 2 * v + 2)
+        assert _rel(K[rows][:, cols], K1[:, cols1]) < 1e-9
+        other = np.setdiff1d(np.arange(K.shape[1]), cols)
+        assert np.max(np.abs(K[rows][:, other])) <= 1e-9 * np.max(np.abs(K1))
+    r = simulate.simulate(pf, road.harmonic_profiles(road.RoadSpec("C"), seeds=[0]), fb)
+    for i in range(1, 5):
+        assert np.max(np.abs(r.histories[f"actuator_force_{i}"])) > 10.0

@@ -700,11 +700,6 @@ class Scenario:
                 if b0 <= a1 and a0 <= b1:
                     raise ParameterError(f"{na} and {nb} overlap at the start (axles over [{a0:g}, {a1:g}] m and "
                                          f"[{b0:g}, {b1:g}] m): move their x_start apart")
-        n = len(spans)
-        if self.controller.kind == "lqr" and n > 1:  # (one vehicle of another model: build_controller)
-            raise ParameterError(f"controller.kind = 'lqr' designs the LQR of one quarter car; this scenario has "
-                                 f"{n} vehicles (LQR for several vehicles or actuators is not available yet): use "
-                                 "controller.kind = 'passive'")
 
     @property
     def fleet(self) -> tuple:

@@ -59,7 +59,7 @@ def cost_outputs(system: CoupledSystem) -> tuple[tuple[str, ...], np.ndarray]:
     kinds : ndarray (ny,) of int
         Index into :data:`KINDS` of each.
     """
-    names = output_map(system, [-1.0]).names
+    names = output_map(system, [-1.0], X=np.full((1, system.vehicle.n_wheels), -1.0)).names  # off the span
     found = [(k, i, n) for i, n in enumerate(names) if (k := _kind_of(n)) is not None]
     found.sort()
     return tuple(n for _, _, n in found), np.array([k for k, _, _ in found], dtype=int)
@@ -143,10 +143,15 @@ def multi_design_model(system: CoupledSystem, x_c, reading: str = "road-aware", 
     if vm.actuators.shape[1] == 0:
         raise ParameterError("LQR needs a vehicle with suspension actuators (this vehicle has none)")
     x_c = np.atleast_1d(np.asarray(x_c, dtype=float))
-    if design == "vehicle":  # every contact point on the rigid road
+    X = None
+    if design == "vehicle":  # every contact point on the rigid road (whatever the vehicles' speeds)
         x_c = np.full(x_c.shape, -1.0 - max(0.0, float(vm.offsets.max())))
-    ss = state_space(system, x_c)
-    om = output_map(system, x_c, ss=ss)
+        X = np.full((x_c.size, vm.n_wheels), -1.0)
+    elif system.speeds is not None and np.any(system.speeds != system.speed):
+        raise ParameterError("controller.design = 'coupled' places every vehicle on the bridge at once, which "
+                             "vehicles at different speeds are not: use controller.design = 'vehicle'")
+    ss = state_space(system, x_c, X)
+    om = output_map(system, x_c, ss=ss, X=X)
     names, _ = cost_outputs(system)
     rows = [om.index(k) for k in names]
     N, n = system.n_modes, system.n_dof
