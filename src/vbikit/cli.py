@@ -613,7 +613,8 @@ def _common(p, road=False, sim=False, ctrl=False):
         p.add_argument("--seed", type=int, metavar="S", help="deprecated: the road seed, now --road-seed")
         p.add_argument("--dt", type=float, help="time step, s")
     if ctrl:
-        p.add_argument("--controller", choices=["passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid"])
+        p.add_argument("--controller", choices=["passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid",
+                                                "clipped-optimal", "state-space"])
         p.add_argument("--weights", type=float, nargs="+", metavar="W",
                        help="LQR/LQG weights, as [controller] weights (config.WEIGHTS_THETA): theta_1 theta_2 "
                             "theta_3; a half car's or truck's LQR also takes 4 per kind or one per cost output")

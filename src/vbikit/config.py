@@ -477,12 +477,30 @@ class ControllerConfig:
     noise_seed: int = 0
     preview: int = 0
     preview_method: str = "chain"
+    A: tuple = ()
+    B: tuple = ()
+    C: tuple = ()
+    D: tuple = ()
+    inputs: tuple = ()
+    dt: float | None = None
+    x0: tuple = ()
 
     def __post_init__(self):
         if self.kind not in CONTROLLER_KINDS:
             raise ParameterError(f"controller.kind = {self.kind!r} must be one of {', '.join(CONTROLLER_KINDS)}")
-        if self.kind in ("lqr", "lqg"):
-            check_weights(self.weights, self.kind, None)  # the count any vehicle takes (Scenario: this vehicle's)
+        law_keys = [k for k in _LAW_KEYS if k != "dt" and getattr(self, k)] + (["dt"] if self.dt is not None else [])
+        if self.kind != "state-space" and law_keys:
+            raise ParameterError(f"controller.{law_keys[0]} belongs to a state-space law: set controller.kind = "
+                                 f"'state-space' (got {self.kind!r})")
+        if self.kind in ("state-space", "clipped-optimal") and self.actuator() is not None:
+            raise ParameterError(f"controller.kind = {self.kind!r} runs with an ideal actuator: leave out bandwidth, "
+                                 "rate_limit, sample_rate and delay (a real actuator behind it is not modelled yet: "
+                                 "docs/model.md §22)")
+        if self.kind == "state-space":
+            self.state_space()
+            return
+        if self.kind in ("lqr", "lqg", "clipped-optimal"):  # the desired force of clipped-optimal is an LQR's
+            check_weights(self.weights, "lqg" if self.kind == "lqg" else "lqr", None)  # (Scenario: this vehicle's)
         self.lqr()  # control.LQR validates every other key
         if self.preview and self.kind != "lqr":
             raise ParameterError(f"controller.preview = {self.preview!r} is a wheelbase preview of the LQR: it needs "
@@ -578,6 +596,37 @@ class ControllerConfig:
         """
         return float(self.c_passive) if self.c_passive is not None else 0.5 * (self.c_min + self.c_max)
 
+    def state_space(self):
+        """The :class:`control.StateSpaceLaw` these settings describe (``kind = "state-space"``).
+
+        Returns
+        -------
+        control.StateSpaceLaw
+        """
+        from .control import StateSpaceLaw
+
+        if not self.D or not self.inputs:
+            raise ParameterError("controller.kind = 'state-space' needs D (one row per actuator, one column per input) "
+                                 "and inputs (the measured output names); A, B, C for a law with states")
+        return StateSpaceLaw(A=self.A, B=self.B, C=self.C, D=self.D, inputs=self.inputs, dt=self.dt,
+                             force_limit=self.force_limit, x0=self.x0 or None)
+
+    def clipped(self, weights=None, n_min: float = _road.RoadSpec.n_min):
+        """The :class:`control.ClippedOptimal` damper these settings describe (``kind = "clipped-optimal"``):
+        the LQR of these settings as the desired force, a damper ``c_min .. c_max`` per suspension.
+
+        Parameters
+        ----------
+        weights, n_min : as for :meth:`lqr`
+
+        Returns
+        -------
+        control.ClippedOptimal
+        """
+        from .control import ClippedOptimal
+
+        return ClippedOptimal(self.lqr(weights, n_min=n_min), c_min=self.c_min, c_max=self.c_max)
+
     def hook(self):
         """The skyhook, groundhook or hybrid law these settings describe (``kind`` one of them).
 
@@ -667,6 +716,8 @@ _CONTROLLER_KEYS = {
     "skyhook": ("kind", "c_sky", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
     "groundhook": ("kind", "c_ground", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
     "hybrid": ("kind", "c_sky", "c_ground", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
+    "clipped-optimal": ("kind", "weights", "reading", "design", "schedule", "r", "force_limit", "c_min", "c_max"),
+    "state-space": ("kind", "A", "B", "C", "D", "inputs", "dt", "x0", "force_limit"),
 }
 
 
@@ -685,8 +736,11 @@ def controller_keys(kind: str) -> tuple[str, ...]:
     return _CONTROLLER_KEYS[kind]
 
 
+#: The keys of a state-space law (``kind = "state-space"``).
+_LAW_KEYS = ("A", "B", "C", "D", "inputs", "x0", "dt")
+
 #: The ``[controller] kind`` values.
-CONTROLLER_KINDS = ("passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid")
+CONTROLLER_KINDS = ("passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid", "clipped-optimal", "state-space")
 _HOOKS = ("skyhook", "groundhook", "hybrid")
 
 
@@ -792,12 +846,6 @@ class Scenario:
                 if b0 <= a1 and a0 <= b1:
                     raise ParameterError(f"{na} and {nb} overlap at the start (axles over [{a0:g}, {a1:g}] m and "
                                          f"[{b0:g}, {b1:g}] m): move their x_start apart")
-        n = len(spans)
-        if self.controller.kind == "lqr" and n > 1:  # (one vehicle of another model: build_controller)
-            raise ParameterError(f"controller.kind = 'lqr' designs the LQR of one vehicle (a quarter car, or one "
-                                 f"actuator per axle of a half car or a truck); this scenario has {n} vehicles: use "
-                                 "controller.kind = 'passive', or a hook law (skyhook, groundhook, hybrid) at every "
-                                 "suspension")
 
     @property
     def fleet(self) -> tuple:
@@ -836,12 +884,14 @@ _SECTIONS = ("bridge", "road", "vehicle", "vehicles", "simulation", "controller"
 
 #: Value kinds of the keys that are not plain numbers (everything else is a float).
 _INT_KEYS = {"delay", "noise_seed", "n_modes", "particles", "iterations", "seed", "elite", "n_harmonics", "preview"}
-_LIST_KEYS = {"positions": float, "road_seeds": int, "weights": float, "noise": float,
+_LIST_KEYS = {"positions": float, "road_seeds": int, "weights": float, "noise": float, "x0": float,
               "rayleigh_frequencies": float, "modal_damping_ratios": float, "spans": float}
 _STR_KEYS = {"supports", "method", "road_class", "file", "kind", "reading", "design", "schedule", "mode",
              "preview_method"}
 _BOOL_KEYS = {"gravity", "smooth", "strict_dt", "lift_off"}
-_STR_LIST_KEYS = {"position_quantities", "sensors"}
+_STR_LIST_KEYS = {"position_quantities", "sensors", "inputs"}
+#: Matrices (lists of rows of numbers): a state-space law's A, B, C, D.
+_MATRIX_KEYS = {"A", "B", "C", "D"}
 
 
 def _coerce(section: str, d: dict) -> dict:
@@ -860,6 +910,13 @@ def _coerce(section: str, d: dict) -> dict:
             if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
                 raise ConfigError(f"[{section}] {k} = {v!r} must be a list of strings")
             out[k] = tuple(v)
+        elif k in _MATRIX_KEYS:
+            rows = [v] if isinstance(v, (list, tuple)) and v and not isinstance(v[0], (list, tuple)) else v
+            if not isinstance(rows, (list, tuple)) or not all(isinstance(r, (list, tuple)) for r in rows):
+                raise ConfigError(f"[{section}] {k} = {v!r} must be a matrix: a list of rows, e.g. [[1.0, 0.0]]")
+            if len({len(r) for r in rows}) > 1:
+                raise ConfigError(f"[{section}] {k}: every row must have the same length; got {[len(r) for r in rows]}")
+            out[k] = tuple(tuple(_num(section, f"{k}[{i}][{j}]", x) for j, x in enumerate(r)) for i, r in enumerate(rows))
         elif k in _STR_KEYS:
             if not isinstance(v, str):
                 raise ConfigError(f"[{section}] {k} = {v!r} must be a string")
@@ -1417,6 +1474,10 @@ def with_values(s: Scenario, values: dict) -> Scenario:
                     raise ConfigError(f"unknown key {key!r}")
             cur = cur[p]
         cur[parts[-1]] = value
+    ctrl = d.get("controller", {})
+    if "controller.kind" in named and ctrl.get("kind") != "state-space":  # another law: the matrices go
+        for k in _LAW_KEYS:
+            ctrl.pop(k, None)
     try:
         return from_dict(d, base_dir=s.base_dir)
     except ConfigError as e:
@@ -1682,6 +1743,11 @@ def build_controller(s: Scenario, weights=None):
         lqg = s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
         act = s.controller.actuator()
         return lqg if act is None else control.Actuated(lqg, act)
+    if s.controller.kind == "state-space" and weights is None:
+        return s.controller.state_space()
+    if s.controller.kind == "clipped-optimal":
+        _check_hook_vehicles(s)
+        return s.controller.clipped(weights, n_min=s.road.n_min)
     if s.controller.kind in _HOOKS and weights is None:
         _check_hook_vehicles(s)
         law = s.controller.hook()
