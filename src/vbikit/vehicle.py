@@ -475,6 +475,23 @@ def static_wheel_loads(K, wheels, k_u, gravity, g: float = G) -> np.ndarray:
     return np.array([-k * u[w] for w, k in zip(wheels, k_u)])
 
 
+def _check_static_loads(obj, where: str) -> None:
+    """Refuse a vehicle that cannot stand on its wheels: every static wheel load must be > 0 N.
+
+    Axles all ahead of (or all behind) the centre of gravity make some wheel pull the deck up
+    (a negative load), which no tire can do; the message names the axle, its load and ``where``
+    (the fields that place the axles, ``field = value``)."""
+    with np.errstate(all="ignore"):
+        loads = obj.matrices(gravity=True).loads
+    bad = [i for i, w in enumerate(loads) if not (w > 0.0)]
+    if bad:
+        i = bad[0]
+        shown = ", ".join(f"{w:.4g}" for w in loads)
+        raise ParameterError(f"{where}: the static load of axle {i + 1} (front = 1) is {loads[i]:.4g} N, not > 0 "
+                             f"(wheel loads [{shown}] N), so a tire would pull the deck up; place the axles so that "
+                             "the centre of gravity lies between the first and the last")
+
+
 def _rigid_bodies(bodies, axle_body, axle_pos, axle, L, names, x_axle, accelerations, gravity, g):
     """The general form of rigid bodies on axles (half car, truck, tractor-trailer; docs/model.md §17).
 
@@ -562,6 +579,7 @@ class HalfCar:
         a = _positions("axles", self.axles, *self._n_axles)
         object.__setattr__(self, "axles", a)
         _axle_parameters(self, len(a))
+        _check_static_loads(self, f"vehicle.axles = {list(a)} m")
 
     def matrices(self, gravity: bool = True, g: float = G) -> VehicleMatrices:
         """Vehicle matrices over ``u = [z_b, theta, u_1..u_n]`` (docs/model.md §17).
@@ -701,6 +719,8 @@ class TractorTrailer:
                                  f"{x[len(ta)]:g} m, not behind the last tractor axle ({x[len(ta) - 1]:g} m; "
                                  f"positions from the tractor's centre of gravity, positive ahead)")
         _axle_parameters(self, len(ta) + len(ra))
+        _check_static_loads(self, f"vehicle.tractor_axles = {list(ta)} m, trailer_axles = {list(ra)} m, "
+                                  f"hinge_tractor = {self.hinge_tractor!r} m, hinge_trailer = {self.hinge_trailer!r} m")
 
     def _x_axles(self) -> np.ndarray:
         """Axle positions from the tractor's centre of gravity, m, positive ahead."""
