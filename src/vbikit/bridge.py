@@ -130,6 +130,8 @@ __all__ = [
     "paper_beam",
     "Modes",
     "modes",
+    "check_n_modes",
+    "MAX_MODES",
     "damping_matrix",
     "structural_damping",
     "QUANTITIES",
@@ -1181,6 +1183,47 @@ def _fem_modes(beam: Beam, n: int, ne: int) -> Modes:
 # --------------------------------------------------------------------------
 
 
+#: Most modes :func:`modes` computes per method. The work grows fast with ``n`` (measured on the paper's bridge,
+#: one core: the exact method's root search about 5e-5 n^2 s, 8 s for 400 modes and 31 s for 800; the dense FE
+#: eigenproblem of the default mesh about 1.4e-5 n^3 s, 14 s for 100), and far below these limits an
+#: Euler-Bernoulli beam has stopped describing a deck (a mode's half wavelength L/n below the section depth).
+MAX_MODES = {"exact": 1000, "fem": 150}
+#: Seconds per mode^2 (exact) and per mode^3 (FEM) of the measurements above: the estimate of a refusal.
+_MODES_COST = {"exact": (5e-5, 2), "fem": (1.4e-5, 3)}
+
+
+def check_n_modes(n: int, method: str = "exact", name: str = "n") -> None:
+    """Refuse more modes than :data:`MAX_MODES` allows for ``method``, before any is computed.
+
+    Parameters
+    ----------
+    n : int
+        Number of modes asked for.
+    method : {"exact", "fem"}
+        The method that would compute them.
+    name : str
+        The setting to name in the message (``"bridge.n_modes"``, ``"--modes"``).
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    ParameterError
+        With the estimated time and the limit.
+    """
+    limit = MAX_MODES.get(method)
+    if limit is None or isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= limit:
+        return
+    a, p = _MODES_COST[method]
+    t = a * float(n) ** p
+    took = f"{t:.3g} s" if t < 120 else f"{t / 60:.3g} min" if t < 7200 else f"{t / 3600:.3g} h"
+    sep = " = " if name.isidentifier() or "." in name else " "
+    raise ParameterError(f"{name}{sep}{n} is more than the {limit} modes the {method} method computes (about {took} "
+                         f"for {n}); ask for at most {limit}")
+
+
 def modes(beam: Beam, n: int, method: str = "exact", n_elements: int | None = None) -> Modes:
     """First ``n`` undamped modes of the beam (docs/model.md, bridge section).
 
@@ -1213,6 +1256,8 @@ def modes(beam: Beam, n: int, method: str = "exact", n_elements: int | None = No
     n = int(n)
     if method not in ("exact", "fem"):
         raise ParameterError(f"method = {method!r} is unknown; valid methods: 'exact', 'fem'")
+    if n_elements is None:
+        check_n_modes(n, method)
     if isinstance(beam, ContinuousBeam):
         if n_elements is not None and (isinstance(n_elements, bool) or not isinstance(n_elements, (int, np.integer))
                                        or n_elements < 1):

@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
 import tempfile
 from dataclasses import dataclass, field
 from numbers import Integral
@@ -712,7 +713,7 @@ def load_profile_csv(path) -> MeasuredProfile:
             for name in _REQUIRED:
                 if name not in header:
                     raise RoadFileError(
-                        f"{where} has no column '{name}' (header: {', '.join(header)}); "
+                        f"{where} has no column '{name}' (header: {_header_shown(header, reader.line_num)}); "
                         "required columns: x_m, elevation_m"
                     )
                 if header.count(name) > 1:
@@ -755,6 +756,19 @@ def load_profile_csv(path) -> MeasuredProfile:
     if len(xs) < 4:
         raise RoadFileError(f"{where} has {len(xs)} data rows; at least 4 are needed for the cubic spline")
     return MeasuredProfile(x=np.array(xs), elevation_m=np.array(rs))
+
+
+_COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_ .()/\[\]-]{0,39}")
+
+
+def _header_shown(header: list, line: int) -> str:
+    """The header cells for a message, only if every one looks like a column name: a file that is
+    not a profile (``/etc/shadow``) must not have its first line echoed."""
+    if header and all(_COLUMN_NAME.fullmatch(c) for c in header if c) and len(header) <= 20:
+        return ", ".join(header)
+    n = len(header)
+    return (f"line {line} has {n} cell{'s' if n != 1 else ''} that do{'es' if n == 1 else ''} not look like "
+            f"{'a column name' if n == 1 else 'column names'}, not shown")
 
 
 def _is_number(cell: str) -> bool:
