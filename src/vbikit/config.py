@@ -37,6 +37,7 @@ from . import bridge as _bridge
 from . import pso as _pso
 from . import road as _road
 from .errors import ConfigError, ParameterError, VbikitError
+from .comfort import WK_PARAMETERS
 from .vehicle import VEHICLE_MODELS, vehicle_keys
 
 __all__ = [
@@ -125,6 +126,7 @@ class BridgeConfig:
             raise ParameterError(f"bridge.n_modes = {self.n_modes!r} must be an integer >= 1")
         if self.method not in ("exact", "fem"):
             raise ParameterError(f"bridge.method = {self.method!r} must be 'exact' or 'fem'")
+        _bridge.check_n_modes(self.n_modes, self.method, "bridge.n_modes")
         if (self.area is None) != (self.inertia is None):
             raise ParameterError("bridge.area and bridge.inertia must be given together (or neither, to use width/height)")
         if self.spans:
@@ -170,7 +172,7 @@ class BridgeConfig:
                 raise ParameterError("bridge: give width and height, or area and inertia")
             else:
                 area, inertia = self.width * self.height, self.width * self.height**3 / 12.0
-            interior = [replace(_bridge.RIGID_PIN, **dict(t)) for t in self.interior] or None
+            interior = [self._interior(i, t) for i, t in enumerate(self.interior)] or None
             if not self.span:
                 return _bridge.ContinuousBeam.uniform(self.spans, self.density, self.youngs_modulus, area, inertia,
                                                       left=left, right=right, interior=interior, **damping)
@@ -199,6 +201,16 @@ class BridgeConfig:
         return _bridge.Beam.rectangular(self.length, self.width, self.height, self.density, self.youngs_modulus,
                                         left=left, right=right, **damping)
 
+    def _interior(self, i: int, t) -> _bridge.Support:
+        """Interior support ``i`` (from 0): a rigid pin with the overrides ``t``; errors name
+        ``bridge.interior[i]`` and where it stands."""
+        try:
+            return replace(_bridge.RIGID_PIN, **dict(t))
+        except ParameterError as e:
+            x = sum(self.spans[:i + 1])
+            raise ParameterError(re.sub(r"^Support\.", f"bridge.interior[{i}].", str(e))
+                                 + f" (interior support {i + 1}, at x = {x:g} m)") from None
+
     def modes(self):
         """The bridge modes of this section (``n_modes``, ``method``).
 
@@ -222,6 +234,9 @@ class RoadConfig:
     smooth: bool = False  # no roughness at all (tests, bridge-only studies)
 
     def __post_init__(self):
+        if self.smooth and self.file is not None:
+            raise ParameterError(f"road.smooth = true and road.file = {self.file!r} contradict each other: a smooth "
+                                 "road has no profile; give one of them")
         try:
             self.spec()
         except ParameterError as e:  # RoadSpec names its fields; name the [road] keys instead
@@ -402,10 +417,28 @@ class SimulationConfig:
         check_positive("simulation.speed", self.speed, "m/s")
         if self.dt is not None:
             check_positive("simulation.dt", self.dt, "s")
+            f_min = 2.0 * WK_PARAMETERS["f4"]
+            if not self.dt < 1.0 / f_min:
+                raise ParameterError(f"simulation.dt = {self.dt!r} s must be < {1.0 / f_min:g} s: the ISO 2631-1 "
+                                     f"W_k weighting of the body acceleration needs a sampling rate 1/dt > "
+                                     f"{f_min:g} Hz (its {WK_PARAMETERS['f4']:g} Hz corner below the Nyquist frequency)")
         check_finite("simulation.x_start", self.x_start)
         check_nonnegative("simulation.t_after", self.t_after, "s")
         for p in self.positions:
             check_finite("simulation.positions", p)
+        from .system import position_name
+
+        seen: dict = {}
+        for p in self.positions:
+            name = position_name("displacement", float(p))
+            if name in seen:
+                tag = name[len("bridge_displacement_at_"):]
+                why = (f"lists {p!r} m twice" if seen[name] == p else
+                       f": {seen[name]!r} and {p!r} m give the same outputs (bridge_*_at_{tag}, 6 significant digits)")
+                shown = repr(list(self.positions)) if len(self.positions) <= 12 else f"[... {len(self.positions)} values]"
+                raise ParameterError(f"simulation.positions = {shown!s}{' ' if seen[name] == p else ''}"
+                                     f"{why}; give each position once")
+            seen[name] = p
         from .system import POSITION_QUANTITIES
 
         for q in self.position_quantities:
@@ -465,8 +498,17 @@ class ControllerConfig:
                                  f"controller.kind = 'lqr' (got {self.kind!r})")
         if self.kind in _HOOKS:
             self.hook()
+            _check_hook_gains(self)
+        for i, v in enumerate(self.noise):
+            if math.isfinite(v) and not math.isfinite(v * v):
+                raise ParameterError(f"controller.noise[{i}] = {v!r} is so large that its variance overflows "
+                                     f"(noise^2 = inf): give the sensor's noise standard deviation in its unit "
+                                     f"(below {math.sqrt(1.7e308):.3g})")
         if self.kind == "lqg":
-            self.lqg()
+            try:
+                self.lqg()
+            except ParameterError as e:  # control.LQG calls it seed; the [controller] key is noise_seed
+                raise ParameterError(re.sub(r"^controller\.seed = ", "controller.noise_seed = ", str(e))) from None
         if self.actuator() is not None and self.preview:
             raise ParameterError(f"controller.preview = {self.preview!r} runs with an ideal actuator: leave out "
                                  "bandwidth, rate_limit, sample_rate and delay (or set preview = 0)")
@@ -553,6 +595,16 @@ CONTROLLER_KINDS = ("passive", "lqr", "lqg", "skyhook", "groundhook", "hybrid")
 _HOOKS = ("skyhook", "groundhook", "hybrid")
 
 
+def _check_hook_gains(c: ControllerConfig) -> None:
+    """A hook law whose every gain is zero (``c_sky = 0`` for skyhook, ...) is not that law: refused."""
+    gains = {"skyhook": ("c_sky",), "groundhook": ("c_ground",), "hybrid": ("c_sky", "c_ground")}[c.kind]
+    law = c.hook()
+    if all(getattr(law, k) == 0 for k in gains):
+        given = " and ".join(f"controller.{k} = 0" for k in gains)
+        raise ParameterError(f"{given}: the {c.kind} law then commands no force (a semi-active damper held at "
+                             "c_min, an active one idle); give a gain > 0 N s/m, or controller.kind = 'passive'")
+
+
 _PSO_DEFAULTS = _pso.PSOOptions()  # the optimiser's own defaults (the paper's, Sec. 4.1): one source
 
 
@@ -577,6 +629,11 @@ class PSOConfig:
         self.options()  # pso.PSOOptions validates the optimiser settings
         if not (0 < self.lower < self.upper and math.isfinite(self.upper)):
             raise ParameterError(f"pso.lower = {self.lower!r}, pso.upper = {self.upper!r} must satisfy 0 < lower < upper < inf")
+        twice = sorted({x for x in self.road_seeds if self.road_seeds.count(x) > 1})
+        if twice:
+            raise ParameterError(f"pso.road_seeds = {list(self.road_seeds)!r} lists seed {twice[0]} "
+                                 f"{self.road_seeds.count(twice[0])} times: the fitness would average one road "
+                                 "several times; give distinct seeds")
 
     def options(self, particles: int | None = None, iterations: int | None = None):
         """The :class:`pso.PSOOptions` of these settings (``particles``/``iterations`` override).
@@ -646,12 +703,18 @@ class Scenario:
                 name = f"vehicles.{i + 1}" + (f" (copy {k + 1} of {e.count})" if e.count > 1 else "")
                 a1 = x0 - k * (e.headway or 0.0)
                 spans.append((name, a1 - length, a1))
-        for j in range(len(spans)):
-            for i in range(j):
+        # sorted by where they start, an overlap is one with the furthest reaching vehicle before (n log n: a
+        # convoy of many copies is checked at once)
+        order = sorted(range(len(spans)), key=lambda i: spans[i][1])
+        reach = None
+        for j in order:
+            if reach is not None and spans[j][1] <= spans[reach][2]:
+                i, j = sorted((reach, j))
                 (na, a0, a1), (nb, b0, b1) = spans[i], spans[j]
-                if b0 <= a1 and a0 <= b1:
-                    raise ParameterError(f"{na} and {nb} overlap at the start (axles over [{a0:g}, {a1:g}] m and "
-                                         f"[{b0:g}, {b1:g}] m): move their x_start apart")
+                raise ParameterError(f"{na} and {nb} overlap at the start (axles over [{a0:g}, {a1:g}] m and "
+                                     f"[{b0:g}, {b1:g}] m): move their x_start apart")
+            if reach is None or spans[j][2] > spans[reach][2]:
+                reach = j
         n = len(spans)
         if self.controller.kind == "lqr" and n > 1:  # (one vehicle of another model: build_controller)
             raise ParameterError(f"controller.kind = 'lqr' designs the LQR of one quarter car; this scenario has "
