@@ -201,6 +201,36 @@ def _dt_for_estimate(s: _config.Scenario, controlled: bool | None) -> float:
         return DEFAULT_DT_CONTROLLED if c else DEFAULT_DT
 
 
+def _default_dt_cause(s: _config.Scenario, dt: float) -> str:
+    """What makes the default time step ``dt`` (s) small, naming the user's setting: the road content
+    (speed x road.n_max) or a natural frequency of the vehicle or the bridge (``simulation.dt`` not set)."""
+    from .simulate import MIN_STEPS_PER_PERIOD
+
+    head = f"the default time step {dt:.3g} s (simulation.dt is not set)"
+    f_need = 1.0 / (2.0 * MIN_STEPS_PER_PERIOD * dt)  # the step was halved below this frequency
+    v = max([float(s.simulation.speed)] + [float(e.speed) for e in s.vehicles if e.speed is not None])
+    if s.road.harmonic and v * s.road.n_max >= f_need:
+        return (f"{head}, which resolves the road's content at simulation.speed = {v:g} m/s: "
+                f"{v:g} m/s x road.n_max = {s.road.n_max:g} cycle/m = {v * s.road.n_max:.3g} Hz")
+    tables = [("vehicle", s.vehicle)] if not s.vehicles else [(f"vehicles.{i + 1}", e.vehicle)
+                                                              for i, e in enumerate(s.vehicles)]
+    far, worst = None, 0.0
+    for where, vc in tables:  # the given vehicle parameter furthest from its model's default
+        default = _config.VehicleConfig(model=vc.model).build()
+        for k, val in vc.params:
+            d = getattr(default, k, None)
+            try:
+                r = abs(math.log10(abs(float(val)) / abs(float(d))))
+            except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+                continue
+            if r > worst:
+                far, worst = f"{where}.{k} = {float(val):g}", r
+    if far is not None and worst >= 3:
+        return f"{head}, which resolves a natural frequency of the model above {f_need:.3g} Hz: check {far}"
+    return (f"{head}, which resolves a natural frequency of the model above {f_need:.3g} Hz: check the stiffness "
+            "and mass parameters of the vehicle, the bridge and its supports, and bridge.n_modes")
+
+
 def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, text: bool = False,
                     controlled: bool | None = None) -> MemoryEstimate:
     """Estimate the memory of ``batch`` crossings of scenario ``s`` before anything is allocated.
@@ -209,6 +239,11 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     ``nt = ((L - x_start) / v + t_after) / dt + 1`` steps, of which
     ``(L - max(x_start, 0)) / v / dt`` on the span have their own step matrices
     (``n = n_modes + 2`` degrees of freedom, ``nz = 2 n`` states, ``ny`` outputs).
+    Without ``simulation.dt`` the estimate is first made with the base step
+    (``DEFAULT_DT``, which the default step only halves: a lower bound), and
+    the model is built to resolve the step only when that bound fits in the
+    memory available: a scenario far too large (100000 modes, a convoy of
+    100000 vehicles) is refused without computing a mode.
 
     Parameters
     ----------
@@ -227,24 +262,56 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     -------
     MemoryEstimate
     """
+    if s.simulation.dt is None:
+        c = (s.controller.kind != "passive") if controlled is None else controlled
+        bound = _crossing_memory(s, DEFAULT_DT_CONTROLLED if c else DEFAULT_DT, batch, histories, text, controlled)
+        avail = available_memory()
+        if avail is not None and not (bound.bytes <= avail):
+            return bound
+    return _crossing_memory(s, _dt_for_estimate(s, controlled), batch, histories, text, controlled)
+
+
+def _fleet_forms(s: _config.Scenario):
+    """``(n_v, n_w, v, x0, start, count)`` of a scenario's vehicles: degrees of freedom and contact points of all
+    of them, the speed and start of the slowest, furthest back contact point and the settings that place it and
+    that multiply the vehicles, for the messages (one matrices call per table, not per copy)."""
+    L = float(s.bridge.length)
+    sim = s.simulation
+    n_v = n_w = 0
+    worst, v, x0, start, count, most = -math.inf, float(sim.speed), float(sim.x_start), "", "", 1
+    for i, e in enumerate(s.vehicles):
+        f = e.vehicle.build().matrices(gravity=False)
+        if e.count > most:
+            most, count = e.count, f"vehicles.{i + 1}.count = {e.count}"
+        n_v += f.n_dof * e.count
+        n_w += f.n_wheels * e.count
+        speed = float(sim.speed if e.speed is None else e.speed)
+        rear = float(sim.x_start if e.x_start is None else e.x_start) - (e.count - 1) * float(e.headway or 0.0) \
+            + float(np.min(f.offsets))
+        with np.errstate(all="ignore"):
+            t = (L - rear) / speed
+        if t > worst:
+            worst, v, x0 = t, speed, rear
+            start = (f"vehicles.{i + 1}.count = {e.count} x headway = {e.headway:g} m (its last copy starts at "
+                     f"x = {rear:g} m)" if e.count > 1 else
+                     f"{'simulation' if e.x_start is None else f'vehicles.{i + 1}'}.x_start = {rear:g} m")
+    return n_v, n_w, v, x0, start, count
+
+
+def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, controlled) -> MemoryEstimate:
+    """:func:`crossing_memory` for the time step ``dt`` (s)."""
     sim, b = s.simulation, s.bridge
-    dt = _dt_for_estimate(s, controlled)
     L, v, x0, ta = float(b.length), float(sim.speed), float(sim.x_start), float(sim.t_after)
-    n_v, n_w = 2, 1
+    n_v, n_w, start, count = 2, 1, f"simulation.x_start = {x0!r} m", ""
     if s.vehicles:  # several vehicles: the slowest, furthest back contact point sets the duration
-        fleet = s.fleet
-        forms = [p.vehicle.matrices(gravity=False) for p in fleet]
-        rear = [p.x_start + float(np.min(f.offsets)) for p, f in zip(fleet, forms)]
-        k = int(np.argmax([(L - r) / p.speed for r, p in zip(rear, fleet)]))
-        v, x0 = fleet[k].speed, rear[k]
-        n_v = sum(f.n_dof for f in forms)
-        n_w = sum(f.n_wheels for f in forms)
+        n_v, n_w, v, x0, start, count = _fleet_forms(s)
     with np.errstate(all="ignore"):
         dur = float(np.float64(L - x0) / v + ta)
         nt = float(np.float64(dur) / dt + 1.0)
         on = float(np.float64(L - max(x0, 0.0)) / v / dt + 1.0)
     n = int(b.n_modes) + n_v
-    nz, ny = 2 * n, 9 + len(sim.positions) + 5 * (n_w - 1)  # 5 outputs per further wheel
+    # 5 outputs per further wheel, one per recorded quantity at each position
+    nz, ny = 2 * n, 9 + len(sim.positions) * len(sim.position_quantities) + 5 * (n_w - 1)
     k = int(s.road.n_harmonics) if s.road.harmonic else 0
     with np.errstate(all="ignore"):
         plan = 8.0 * _PLAN_OVERHEAD * (min(on, nt) * (n * nz + 6 * n) + nt * (ny * nz + 3 * ny + 4))
@@ -256,10 +323,13 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     d_dt = _dt_for_estimate(d, controlled if controlled is not None else s.controller.kind != "passive")
     factors = [
         (abs(L) / d.bridge.length, f"bridge.length = {L!r} m"),
-        ((L - x0) / L if L > 0 and x0 < 0 else 0.0, f"simulation.x_start = {x0!r} m"),
+        ((L - x0) / L if L > 0 and x0 < 0 else 0.0, start),
         (d.simulation.speed / v if v > 0 else math.inf, f"simulation.speed = {v!r} m/s"),
         (ta / max(d.simulation.t_after, 1e-300) if ta > 0.5 * dur else 0.0, f"simulation.t_after = {ta!r} s"),
-        (d_dt / dt, f"simulation.dt = {dt!r} s"),
+        (d_dt / dt, f"simulation.dt = {dt!r} s" if sim.dt is not None else _default_dt_cause(s, dt)),
+        (len(sim.positions) / 10.0 if plan >= cases else 0.0,
+         f"simulation.positions ({len(sim.positions)} positions, {len(sim.position_quantities)} outputs each)"),
+        (n_w / 10.0 if plan >= cases else 0.0, count or f"{n_w} contact points"),
         ((n / (d.bridge.n_modes + 2)) ** 2 if plan >= cases else 0.0, f"bridge.n_modes = {b.n_modes}"),
         (batch / 100.0 if cases > plan else 0.0, f"a batch of {batch} crossings"),
     ]
