@@ -45,7 +45,7 @@ def _load_config(path):
 
 
 def _check_road_file(s) -> None:
-    """A measured road must be a regular file (read more than once; /dev/zero would never end)."""
+    """A measured road must be a regular file (read more than once; /dev/zero would never end) and a profile."""
     from .files import check_input_file
 
     if s.road.file is not None and not s.road.smooth:
@@ -53,6 +53,9 @@ def _check_road_file(s) -> None:
         if s.base_dir and not f.is_absolute():
             f = Path(s.base_dir) / f
         check_input_file(f, "road file", pipe_ok=False)
+        from .road import load_profile_csv
+
+        load_profile_csv(f)  # its content, checked before any work (the crossing reads it again)
 
 
 def _scenario(args, base=None):
@@ -75,9 +78,71 @@ def _scenario(args, base=None):
 
         check_input_file(over["road.file"], "--road-file", pipe_ok=False)
         over["road.file"] = str(Path(over["road.file"]).resolve())
+    _check_conflicts(args, s, over)
     s = config.with_values(s, over) if over else s
+    _check_unused(args, s)
     _check_road_file(s)
     return s
+
+
+#: The road options of the commands: attribute -> option.
+_ROAD_FLAGS = {"seed": "--seed", "road_seed": "--road-seed", "road_class": "--road-class", "road_file": "--road-file"}
+
+
+def _flag(args, attr: str, default: str) -> str:
+    """The option the user typed for ``attr`` (``road`` spells the class ``--class``)."""
+    if attr == "road_class" and getattr(args, "command", None) == "road":
+        return "--class"
+    return default
+
+
+def _check_conflicts(args, s, over: dict) -> None:
+    """Options that contradict the road of the config file are an error, not a silent choice: a road
+    class or seed over a measured or smooth road, a road file over a smooth road."""
+    flags = _ROAD_FLAGS
+    if over.get("road.file") is not None or s.road.file is not None:
+        src = (f"--road-file {getattr(args, 'road_file')}" if over.get("road.file") is not None else
+               f"the config's road.file = {s.road.file!r}")
+        for attr in ("road_class", "seed", "road_seed"):
+            if getattr(args, attr, None) is not None:
+                flag = _flag(args, attr, flags[attr])
+                raise VbikitError(f"{flag} {getattr(args, attr)}: the road is the measured profile of {src}, which "
+                                  f"has no ISO 8608 class or seed; give one of them")
+    if s.road.smooth:
+        for attr in ("road_class", "seed", "road_seed", "road_file"):
+            if getattr(args, attr, None) is not None:
+                flag = _flag(args, attr, flags[attr])
+                raise VbikitError(f"{flag} {getattr(args, attr)}: the config's road is smooth (road.smooth = true: "
+                                  f"no roughness); leave {flag} out, or set [road] smooth = false")
+
+
+#: The controller options and the kinds that use them.
+_CONTROLLER_FLAGS = (("weights", "--weights", ("lqr", "lqg")), ("reading", "--reading", ("lqr", "lqg")),
+                     ("design", "--design", ("lqr", "lqg")), ("schedule", "--schedule", ("lqr",)),
+                     ("force_limit", "--force-limit", ("lqr", "lqg", "skyhook", "groundhook", "hybrid")))
+
+
+def _check_unused(args, s) -> None:
+    """A controller option the chosen controller does not use (``--weights`` with a passive car) is an error."""
+    if getattr(args, "command", None) != "simulate":  # optimize checks its own (it tunes another controller)
+        return
+    kind = s.controller.kind
+    for attr, flag, kinds in _CONTROLLER_FLAGS:
+        v = getattr(args, attr, None)
+        if v is not None and kind not in kinds:
+            shown = " ".join(f"{x:g}" for x in v) if isinstance(v, (list, tuple)) else v
+            src = (f"--controller {kind}" if getattr(args, "controller", None) is not None else
+                   ("" if getattr(args, "config", None) else "the default ") + f"controller.kind = {kind!r}")
+            raise VbikitError(f"{flag} {shown}: the controller ({src}) does not use it (only "
+                              f"{' and '.join(kinds)} do{'es' if len(kinds) == 1 else ''}); leave it out")
+
+
+def _name_flags(msg: str, args) -> str:
+    """An error about the positions ``--envelope`` added names ``--envelope`` (the user set no positions);
+    the other options are named by their scenario key (``--speed`` -> ``simulation.speed = ...``)."""
+    if getattr(args, "envelope", None) is not None:
+        msg = re.sub(r"simulation\.positions \((\d+) positions", f"--envelope {args.envelope} (\\1 positions", msg)
+    return msg
 
 
 # ------------------------------------------------------------------ reliability: locks, memory, finiteness
@@ -130,6 +195,7 @@ def cmd_modes(args) -> int:
     from . import bridge, config
     from .report import plot_modes
 
+    _check_file_out(args.plot, "--plot", png=True)
     s = _scenario(args)
     try:
         md = bridge.modes(s.bridge.beam(), s.bridge.n_modes, method=s.bridge.method)
@@ -167,6 +233,8 @@ def cmd_road(args) -> int:
         raise VbikitError(f"--length = {length!r} must be a finite number > 0 m")
     if args.out is not None and (args.out == "" or Path(args.out).is_dir()):
         raise VbikitError(f"--out {args.out!r}: give a file name for the profile CSV")
+    _check_file_out(args.out, "--out")
+    _check_file_out(args.plot, "--plot", png=True)
     dx = 0.05
     _check_road_memory(s, length / dx + 1, args)
     m = int(round(length / dx)) + 1
@@ -324,18 +392,49 @@ def cmd_simulate(args) -> int:
     out = _out_path(args.out) if args.out is not None else None  # refused before any work if it is a file
     sections = None
     if getattr(args, "envelope", None) is not None:  # N sections along the deck, added to the positions
-        from dataclasses import replace
-
         sections = metrics.envelope_sections(s.bridge.length, args.envelope)
-        s = replace(s, simulation=replace(s.simulation, positions=tuple(s.simulation.positions)
-                                          + tuple(float(x) for x in sections)))
+        if args.envelope > MAX_ENVELOPE:
+            from .files import format_bytes
+            from .study import crossing_memory
+
+            def need(k):  # the estimate is linear in the sections: extrapolated from 0 and MAX_ENVELOPE of them
+                sk = _with_sections(s, metrics.envelope_sections(s.bridge.length, k), k) if k else s
+                return crossing_memory(sk, 1, 14 + 4 * len(sk.simulation.positions), out is not None).bytes
+
+            e0, e1 = need(0), need(MAX_ENVELOPE)
+            est = e0 + (e1 - e0) * args.envelope / MAX_ENVELOPE
+            raise VbikitError(f"--envelope {args.envelope}: more than {MAX_ENVELOPE} sections ("
+                              f"{s.bridge.length / (args.envelope - 1):.3g} m apart; the crossing would need about "
+                              f"{format_bytes(est)}); give at most {MAX_ENVELOPE}")
+        s = _with_sections(s, sections, args.envelope)
     # outputs: 14 at midspan and the supports, 4 per position (displacement, moment, shear, acceleration),
     # about 6 more per further wheel of several (contact, tire, suspension, deck under it)
-    n_w = sum(p.vehicle.matrices(gravity=False).n_wheels for p in s.fleet)
+    n_w = (sum(e.vehicle.build().matrices(gravity=False).n_wheels * e.count for e in s.vehicles) if s.vehicles
+           else s.vehicle.build().matrices(gravity=False).n_wheels)
     _check_crossing_memory(s, "the crossing", histories=14 + 4 * len(s.simulation.positions) + 6 * (n_w - 1),
                            text=out is not None)
     with _lock(out, args) if out is not None else contextlib.nullcontext():
         return _simulate(args, s, out, metrics, plot_responses, sections)
+
+
+def _with_sections(s, sections, n: int):
+    """The scenario with the envelope's sections added to ``simulation.positions`` (a section already
+    there is not added twice); sections closer than the output names resolve are refused."""
+    from dataclasses import replace
+
+    from .system import position_name
+
+    have = {position_name("displacement", float(x)) for x in s.simulation.positions}
+    new, names = [], set()
+    for x in sections:
+        name = position_name("displacement", float(x))
+        if name in names:
+            raise VbikitError(f"--envelope {n}: sections {float(sections[1] - sections[0]):.3g} m apart are closer than "
+                              "the output names resolve (6 significant digits); give fewer sections")
+        names.add(name)
+        if name not in have:
+            new.append(float(x))
+    return replace(s, simulation=replace(s.simulation, positions=tuple(s.simulation.positions) + tuple(new)))
 
 
 def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
@@ -489,7 +588,36 @@ def build_parser() -> argparse.ArgumentParser:
 
     for extra in _EXTRA:
         extra(sub)
+    for p in sub.choices.values():
+        _once(p)
     return ap
+
+
+_ONCE_KINDS: dict = {}
+
+
+def _once(parser) -> None:
+    """Make every single-valued option of ``parser`` an error when given twice (``--speed 10 --speed 30``,
+    ``--out a --out b``): argparse would keep the last one silently. Options that collect
+    (``--plot A --plot B`` of ``study``) are left as they are."""
+    for a in parser._actions:
+        base = type(a)
+        if not a.option_strings or base.__name__ not in ("_StoreAction", "_StoreTrueAction", "_StoreFalseAction",
+                                                          "_StoreConstAction"):
+            continue
+        if base not in _ONCE_KINDS:
+            def __call__(self, parser, namespace, values, option_string=None, _base=base):
+                seen = namespace.__dict__.setdefault("_given", {})
+                if self.dest in seen:  # a conflict of values: one line, like two options that exclude each other
+                    def show(flag, v):
+                        v = " ".join(map(str, v)) if isinstance(v, (list, tuple)) else "" if v is None else str(v)
+                        return f"{flag} {v}".strip() if isinstance(values, (list, tuple, str, int, float)) else flag
+                    parser.exit(2, f"vbikit: error: {option_string} given twice ({show(*seen[self.dest])} and "
+                                   f"{show(option_string, values)}); give it once\n")
+                seen[self.dest] = (option_string, values)
+                _base.__call__(self, parser, namespace, values, option_string)
+            _ONCE_KINDS[base] = type(f"_Once{base.__name__}", (base,), {"__call__": __call__})
+        a.__class__ = _ONCE_KINDS[base]
 
 
 _EXTRA = []  # sub-command registrars added by later features
@@ -576,6 +704,13 @@ def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, readi
     return res, write_tuning_files(out, s, prob, res, opts, seed, landscape_n=landscape_n).best
 
 
+#: Largest ``optimize --landscape N`` (an N x N map: 40000 crossings, four times the default swarm's).
+MAX_LANDSCAPE = 200
+#: Largest ``simulate --envelope N``: 1000 sections are 4.5 cm apart on the paper's 45 m span, far finer than
+#: the modes resolve; each section adds four recorded outputs to every time step (about 9.5 MiB measured).
+MAX_ENVELOPE = 1000
+
+
 def _check_pso_flags(args, s) -> None:
     """--particles / --iterations / --landscape in range, before anything is written."""
     for attr, flag in (("particles", "--particles"), ("iterations", "--iterations")):
@@ -588,6 +723,13 @@ def _check_pso_flags(args, s) -> None:
                           f"give --particles {s.pso.elite + 1} or more, or set [pso] elite = 0")
     if args.landscape is not None and args.landscape < 0:
         raise VbikitError(f"--landscape {args.landscape} must be >= 0")
+    if args.landscape is not None and args.landscape > MAX_LANDSCAPE:
+        from .files import format_bytes
+
+        n, opts = args.landscape, s.pso.options(args.particles, args.iterations)
+        raise VbikitError(f"--landscape {n}: a {n} x {n} map is {float(n) ** 2:.3g} crossings (the PSO itself runs "
+                          f"{opts.particles} x {opts.iterations} = {opts.particles * opts.iterations}) and its weight "
+                          f"vectors alone take {format_bytes(8.0 * 4 * float(n) ** 2)}; give at most {MAX_LANDSCAPE}")
 
 
 def _stored_run(args, out: Path):
@@ -973,6 +1115,7 @@ def cmd_paper(args) -> int:
                               "the README.md whose results section should be rewritten")
         if not os.access(rd, os.W_OK) or not os.access(rd.parent if str(rd.parent) else Path("."), os.W_OK):
             raise VbikitError(f"--readme {args.readme}: cannot be rewritten (no write permission)")
+        _check_readme(rd, args.readme)
     with _lock(out, args):
         log = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
         summ = run_paper(s, out, quick=args.quick, log=log)
@@ -987,6 +1130,25 @@ def cmd_paper(args) -> int:
     print(f"report written in {summ['elapsed_s']:.0f} s (with report.md, summary.json, figures/, pso/); open "
           f"{Path(summ['report']).resolve()}")
     return 0
+
+
+def _check_readme(rd: Path, given: str) -> None:
+    """The README ``paper --readme`` will rewrite, checked before the case study runs: UTF-8 text with the
+    results markers, each on a line of its own, and room for its ``docs/figures`` (nothing is echoed)."""
+    from .paper import README_END, README_START
+
+    try:
+        lines = rd.read_text(encoding="utf-8").split("\n")
+    except UnicodeDecodeError:
+        raise VbikitError(f"--readme {given}: is not UTF-8 text; give the README.md whose results section should be "
+                          "rewritten") from None
+    if README_START not in lines or README_END not in lines[lines.index(README_START):]:
+        raise VbikitError(f"--readme {given}: has no {README_START} ... {README_END} section (each marker on a line "
+                          "of its own), so there is no results section to rewrite")
+    figs = rd.parent / "docs" / "figures"
+    for d in (figs, figs.parent):
+        if d.exists() and not d.is_dir():
+            raise VbikitError(f"--readme {given}: {d} is a file; the README's figures are copied into {figs}/")
 
 
 def _add_paper(sub):
@@ -1225,9 +1387,26 @@ def _out_path(path, flag: str = "--out") -> Path:
     if path is None or str(path).strip() == "":
         raise VbikitError(f"{flag} {str(path or '')!r}: give a folder name for the results")
     out = Path(path)
+    if out.is_symlink() and not out.exists():
+        raise VbikitError(f"{flag} {path}: is a symbolic link to {os.readlink(out)!r}, which does not exist; give a "
+                          "folder for the results (or create the folder it points to)")
     if out.exists() and not out.is_dir():
         raise VbikitError(f"{flag} {path}: is a file; give a folder for the results")
     return out
+
+
+def _check_file_out(path, flag: str, png: bool = False) -> None:
+    """An output file to be, checked before any work: not a folder, in a folder that exists; a figure ends in .png."""
+    if path is None:
+        return
+    p = Path(path)
+    if str(path).strip() == "" or p.is_dir():
+        raise VbikitError(f"{flag} {str(path)!r}: give a file name{' ending in .png' if png else ''}")
+    if png and p.suffix.lower() != ".png":
+        raise VbikitError(f"{flag} {path}: the figure is written as PNG; give a file name ending in .png")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise VbikitError(f"{flag} {path}: the folder {str(parent)!r} does not exist")
 
 
 def _parse(ap: _Parser, argv: list) -> argparse.Namespace:
@@ -1281,7 +1460,7 @@ def main(argv=None) -> int:
             warnings.simplefilter("always", AccuracyWarning)
             return int(args.func(args) or 0)
     except VbikitError as e:
-        _err(str(e))
+        _err(_name_flags(str(e), args))
         return 2
     except OSError as e:  # a file that cannot be read or written: one line, not a traceback
         where = f"{e.filename}: " if e.filename else ""
