@@ -314,3 +314,35 @@ def test_lqr_of_a_fleet_is_each_vehicles_own_design(beam_modes):
     r = simulate.simulate(pf, road.harmonic_profiles(road.RoadSpec("C"), seeds=[0]), fb)
     for i in range(1, 5):
         assert np.max(np.abs(r.histories[f"actuator_force_{i}"])) > 10.0
+
+
+def test_first_run_notice_on_a_terminal(tmp_path, monkeypatch, capsys):
+    """One stderr line when a crossing command runs past NOTICE_AFTER s with no compiled kernels in numba's
+    cache, on a terminal only (CI and pipes see none); a bad input fails before it (no line but the error)."""
+    import sys
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # an empty cache: what the notice looks for
+    assert not cli.kernels_cached()
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    monkeypatch.setattr(cli, "NOTICE_AFTER", 0.0)
+    import time
+
+    def slow(args):
+        time.sleep(0.5)
+        return 0
+
+    class A:
+        command, quiet, func = "simulate", False, staticmethod(slow)
+
+    t = cli._first_run_notice(A)
+    assert t is not None
+    slow(A)
+    t.cancel()
+    assert "compiling the time-stepping kernels (first run only" in capsys.readouterr().err
+    A.quiet = True
+    assert cli._first_run_notice(A) is None
+    A.quiet, A.command = False, "modes"
+    assert cli._first_run_notice(A) is None
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    A.command = "simulate"
+    assert cli._first_run_notice(A) is None

@@ -1682,6 +1682,43 @@ def _deprecated_seed(args) -> None:
         setattr(args, old, None)
 
 
+#: Commands that run crossings (compiled kernels), and how long after their start the first-run notice shows.
+_COMPILING = ("simulate", "study", "optimize", "paper")
+NOTICE_AFTER = 3.0
+
+
+def kernels_cached() -> bool:
+    """Whether numba's cache holds the compiled time loops (``NUMBA_CACHE_DIR``, else beside the sources).
+
+    Returns
+    -------
+    bool
+    """
+    root = os.environ.get("NUMBA_CACHE_DIR")
+    here = Path(root) if root else Path(__file__).parent / "simulate" / "__pycache__"
+    try:
+        return any(p.name.startswith("loop.run_cases") for p in here.rglob("*.nbi"))
+    except OSError:
+        return False
+
+
+def _first_run_notice(args):
+    """On a terminal, one stderr line when a crossing command is still running ``NOTICE_AFTER`` s after its start
+    and the kernels were not compiled yet (a bad input fails before: no line then); the timer, or None."""
+    import threading
+
+    if getattr(args, "command", None) not in _COMPILING or getattr(args, "quiet", False) or not sys.stderr.isatty():
+        return None
+    if kernels_cached():
+        return None
+    t = threading.Timer(NOTICE_AFTER, lambda: print("vbikit: compiling the time-stepping kernels (first run only: "
+                                                    "about 1-2 min on 2 cores; later runs use numba's cache)",
+                                                    file=sys.stderr, flush=True))
+    t.daemon = True
+    t.start()
+    return t
+
+
 def main(argv=None) -> int:
     """Run the ``vbikit`` command line.
 
@@ -1708,6 +1745,7 @@ def main(argv=None) -> int:
         return int(e.code or 0)
     args.argv = list(argv)
     _deprecated_seed(args)
+    notice = _first_run_notice(args)
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
@@ -1729,6 +1767,9 @@ def main(argv=None) -> int:
     except OverflowError as e:  # a value far out of range that no check caught: one line, not a traceback
         _err(f"a setting is so large that a result overflows ({e}); check the magnitudes of the inputs")
         return 2
+    finally:
+        if notice is not None:
+            notice.cancel()
 
 
 if __name__ == "__main__":  # pragma: no cover
