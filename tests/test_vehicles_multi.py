@@ -233,6 +233,23 @@ def test_generic_half_car_reproduces_the_half_car():
     np.testing.assert_allclose(gv.matrices().loads, ref.loads, rtol=1e-12)
 
 
+
+def test_generic_suspensions_from_a_scenario():
+    """A scenario's numbers are floats (config._param): suspension_wheel = [0, 1] was refused as "[0.0, 1.0] must
+    give ... a contact point", so no generic vehicle of a TOML file had suspensions (benchmarks/bench_combinations.py)."""
+    from vbikit import config
+
+    T = [[1.0, 1.3, -1.0, 0.0], [1.0, -1.5, 0.0, -1.0]]
+    K = (np.array(T).T @ np.diag([18000.0, 22000.0]) @ np.array(T)).tolist()
+    s = config.from_dict({"vehicle": {"model": "generic", "M": np.diag([690.0, 1222.0, 40.0, 45.0]).tolist(),
+                                      "C": np.zeros((4, 4)).tolist(), "K": K, "wheels": [2, 3], "offsets": [0.0, -2.8],
+                                      "k_u": [2e5, 2e5], "c_u": [0.0, 0.0], "gravity": [690.0, 0.0, 40.0, 45.0],
+                                      "actuators": T, "suspensions": T, "suspension_wheel": [0, 1]}})
+    vm = s.fleet[0].vehicle.matrices()
+    assert vm.suspension_wheel == (0, 1) and all(type(j) is int for j in vm.suspension_wheel)
+    np.testing.assert_array_equal(vm.suspensions, T)
+
+
 # ------------------------------------------------------------------ validation
 
 BAD = [

@@ -882,7 +882,7 @@ class GenericVehicle:
         object.__setattr__(self, "gravity", grav)
         object.__setattr__(self, "actuators", _rows("actuators", self.actuators, n))
         sus = _rows("suspensions", self.suspensions, n)
-        sw = tuple(self.suspension_wheel)
+        sw = tuple(int(j) if isinstance(j, float) and j.is_integer() else j for j in self.suspension_wheel)
         if len(sw) != len(sus) or any(not isinstance(j, (int, np.integer)) or not 0 <= j < nw for j in sw):
             raise ParameterError(f"vehicle.suspension_wheel = {list(sw)} must give, for each of the {len(sus)} "
                                  f"suspension rows, a contact point in 0..{nw - 1}")
