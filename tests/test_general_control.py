@@ -1,5 +1,5 @@
 """Hook laws (semi-active dampers) and real actuators on general plans: several actuators, lift-off
-(simulate/general_control.py, docs/model.md §19, §20)."""
+(the one loop simulate/loop.py, docs/model.md §19, §20, §22)."""
 
 from dataclasses import replace
 

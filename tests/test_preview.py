@@ -201,10 +201,26 @@ def test_preview_needs_several_axles():
         control.LQR(design="vehicle", preview=4).feedback(p)
 
 
-def test_preview_behind_a_real_actuator_is_refused_before_any_work():
-    """The preview filter runs with the ideal actuator only: the config refuses the pair at load time."""
+def test_preview_behind_a_real_actuator(plan, prof):
+    """Preview behind a real actuator runs in the one loop (was refused): sampled at every step with no lag it
+    is the ideal actuator (to rounding: 1e-13 of the peak; without a binding force limit, which the ideal
+    actuator clips and a real one holds, re-solving the other actuator); a 100 Hz lag with a 1 kHz sample rate
+    and a one-sample delay changes the forces (the lag acts) and keeps every force within the force limit."""
+    c = control.MultiLQR(weights=W, design="vehicle", preview=8)
+    fb = c.feedback(plan)
+    ideal = simulate.simulate(plan, prof, fb)
+    every = simulate.simulate(plan, prof, dataclasses.replace(fb, actuator=system.Actuator(sample_rate=1 / plan.dt)))
+    for k in ("body_acceleration", "actuator_force_1", "actuator_force_2"):
+        h = ideal.histories[k]
+        assert np.max(np.abs(every.histories[k] - h)) <= 1e-12 * np.max(np.abs(h))
+    real = simulate.simulate(plan, prof, dataclasses.replace(fb, force_limit=500.0, actuator=system.Actuator(
+        bandwidth=100.0, sample_rate=1000.0, delay=1)))
+    F = real.histories["actuator_force_1"]
+    assert np.max(np.abs(F - ideal.histories["actuator_force_1"])) > 1e-3 * np.max(np.abs(F))
+    assert np.max(np.abs(F)) <= 500.0 * (1 + 1e-12)
     from vbikit import config
-    from vbikit.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="ideal actuator"):
-        config.from_dict({"controller": {"kind": "lqr", "preview": 8, "design": "vehicle", "bandwidth": 100.0}})
+    s = config.from_dict({"vehicle": {"model": "half-car"},
+                          "controller": {"kind": "lqr", "preview": 8, "design": "vehicle", "bandwidth": 100.0,
+                                         "weights": list(W)}})
+    assert s.controller.actuator().bandwidth == 100.0  # the pair is a scenario now

@@ -525,10 +525,9 @@ class ControllerConfig:
         if self.kind != "state-space" and law_keys:
             raise ParameterError(f"controller.{law_keys[0]} belongs to a state-space law: set controller.kind = "
                                  f"'state-space' (got {self.kind!r})")
-        if self.kind in ("state-space", "clipped-optimal") and self.actuator() is not None:
-            raise ParameterError(f"controller.kind = {self.kind!r} runs with an ideal actuator: leave out bandwidth, "
-                                 "rate_limit, sample_rate and delay (a real actuator behind it is not modelled yet: "
-                                 "docs/model.md §22)")
+        if self.kind == "clipped-optimal" and self.actuator() is not None:
+            raise ParameterError("controller.kind = 'clipped-optimal' is a semi-active damper, which has no actuator "
+                                 "model here: leave out bandwidth, rate_limit, sample_rate and delay")
         if self.kind == "state-space":
             self.state_space()
             return
@@ -553,14 +552,12 @@ class ControllerConfig:
                 raise ParameterError(f"controller.noise[{i}] = {v!r} is so large that its variance overflows "
                                      f"(noise^2 = inf): give the sensor's noise standard deviation in its unit "
                                      f"(below {math.sqrt(1.7e308):.3g})")
+        self.actuator()  # system.Actuator validates its keys (a real actuator behind any active law)
         if self.kind == "lqg":
             try:
                 self.lqg()
             except ParameterError as e:  # control.LQG calls it seed; the [controller] key is noise_seed
                 raise ParameterError(re.sub(r"^controller\.seed = ", "controller.noise_seed = ", str(e))) from None
-        if self.actuator() is not None and self.preview:
-            raise ParameterError(f"controller.preview = {self.preview!r} runs with an ideal actuator: leave out "
-                                 "bandwidth, rate_limit, sample_rate and delay (or set preview = 0)")
 
     def actuator(self):
         """The actuator model (``system.Actuator``) of these settings, or ``None`` for the ideal actuator.
@@ -759,7 +756,7 @@ _CONTROLLER_KEYS = {
     "groundhook": ("kind", "c_ground", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
     "hybrid": ("kind", "c_sky", "c_ground", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
     "clipped-optimal": ("kind", "weights", "reading", "design", "schedule", "r", "force_limit", "c_min", "c_max"),
-    "state-space": ("kind", "A", "B", "C", "D", "inputs", "dt", "x0", "force_limit"),
+    "state-space": ("kind", "A", "B", "C", "D", "inputs", "dt", "x0", "force_limit", *_ACTUATOR_KEYS),
 }
 
 
@@ -1807,7 +1804,8 @@ def build_controller(s: Scenario, weights=None):
         act = s.controller.actuator()
         return lqg if act is None else control.Actuated(lqg, act)
     if s.controller.kind == "state-space" and weights is None:
-        return s.controller.state_space()
+        law, act = s.controller.state_space(), s.controller.actuator()
+        return law if act is None else control.Actuated(law, act)
     if s.controller.kind == "clipped-optimal":
         _check_hook_vehicles(s)
         return s.controller.clipped(weights, n_min=s.road.n_min)

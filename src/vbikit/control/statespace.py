@@ -63,6 +63,9 @@ class StateSpaceLaw:
         Saturation ``|u_a| <= force_limit``, N.
     x0 : array (n_c,), optional
         Initial law state (default zero).
+    actuator : system.Actuator, optional
+        A real actuator between the law's command and the force (lag, rate limit, sampling, delay;
+        docs/model.md §20); None: the ideal actuator.
     """
 
     A: np.ndarray
@@ -73,6 +76,7 @@ class StateSpaceLaw:
     dt: float | None = None
     force_limit: float | None = None
     x0: np.ndarray | None = None
+    actuator: object = None
 
     def __post_init__(self):
         inputs = (self.inputs,) if isinstance(self.inputs, str) else tuple(self.inputs)

@@ -54,7 +54,6 @@ from . import compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
 from .lanes_feedback import run_lanes_feedback
-from .general_control import run_actuated_cases
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator, run_estimator_actuated
 from .general_estimator import GEstimator, run_estimator_cases
@@ -1459,8 +1458,8 @@ def simulate(
         implicit treatment in the compiled loop; a ``system.PreviewFeedback``
         runs the controller's wheelbase-preview filter in the loop too, on
         plans of several contact points), a semi-active damper
-        (:mod:`.semiactive`; one per actuator on general plans,
-        :mod:`.general_control`, as a real actuator is), output feedback through a state estimator
+        (:mod:`.semiactive`; one per actuator on general plans, in the one loop :mod:`.loop`, as a real
+        actuator is), output feedback through a state estimator
         (LQG, :mod:`.estimator`; on general plans :mod:`.general_estimator`), or any callable
         ``F_a = f(z, x_c, r_c)`` taking the states ``z`` (B, nz), the contact
         position (m) and the road elevation under the wheel ``r_c`` (B,) and
@@ -1492,11 +1491,6 @@ def simulate(
     if plan.general is not None:
         if isinstance(feedback, EstimatorFeedback):
             return _simulate_general_estimator(plan, road, feedback, store, chunk, nw, outputs)
-        if isinstance(feedback, Feedback) and feedback.actuator is not None and not feedback.actuator.ideal:
-            if isinstance(feedback, PreviewFeedback):
-                raise ParameterError("wheelbase preview runs with an ideal actuator (no bandwidth, rate limit, "
-                                     "sampling or delay)")
-            return _simulate_general_actuated(plan, road, feedback, store, chunk, nw, outputs)
         return _simulate_general(plan, road, feedback, store, chunk, nw, outputs)
     if isinstance(feedback, PreviewFeedback):
         raise ParameterError("wheelbase preview needs a vehicle with two or more contact points (a general plan)")
@@ -1761,7 +1755,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     """:func:`simulate` on a general plan (:func:`_prepare_general`): the kernels of :mod:`.compressed`
     (``dense``: the reference kernel of :mod:`.general` on the dense maps, the same numbers to rounding;
     ``runner(st, oy, ct, g, rec, E, acc, lo, hi)``: another kernel on the cases ``lo:hi``, as
-    :func:`_simulate_general_actuated` passes)."""
+    :func:`_simulate_general_estimator` passes)."""
     if runner is None and feedback is not None and callable(feedback) and not _is_law(feedback):
         raise ParameterError("a vehicle with several contact points or actuators (or lift-off) takes a controller's "
                              "feedback or none; callable controllers need a one-wheel linear crossing (or give the "
@@ -1774,7 +1768,8 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     B = max(Br, Bc)
     if Br == 1 and B > 1:
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, E_all.shape[:2] + (B,)))
-    plain = type(feedback) is Feedback  # a linear state feedback: the lane kernel serves its batches
+    plain = (type(feedback) is Feedback  # a linear state feedback, ideal actuator: the lane kernel serves its batches
+             and (feedback.actuator is None or feedback.actuator.ideal))
     g = _general_gains(plan, feedback if isinstance(feedback, Feedback) and runner is not None or plain else None, B)
     if dense and not (feedback is None or plain):
         raise ParameterError("the dense reference kernel runs linear state feedback only")
@@ -1907,21 +1902,6 @@ def preview_trace(plan: Plan, road, feedback: PreviewFeedback, store=True, outpu
     tr = np.zeros((B, feedback.A_f.shape[0], plan.nt))
     res = _simulate_general(plan, E, feedback, store, 256, nw, outputs, trace=tr)
     return PreviewTrace(xi=tr, results=res)
-
-
-def _simulate_general_actuated(plan: Plan, road, fb: Feedback, store, chunk: int, workers: int,
-                               outputs) -> Results:
-    """:func:`simulate` on a general plan of linear feedback through a real actuator per input
-    (:func:`.general_control.run_actuated_cases`; docs/model.md §20, "Several actuators")."""
-    ac = fb.actuator
-    a = 0.0 if ac.bandwidth is None else math.exp(-plan.dt * 2.0 * math.pi * ac.bandwidth)
-    act = Act(a=a, rate=-1.0 if ac.rate_limit is None else ac.rate_limit * plan.dt,
-              sample=sample_instants(plan, ac.sample_rate), delay=int(ac.delay))
-
-    def runner(st, oy, ct, g, rec, Ec, part, lo, hi):
-        run_actuated_cases(st, oy, ct, g, act, rec, Ec, part)
-
-    return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
 
 
 def _simulate_general_estimator(plan: Plan, road, fb: EstimatorFeedback, store, chunk: int, workers: int,

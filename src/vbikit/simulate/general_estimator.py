@@ -14,7 +14,7 @@ so is the filter step (``u = [F, y]``),
 
 and the regulator's rows ``F = -K x_hat_{k+1}`` are the linear rows ``(I + K C_F) F + K C_c c_A = -K c0``,
 solved exactly together with the airborne rows of the lift-off corrections and their active-set iteration
-(as :mod:`.general_control`). A force beyond the limit is clipped (the corrections re-solved, as for the
+(as the one loop's, :mod:`.loop`). A force beyond the limit is clipped (the corrections re-solved, as for the
 linear feedback); the filter is told the forces applied. A one-wheel plan gives
 :func:`vbikit.simulate.estimator.run_estimator`'s numbers to rounding (tests/test_lqg_general.py).
 """
@@ -30,9 +30,26 @@ from .compressed import (_accumulate, _airborne_at_prediction, _apply_new_level,
                          _full_columns, _load_level, _new_level_system, _outputs, _predict, _reset, _start_case,
                          _update_active, _write_case)
 from .general import _solve_new_level
-from .general_control import _stats_jit, _workspace_jit
 
 __all__ = ["GEstimator", "run_estimator_cases"]
+
+
+def _workspace(nz, nw, m):
+    """The new level's work arrays (the one loop's layout)."""
+    return (np.zeros((nz, max(m, 1))), np.zeros((nz, max(nw, 1))), np.zeros((max(m, 1), nz + nw)),
+            np.zeros((max(m + nw, 1), max(m + nw, 1))), np.zeros(max(m + nw, 1)), np.zeros(max(nw, 1), dtype=np.int64),
+            np.zeros(max(nw, 1), dtype=np.bool_), np.zeros(max(nw, 1)))
+
+
+_workspace_jit = numba.njit(cache=True, nogil=True, inline="always")(_workspace)
+
+
+def _stats(ny, nw):
+    return (np.zeros((2, ny)), np.zeros((2, ny)), np.zeros((2, ny)), np.zeros((2, ny)),
+            np.zeros((2, ny), dtype=np.int64), np.zeros((2, 2)), np.zeros((2, max(nw, 1)), dtype=np.int64))
+
+
+_stats_jit = numba.njit(cache=True, nogil=True, inline="always")(_stats)
 
 
 class GEstimator(NamedTuple):

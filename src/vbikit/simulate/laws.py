@@ -18,6 +18,7 @@ compiled code:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -116,9 +117,26 @@ def _no_states(ny: int, m: int, nw: int, B: int) -> dict:
 
 
 def _constraints(m: int, B: int, limit: float) -> dict:
-    """No passivity; the force limit."""
+    """No passivity, the ideal actuator; the force limit."""
     return dict(limit=limit, passive=False, pvel=np.zeros(max(m, 1), dtype=np.int64), c_min=np.zeros((m, B)),
-                c_max=np.zeros((m, B)))
+                c_max=np.zeros((m, B)), act_on=False, act_a=0.0, act_rate=-1.0, sample=np.ones(1, dtype=np.bool_),
+                delay=0)
+
+
+def _actuator(plan, law: LawData, actuator) -> LawData:
+    """``law`` through a real actuator (``system.Actuator``; None or ideal: unchanged): lag factor, rate per
+    step, sample instants and delay (docs/model.md §20)."""
+    if actuator is None or actuator.ideal:
+        return law
+    if law.passive:
+        raise ParameterError("a semi-active damper has no actuator model here: use mode = 'active' for an "
+                             "actuator with bandwidth, rate limit or sampling")
+    from . import sample_instants  # the sample rule of the plan's time grid (one source)
+
+    a = 0.0 if actuator.bandwidth is None else math.exp(-plan.dt * 2.0 * math.pi * actuator.bandwidth)
+    rate = -1.0 if actuator.rate_limit is None else actuator.rate_limit * plan.dt
+    return law._replace(act_on=True, act_a=a, act_rate=rate, sample=sample_instants(plan, actuator.sample_rate),
+                        delay=int(actuator.delay))
 
 
 def _state_road_rows(plan, extra=None) -> tuple:
@@ -157,25 +175,20 @@ def _feedthrough(g, B: int, extra: int = 0) -> np.ndarray:
 
 @law_builder(Feedback)
 def _linear(plan, fb: Feedback, B: int, ctx: LawContext) -> LawData:
-    """A linear state feedback ``F = -(K z + H r)`` with an ideal actuator."""
-    if fb.actuator is not None and not fb.actuator.ideal:
-        raise ParameterError("internal: a real actuator runs its own step")  # routed before (simulate)
+    """A linear state feedback ``F = -(K z + H r)``, through its actuator."""
     g = ctx.gains(fb, B)
     m = plan.system.vehicle.actuators.shape[1]
     nw = plan.system.vehicle.n_wheels
     meas, mdc, ny, nd = _state_road_rows(plan)
-    return LawData(m=m, meas=meas, mdc=mdc, mstride=0, ny=ny, nd=nd, D=_feedthrough(g, B), idx=g.idx, wts=g.wts,
-                   **_no_states(ny, m, nw, B), **_constraints(m, B, g.limit))
+    return _actuator(plan, LawData(m=m, meas=meas, mdc=mdc, mstride=0, ny=ny, nd=nd, D=_feedthrough(g, B), idx=g.idx,
+                                   wts=g.wts, **_no_states(ny, m, nw, B), **_constraints(m, B, g.limit)), fb.actuator)
 
 
 @law_builder(PreviewFeedback)
 def _preview(plan, fb: PreviewFeedback, B: int, ctx: LawContext) -> LawData:
     """Linear feedback with wheelbase preview: the filter's states driven by the front road elevation."""
-    if fb.actuator is not None and not fb.actuator.ideal:
-        raise ParameterError("wheelbase preview runs with an ideal actuator (no bandwidth, rate limit, "
-                             "sampling or delay)")
     base = _linear(plan, Feedback(K=fb.K, h=fb.h, grid=fb.grid, force_limit=fb.force_limit, K_off=fb.K_off,
-                                  h_off=fb.h_off), B, ctx)
+                                  h_off=fb.h_off, actuator=fb.actuator), B, ctx)
     vm = plan.system.vehicle
     m, nwh, nz = vm.actuators.shape[1], vm.n_wheels, plan.system.n_state
     A, b, H, S = fb.A_f, fb.b_f, fb.H_f, fb.S_f
@@ -223,6 +236,9 @@ def _passive_law(plan, fb: Feedback, s: np.ndarray, c_min, c_max, B: int, ctx: L
 @law_builder(PassiveFeedback)
 def _clipped(plan, fb: PassiveFeedback, B: int, ctx: LawContext) -> LawData:
     """Clipped-optimal: the linear feedback's force made passive by a damper per actuator."""
+    if fb.feedback.actuator is not None and not fb.feedback.actuator.ideal:
+        raise ParameterError("a semi-active damper has no actuator model here: clipped-optimal runs with an ideal "
+                             "actuator")
     return _passive_law(plan, fb.feedback, fb.s, fb.c_min, fb.c_max, B, ctx)
 
 
@@ -341,6 +357,7 @@ def _state_space(plan, law: StateSpaceLaw, B: int, ctx: LawContext) -> LawData:
         C=np.broadcast_to(law.C[:, :, None], (m, nc, B)), CLB=np.broadcast_to(CLB[:, :, None], (m, ny, B)),
         x0=law.x0.copy(), S0=np.zeros((nc, nw)), trace=np.zeros((0, 0, 0)))
     lim = -1.0 if law.force_limit is None else float(law.force_limit)
-    return LawData(m=m, meas=meas, mdc=mdc, mstride=stride, ny=ny, nd=0, D=np.ascontiguousarray(D), idx=idx, wts=wts,
-                   **{k: np.ascontiguousarray(v) if isinstance(v, np.ndarray) else v for k, v in states.items()},
-                   **_constraints(m, B, lim))
+    return _actuator(plan, LawData(
+        m=m, meas=meas, mdc=mdc, mstride=stride, ny=ny, nd=0, D=np.ascontiguousarray(D), idx=idx, wts=wts,
+        **{k: np.ascontiguousarray(v) if isinstance(v, np.ndarray) else v for k, v in states.items()},
+        **_constraints(m, B, lim)), law.actuator)

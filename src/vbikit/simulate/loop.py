@@ -26,8 +26,14 @@ The nonlinear parts are a fixed set of constraints, applied in the new-level sol
   passive against the damper velocity ``v_a = y[pvel[a]]``: ``F_a = -c v_a`` with
   ``c = clip(-F_d,a / v_a, c_min, c_max)``, in each regime a linear row (desired force; softest;
   hardest; held at ``+-limit``), the regimes found by an active-set iteration together with the
-  airborne set (as :mod:`.general_control`);
-- the unilateral tire (``ct.on``): the airborne set's corrections (:mod:`.compressed`).
+  airborne set (as the former damper kernel did);
+- the unilateral tire (``ct.on``): the airborne set's corrections (:mod:`.compressed`);
+- ``actuator``: a real actuator between the law's command and the force (docs/model.md §20): the
+  command sampled at ``sample`` (zero-order hold, optionally one sample late), a first-order lag
+  ``F_{k+1} = a F_k + (1 - a) u`` and rate and size limits (a force beyond them held there, the
+  others re-solved). At a sample instant without delay the command of the new level is implicit:
+  ``[I - (1 - a)(I - LS)] F + (1 - a) LSc c = a F_k + (1 - a) lr``; the held command is the law's at
+  the first solution of the level (before the limits), as the former actuator kernel did.
 
 An LQR is a ``D`` only (the measured outputs the state and the road under each wheel); wheelbase
 preview adds the filter states driven by the front road elevation; a state-space law from the user
@@ -97,6 +103,16 @@ class LawData(NamedTuple):
         Damping range of each damper, N s/m.
     trace : ndarray (B, n_c, nt)
         Written if it has cases: the law's states at every step.
+    act_on : bool
+        A real actuator between the law and the force (constraint ``actuator``).
+    act_a : float
+        Its lag factor per step ``exp(-dt / tau)`` (0: no lag).
+    act_rate : float
+        Its largest force change per step, N (<= 0: none).
+    sample : ndarray (nt,) of bool
+        The steps at which the law's command is sampled (zero-order hold between).
+    delay : int
+        0, or 1: the command read at a sample instant is applied at the next one.
     """
 
     m: int
@@ -123,6 +139,11 @@ class LawData(NamedTuple):
     c_min: np.ndarray
     c_max: np.ndarray
     trace: np.ndarray
+    act_on: bool
+    act_a: float
+    act_rate: float
+    sample: np.ndarray
+    delay: int
 
 
 # --------------------------------------------------------------------------- the law's pieces
@@ -423,6 +444,124 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _limit_rate(Fn, F, rate, flim):  # pragma: no cover - compiled
+    """Rate (``|Fn - F| <= rate``) and size limits; returns the force and whether it was limited."""
+    clipped = False
+    if rate > 0.0:
+        if Fn > F + rate:
+            Fn = F + rate
+            clipped = True
+        elif Fn < F - rate:
+            Fn = F - rate
+            clipped = True
+    if flim > 0.0 and abs(Fn) > flim:
+        Fn = flim if Fn > 0.0 else -flim
+        clipped = True
+    return Fn, clipped
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _command(m, LS, LSc, lr, F, c, na, A, u):  # pragma: no cover - compiled
+    """The law's command at the new level for the forces ``F`` and corrections ``c``: ``lr + (I - LS) F - LSc c``."""
+    for a in range(m):
+        s = lr[a]
+        for a2 in range(m):
+            s += ((1.0 if a == a2 else 0.0) - LS[a, a2]) * F[a2]
+        for l1 in range(na):
+            s -= LSc[a, A[l1]] * c[A[l1]]
+        u[a] = s
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: C901 # pragma: no cover
+    """The new time level through the real actuator (``aw``: held and pending commands, the old forces, the
+    held values and which forces are held); returns whether a force was rate- or size-limited."""
+    Waf, Wcf, S, rhs, A, isair, fP, xn = ws
+    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg = lw
+    held, pending, Fold, fixv, fixed = aw
+    m = law.m
+    nz = P.size
+    nw = ct.W.size
+    ne = 2 * nw
+    for a in range(m):
+        Fold[a] = F[a]
+        fixed[a] = False
+    na = _airborne_at_prediction(k, b, E, ct, P, isair, A, fP, m)
+    _full_columns(st, k, Waf, Wcf)
+    xn[:nz] = P
+    for cc in range(ne):
+        xn[nz + cc] = E[k + 1, cc, b]
+    xn[nz + ne:nz + ne + m] = 0.0
+    xn[nz + ne + m] = 1.0
+    mr = law.meas
+    _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
+             (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS, lr)
+    aa = law.act_a
+    sampled = law.sample[k + 1] and law.delay == 0
+    cols = False
+    clipped = False
+    for rnd in range(m + 1):  # forces beyond a limit are held there and the others re-solved
+        for _it in range(2 * nw + 4):
+            if na > 0 and not cols:
+                _correction_columns(law, k + 1, nz, Wcf, Dk, Gc, LSc)
+                cols = True
+            for a in range(m):
+                if fixed[a] or not sampled:
+                    rhs[a] = fixv[a] if fixed[a] else aa * Fold[a] + (1.0 - aa) * held[a]
+                    for a2 in range(m):
+                        S[a, a2] = 1.0 if a == a2 else 0.0
+                    for l2 in range(na):
+                        S[a, m + l2] = 0.0
+                else:
+                    rhs[a] = aa * Fold[a] + (1.0 - aa) * lr[a]
+                    for a2 in range(m):
+                        d = 1.0 if a == a2 else 0.0
+                        S[a, a2] = d - (1.0 - aa) * (d - LS[a, a2])
+                    for l2 in range(na):
+                        S[a, m + l2] = (1.0 - aa) * LSc[a, A[l2]]
+            for l1 in range(na):
+                w1 = A[l1]
+                q = (k + 1) * nw + w1
+                rhs[m + l1] = ct.W[w1] - fP[w1]
+                for a2 in range(m):
+                    S[m + l1, a2] = _tire_dot(ct, q, Waf, a2)
+                for l2 in range(na):
+                    S[m + l1, m + l2] = (1.0 if l1 == l2 else 0.0) + _tire_dot(ct, q, Wcf, A[l2])
+            _solve_new_level(S, rhs, m, na, A, -1.0, F, c)
+            _apply(P, Waf, Wcf, F, c, A, m, na, z)
+            if not ct.on:
+                break
+            na2 = _update_active(k, b, E, ct, z, c, isair, A)
+            if na2 < 0:
+                break
+            na = na2
+        if sampled and rnd == 0:  # the command the new state asks for, held from now on
+            if aa == 0.0:  # without a lag the force is the command (exactly: no rounding of a recomputation)
+                for a in range(m):
+                    held[a] = F[a]
+            else:
+                _command(m, LS, LSc, lr, F, c, na, A, held)
+        new = False
+        for a in range(m):
+            if not fixed[a]:
+                Fa, ca = _limit_rate(F[a], Fold[a], law.act_rate, law.limit)
+                if ca:
+                    fixed[a] = True
+                    fixv[a] = Fa
+                    new = True
+        if not new:
+            break
+        clipped = True
+    for j in range(nw):
+        isair[j] = c[j] < 0.0
+    if xi.size > 0 or law.delay == 1:
+        _new_measure(yp, Gm, Gc, F, c, m, yn)
+    if law.sample[k + 1] and law.delay == 1:  # the command read now, applied at the next sample
+        _command(m, LS, LSc, lr, F, c, na, A, pending)
+    return clipped
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _start(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compiled
     """Initial state ``z_0 = s0 r(x_w(0))``, law state ``xi_0 = x0 + S0 r(x_w(0))``, forces and measurements
     of case ``b``; returns whether a force was clipped."""
@@ -477,7 +616,7 @@ def _start_forces(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compil
             r, Fa = _start_regime(law, b, a, Fa, yp, Gm, rhs, m)
             reg[a] = r
             clipped = clipped or r >= 3
-        elif law.limit > 0.0 and abs(Fa) > law.limit:
+        elif law.limit > 0.0 and abs(Fa) > law.limit and not law.act_on:
             Fa = law.limit if Fa > 0.0 else -law.limit
             clipped = True
         F[a] = Fa
@@ -501,7 +640,7 @@ def _start_regime(law, b, a, Fd, yp, Gm, u, m):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def run_cases(st, oy, ct, law, rec, E, acc):  # pragma: no cover - compiled
+def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - compiled
     """Step every case of ``E`` through all steps under its law, one after the other.
 
     Parameters
@@ -545,6 +684,8 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # pragma: no cover - compiled
           np.zeros((max(ny, 1), max(m, 1))), np.zeros((max(ny, 1), max(nw, 1))), np.zeros((max(m, 1), max(m, 1))),
           np.zeros((max(m, 1), max(nw, 1))), np.zeros(max(m, 1)), np.zeros(max(m, 1), dtype=np.int64))
     yn = lw[2]
+    mm = max(m, 1)
+    aw = (np.zeros(mm), np.zeros(mm), np.zeros(mm), np.zeros(mm), np.zeros(mm, dtype=np.bool_))
     k_off = _first_off(rec.win)
     q = (np.zeros((2, oy.ny)), np.zeros((2, oy.ny)), np.zeros((2, oy.ny)), np.zeros((2, oy.ny)),
          np.zeros((2, oy.ny), dtype=np.int64), np.zeros((2, 2)), np.zeros((2, max(nw, 1)), dtype=np.int64))
@@ -556,6 +697,18 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # pragma: no cover - compiled
         lw[8][:] = 0
         if _start(st, law, E, b, x, F, xi, lw, ws):
             acc.sat[b] += 1
+        if law.act_on:  # in equilibrium with the controller running: commands, held commands and forces all u_0
+            lim0 = False
+            for a in range(m):
+                aw[0][a] = F[a]
+                aw[1][a] = F[a]
+                Fa, ca = _limit_rate(F[a], F[a], law.act_rate, law.limit)
+                F[a] = Fa
+                lim0 = lim0 or ca
+            if lim0:
+                acc.sat[b] += 1
+            if nc > 0:  # the measurements of the start with the forces applied
+                _new_measure(lw[1], lw[3], lw[4], F, np.zeros(lw[4].shape[1]), m, yn)
         _reset(q)
         for k in range(nt):
             _load_level(k, E, b, F, x, nz, ma)
@@ -573,7 +726,13 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # pragma: no cover - compiled
             if nc > 0:
                 _state_rhs(law, xi, yn, rx)
                 _substitute(law, rx, xi)  # xi_p; rx stays the right-hand side of xi_{k+1} but for B_1 y_{k+1}
-            if _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):
+            if law.act_on:
+                if law.sample[k + 1] and law.delay == 1:
+                    for a in range(m):
+                        aw[0][a] = aw[1][a]
+                if _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):
+                    acc.sat[b] += 1
+            elif _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):
                 acc.sat[b] += 1
             if nc > 0:
                 for i in range(nc):
