@@ -1,4 +1,4 @@
-"""Benchmark: hook laws and real actuators on a half car (general plans, simulate/general_control.py; issue 15).
+"""Benchmark: hook laws and real actuators on a half car (general plans: the one loop, simulate/loop.py; issue 15).
 
 One crossing and a batch of 100 of the default half car (c_s = 300 N s/m per axle) on the paper's
 bridge, class C at 20 m/s: passive, the semi-active skyhook at both axles, the multi-input LQR

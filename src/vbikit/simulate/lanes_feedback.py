@@ -1,11 +1,11 @@
 """Linear feedback crossings of a general plan in lanes: blocks of cases stepped together (the tuning swarm).
 
-The step of :func:`vbikit.simulate.compressed.run_cases` for linear state feedback without lift-off
+The step of :func:`vbikit.simulate.loop.run_cases` for linear state feedback without lift-off
 (docs/model.md §18): predict ``P`` from the current level, then the actuator forces of the new level
 from ``(I + K W_a) F = -(K P + H r_{k+1})`` (partial pivoting, forces clipped to the limit) and
 ``z_{k+1} = P + W_a F``. The cases of a block of ``W = len(lanes)`` run with every loop over the
 block's cases innermost (as :func:`vbikit.simulate.compressed.run_lanes` for passive cases), each case
-through the same operations in the same order as :func:`~vbikit.simulate.compressed.run_cases`, so a
+through the same operations in the same order as :func:`~vbikit.simulate.loop.run_cases`, so a
 case's numbers do not depend on its batch (tests/test_tune_multi.py checks them bit for bit).
 """
 
