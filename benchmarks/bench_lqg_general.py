@@ -1,4 +1,4 @@
-"""Benchmark: one LQG crossing of a half car on a general plan (control.LQG, simulate/general_estimator.py;
+"""Benchmark: one LQG crossing of a half car on a general plan (control.LQG, the one loop, simulate/loop.py;
 docs/model.md §21, "Several actuators").
 
 The paper's bridge (5 modes, 20 m/s, class C, dt = 5e-4 s), the default half car under the LQG from its

@@ -1,5 +1,5 @@
 """LQG on general plans: several actuators, several contact points, lift-off (control/lqg_general.py,
-simulate/general_estimator.py, docs/model.md §21 "Several actuators").
+the one loop simulate/loop.py, docs/model.md §21 "Several actuators", §22).
 
 1. A quarter car on a general plan (lift-off allowed, a class A road that never lifts the wheel) gives the
    one-wheel LQG kernel's numbers.
@@ -154,10 +154,25 @@ def test_bad_input_on_a_half_car(half):
     with pytest.raises(ParameterError, match="not available"):
         control.LQG(sensors=("gps_2",))
     fb = control.LQG(design="vehicle").feedback(plan)
-    with pytest.raises(ParameterError, match="ideal actuator"):
-        control.Actuated(control.LQG(design="vehicle"), system.Actuator(bandwidth=100.0)).feedback(plan)
     with pytest.raises(ParameterError, match="build the feedback on the plan"):
         simulate.simulate(simulate.prepare(half, DT, -5.0), None, fb)
+
+
+def test_lqg_behind_a_real_actuator_on_a_half_car(half):
+    """The LQG on a general plan runs behind a real actuator in the one loop (was refused): sampled at every
+    step without lag it is the ideal actuator's crossing (1e-12 of the peak); a 100 Hz lag changes the forces,
+    the filter told the delivered force."""
+    plan = simulate.prepare(half, DT)
+    prof = road.harmonic_profiles(road.RoadSpec("C"), seeds=[0])
+    law = control.LQG(sensors=SENS, design="vehicle")
+    ideal = simulate.simulate(plan, prof, law.feedback(plan))
+    every = simulate.simulate(plan, prof, control.Actuated(law, system.Actuator(sample_rate=1 / DT)).feedback(plan))
+    for k in ("body_acceleration", "actuator_force_1", "actuator_force_2"):
+        h = ideal.histories[k]
+        assert np.max(np.abs(every.histories[k] - h)) <= 1e-12 * np.max(np.abs(h))
+    lag = simulate.simulate(plan, prof, control.Actuated(law, system.Actuator(bandwidth=100.0)).feedback(plan))
+    F = lag.histories["actuator_force_1"]
+    assert np.max(np.abs(F - ideal.histories["actuator_force_1"])) > 1e-3 * np.max(np.abs(F))
 
 
 def test_lqg_on_a_half_car_through_the_config_and_cli(tmp_path, capsys):

@@ -1357,9 +1357,6 @@ class GeneralEstimatorFeedback(EstimatorFeedback):
     D_c: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.actuator is not None and not (isinstance(self.actuator, Actuator) and self.actuator.ideal):
-            raise ParameterError("an LQG on a general plan runs with an ideal actuator (for now): no bandwidth, "
-                                 "rate limit, sampling or delay")
         arr = {k: np.asarray(getattr(self, k), dtype=float)
                for k in ("Phi", "Gamma0", "Gamma1", "K", "C_f", "d_f", "C_y", "D_y", "d_y", "d_0y", "noise_std")}
         if arr["K"].ndim == 2:

@@ -10,7 +10,7 @@ output map: a kind (``"suspension_travel"``) is its row on every axle (``suspens
 numbered name one axle's; the body is sensed by its vertical and pitch accelerometers
 (``body_acceleration``, ``pitch_acceleration``: the outputs of the body's centre). The filter is
 discretised by the plant's trapezoidal rule and runs in the general kernel
-(:mod:`vbikit.simulate.general_estimator`).
+(a law of the one loop, :mod:`vbikit.simulate.loop`).
 """
 
 from __future__ import annotations

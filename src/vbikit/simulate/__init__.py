@@ -56,7 +56,6 @@ from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, 
 from .lanes_feedback import run_lanes_feedback
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator, run_estimator_actuated
-from .general_estimator import GEstimator, run_estimator_cases
 from ..control.clipped import PassiveFeedback
 from ..control.statespace import StateSpaceLaw
 from . import laws
@@ -1460,7 +1459,7 @@ def simulate(
         plans of several contact points), a semi-active damper
         (:mod:`.semiactive`; one per actuator on general plans, in the one loop :mod:`.loop`, as a real
         actuator is), output feedback through a state estimator
-        (LQG, :mod:`.estimator`; on general plans :mod:`.general_estimator`), or any callable
+        (LQG, :mod:`.estimator`; on general plans a law of the one loop, :mod:`.loop`), or any callable
         ``F_a = f(z, x_c, r_c)`` taking the states ``z`` (B, nz), the contact
         position (m) and the road elevation under the wheel ``r_c`` (B,) and
         returning ``F_a`` (B,) in N (a Python time loop, much
@@ -1489,8 +1488,9 @@ def simulate(
         raise ParameterError(f"simulation kernel = {kernel!r} must be one of {', '.join(KERNELS)}")
     nw = min(2, _CPUS) if workers is None else workers
     if plan.general is not None:
-        if isinstance(feedback, EstimatorFeedback):
-            return _simulate_general_estimator(plan, road, feedback, store, chunk, nw, outputs)
+        if isinstance(feedback, EstimatorFeedback) and not isinstance(feedback, GeneralEstimatorFeedback):
+            raise ParameterError("this estimator (LQG) feedback was built for a one-wheel plan without lift-off; "
+                                 "build it on the plan it runs on (control.LQG(...).feedback(plan))")
         return _simulate_general(plan, road, feedback, store, chunk, nw, outputs)
     if isinstance(feedback, PreviewFeedback):
         raise ParameterError("wheelbase preview needs a vehicle with two or more contact points (a general plan)")
@@ -1751,12 +1751,11 @@ def _dense_general(plan: Plan, sel: list):
 
 
 def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: int, outputs,
-                      dense: bool = False, trace: np.ndarray | None = None, runner=None) -> Results:
-    """:func:`simulate` on a general plan (:func:`_prepare_general`): the kernels of :mod:`.compressed`
-    (``dense``: the reference kernel of :mod:`.general` on the dense maps, the same numbers to rounding;
-    ``runner(st, oy, ct, g, rec, E, acc, lo, hi)``: another kernel on the cases ``lo:hi``, as
-    :func:`_simulate_general_estimator` passes)."""
-    if runner is None and feedback is not None and callable(feedback) and not _is_law(feedback):
+                      dense: bool = False, trace: np.ndarray | None = None) -> Results:
+    """:func:`simulate` on a general plan (:func:`_prepare_general`): the one loop (:mod:`.loop`, any law as data)
+    or the lane kernels of batches of linear crossings (``dense``: the reference kernel of :mod:`.general` on
+    the dense maps, the same numbers to rounding)."""
+    if feedback is not None and callable(feedback) and not _is_law(feedback):
         raise ParameterError("a vehicle with several contact points or actuators (or lift-off) takes a controller's "
                              "feedback or none; callable controllers need a one-wheel linear crossing (or give the "
                              "law as data: control.StateSpaceLaw)")
@@ -1770,10 +1769,10 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, E_all.shape[:2] + (B,)))
     plain = (type(feedback) is Feedback  # a linear state feedback, ideal actuator: the lane kernel serves its batches
              and (feedback.actuator is None or feedback.actuator.ideal))
-    g = _general_gains(plan, feedback if isinstance(feedback, Feedback) and runner is not None or plain else None, B)
+    g = _general_gains(plan, feedback if plain else None, B)
     if dense and not (feedback is None or plain):
         raise ParameterError("the dense reference kernel runs linear state feedback only")
-    law = None if (runner is not None or dense) else laws.law_data(plan, feedback, B, _law_context(plan))
+    law = None if dense else laws.law_data(plan, feedback, B, _law_context(plan))
     out = plan.outputs
     sel, names, units, stored, store_idx, _, _ = _outputs_of_run(out, outputs, store)
     ny = len(names)
@@ -1796,8 +1795,8 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
         st, oy, ct = _dense_general(plan, sel)
     else:
         st, oy, ct = _compressed_steps(plan), _compressed_outputs(plan, sel), _compressed_contact(plan)
-    lanes = (runner is None and not dense and feedback is None and not plan.lift_off)
-    fb_lanes = (runner is None and not dense and plain and not plan.lift_off)  # linear feedback: the tuning swarm
+    lanes = (not dense and feedback is None and not plan.lift_off)
+    fb_lanes = (not dense and plain and not plan.lift_off)  # linear feedback: the tuning swarm
     accs = GAccumulators(hist=np.zeros((len(stored), B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
                          s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
                          s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
@@ -1809,9 +1808,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
                                np.zeros((a.shape[0], hi - lo, nt)) for i, a in enumerate(accs)))
         gc = g._replace(table=np.ascontiguousarray(g.table[..., sl])) if g.active else g
         Ec = np.ascontiguousarray(E_all[:, :, sl])
-        if runner is not None:
-            runner(st, oy, ct, gc, rec, Ec, part, lo, hi)
-        elif dense:
+        if dense:
             run_general(st, oy, ct, gc, rec, Ec, part)
         elif lanes and hi - lo >= SMALL_BATCH:
             compressed.run_lanes(st, oy, rec, Ec, part, (0.0,) * GENERAL_LANES)
@@ -1844,7 +1841,8 @@ def _law_cases(law: LawData, lo: int, hi: int, trace: np.ndarray) -> LawData:
     def cut(a):
         return np.ascontiguousarray(a[..., lo:hi])
 
-    return law._replace(C=cut(law.C), D=cut(law.D), CLB=cut(law.CLB), c_min=cut(law.c_min), c_max=cut(law.c_max), trace=trace)
+    return law._replace(C=cut(law.C), D=cut(law.D), CLB=cut(law.CLB), c_min=cut(law.c_min), c_max=cut(law.c_max),
+                        trace=trace, noise=cut(law.noise) if law.noise.shape[0] else law.noise)
 
 
 #: Laws that only the one loop runs (on a one-wheel plan, through :func:`general_plan`).
@@ -1859,7 +1857,8 @@ def _is_law(feedback) -> bool:
 def _law_context(plan: Plan) -> laws.LawContext:
     """What the law builders read of ``plan``: its gain tables and compressed output rows."""
     return laws.LawContext(gains=lambda fb, B: _general_gains(plan, fb, B),
-                           outputs=lambda sel: _compressed_outputs(plan, sel), writable=_writable)
+                           outputs=lambda sel: _compressed_outputs(plan, sel), writable=_writable,
+                           noise=lambda fb, B: _sensor_noise(plan, fb, 0, B))
 
 
 class PreviewTrace(NamedTuple):
@@ -1902,29 +1901,6 @@ def preview_trace(plan: Plan, road, feedback: PreviewFeedback, store=True, outpu
     tr = np.zeros((B, feedback.A_f.shape[0], plan.nt))
     res = _simulate_general(plan, E, feedback, store, 256, nw, outputs, trace=tr)
     return PreviewTrace(xi=tr, results=res)
-
-
-def _simulate_general_estimator(plan: Plan, road, fb: EstimatorFeedback, store, chunk: int, workers: int,
-                                outputs) -> Results:
-    """:func:`simulate` on a general plan under output feedback through a state estimator
-    (:func:`.general_estimator.run_estimator_cases`; docs/model.md §21, "Several actuators")."""
-    if not isinstance(fb, GeneralEstimatorFeedback):
-        raise ParameterError("this estimator (LQG) feedback was built for a one-wheel plan without lift-off; "
-                             "build it on the plan it runs on (control.LQG(...).feedback(plan))")
-    nz, m = plan.system.n_state, plan.system.vehicle.actuators.shape[1]
-    if fb.C_y.shape[0] != plan.nt or fb.C_y.shape[2] != nz or fb.K.shape[1] != m:
-        raise ParameterError(f"estimator feedback sensor rows have shape {fb.C_y.shape} and gains {fb.K.shape}; this "
-                             f"plan needs ({plan.nt}, p, {nz}) and (B, {m}, n_f): build the feedback on the plan it runs on")
-    lim = -1.0 if fb.force_limit is None else float(fb.force_limit)
-
-    def runner(st, oy, ct, g0, rec, Ec, part, lo, hi):
-        K = np.ascontiguousarray(np.broadcast_to(fb.K, (max(fb.K.shape[0], hi),) + fb.K.shape[1:])[lo:hi])
-        es = _writable(GEstimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K, C=fb.C_y, D_r=fb.D_y, D_a=fb.d_y,
-                                  D_c=fb.D_c, d_0=fb.d_0y, noise=_sensor_noise(plan, fb, lo, hi), index=fb.index,
-                                  limit=lim))
-        run_estimator_cases(st, oy, ct, es, g0, rec, Ec, part)
-
-    return _simulate_general(plan, road, fb, store, chunk, workers, outputs, runner=runner)
 
 
 def sample_instants(plan: Plan, sample_rate: float | None) -> np.ndarray:

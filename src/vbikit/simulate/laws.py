@@ -27,7 +27,7 @@ import numpy as np
 from ..control.clipped import PassiveFeedback
 from ..control.statespace import StateSpaceLaw
 from ..errors import ParameterError
-from ..system import DamperFeedback, Feedback, PreviewFeedback
+from ..system import DamperFeedback, Feedback, GeneralEstimatorFeedback, PreviewFeedback
 from . import compressed
 from .loop import LawData
 
@@ -45,11 +45,14 @@ class LawContext(NamedTuple):
         The plan's compressed rows of the given outputs.
     writable : callable (bundle) -> bundle
         Read-only arrays replaced by writable copies (one compiled version of the loop).
+    noise : callable (feedback, B) -> ndarray (B, nt, p)
+        An estimator's sensor noise of the cases (the plan keeps the first cases' draws).
     """
 
     gains: Callable
     outputs: Callable
     writable: Callable
+    noise: Callable = None
 
 
 #: The builders by feedback type (most derived first when looked up along the type's MRO).
@@ -120,7 +123,7 @@ def _constraints(m: int, B: int, limit: float) -> dict:
     """No passivity, the ideal actuator; the force limit."""
     return dict(limit=limit, passive=False, pvel=np.zeros(max(m, 1), dtype=np.int64), c_min=np.zeros((m, B)),
                 c_max=np.zeros((m, B)), act_on=False, act_a=0.0, act_rate=-1.0, sample=np.ones(1, dtype=np.bool_),
-                delay=0)
+                delay=0, noise=np.zeros((0, 0, 0)))
 
 
 def _actuator(plan, law: LawData, actuator) -> LawData:
@@ -361,3 +364,57 @@ def _state_space(plan, law: StateSpaceLaw, B: int, ctx: LawContext) -> LawData:
         m=m, meas=meas, mdc=mdc, mstride=stride, ny=ny, nd=0, D=np.ascontiguousarray(D), idx=idx, wts=wts,
         **{k: np.ascontiguousarray(v) if isinstance(v, np.ndarray) else v for k, v in states.items()},
         **_constraints(m, B, lim)), law.actuator)
+
+
+@law_builder(GeneralEstimatorFeedback)
+def _estimator(plan, fb: GeneralEstimatorFeedback, B: int, ctx: LawContext) -> LawData:
+    """The LQG: a Kalman filter on the sensors and the applied forces, ``x_hat' = Phi x_hat + Gamma_0 u_k +
+    Gamma_1 u_{k+1}`` (``u = [F, y]``), and the regulator ``F = -K x_hat`` (docs/model.md §21): the law's states
+    are the estimate, its measurements the forces and the noisy sensors, ``N = Phi``, ``B_0 = Gamma_0``,
+    ``B_1 = Gamma_1``, ``C = -K``, ``D = 0``; the estimate starts at the true state (the filter converged)."""
+    sysm = plan.system
+    nz, nw, m = sysm.n_state, sysm.vehicle.n_wheels, sysm.vehicle.actuators.shape[1]
+    ne = 2 * nw
+    C_y, D_y = np.asarray(fb.C_y, dtype=float), np.asarray(fb.D_y, dtype=float)
+    nt, p = plan.nt, C_y.shape[1]
+    if C_y.shape != (nt, p, nz) or np.asarray(fb.K).shape[-2] != m:
+        raise ParameterError(f"estimator feedback sensor rows have shape {C_y.shape} and gains {np.shape(fb.K)}; this "
+                             f"plan needs ({nt}, p, {nz}) and (B, {m}, n_f): build the feedback on the plan it runs on")
+    ny = m + p
+    cols = nz + ne + m + 1
+    # measurements: the applied forces, then the sensors y = C z + D_r e + D_a F + d_0 (+ D_c c, + noise)
+    R = np.zeros((nt, ny, cols))
+    R[:, np.arange(m), nz + ne + np.arange(m)] = 1.0
+    R[:, m:, :nz] = C_y
+    R[:, m:, nz:nz + ne] = D_y
+    R[:, m:, nz + ne:nz + ne + m] = np.asarray(fb.d_y, dtype=float).reshape(p, m)[None]
+    R[:, m:, nz + ne + m] = np.asarray(fb.d_0y, dtype=float)
+    meas = compressed.share_equal_rows(compressed.compress_parts([(R, 0)]))
+    Dc = np.zeros((nt, nw, ny))
+    if fb.D_c is not None:
+        Dc[:, :, m:] = np.asarray(fb.D_c, dtype=float).transpose(0, 2, 1)
+    mdc = compressed.compress_parts([(Dc, 0)])
+    Phi, G0, G1 = (np.asarray(a, dtype=float) for a in (fb.Phi, fb.Gamma0, fb.Gamma1))
+    nf = Phi.shape[0]
+    K = np.asarray(fb.K, dtype=float)
+    if K.shape[0] not in (1, B):
+        raise ParameterError(f"estimator feedback batch {K.shape[0]} does not match the batch {B}")
+    C = -np.ascontiguousarray(np.broadcast_to(K, (B, m, nf)).transpose(1, 2, 0))  # (m, nf, B)
+    CLB = np.ascontiguousarray(np.einsum("afb,fy->ayb", C, G1))  # C L^-1 B_1 (L = I)
+    S0 = np.zeros((nf, nw))
+    s0 = plan.general.s0
+    for i, j in enumerate(np.asarray(fb.index, dtype=np.int64)):
+        if j >= 0:
+            S0[i] = s0[j]
+        else:
+            S0[i, -j - 1] = 1.0
+    lim = -1.0 if fb.force_limit is None else float(fb.force_limit)
+    law = LawData(m=m, meas=meas, mdc=mdc, mstride=1, ny=ny, nd=0, D=np.ascontiguousarray(CLB[None]),
+                  idx=np.zeros((nt, 4), dtype=np.int64), wts=np.c_[np.ones(nt), np.zeros((nt, 3))],
+                  Ll=_rows(np.zeros((nf, nf))), d=np.ones(nf), N=_rows(Phi), B0=_rows(G0), B1=_rows(G1), C=C, CLB=CLB,
+                  x0=np.zeros(nf), S0=S0, trace=np.zeros((0, 0, 0)), **_constraints(m, B, lim))
+    if ctx.noise is not None:  # the sensors' noise (none on the force measurements)
+        v = np.zeros((nt, ny, B))
+        v[:, m:, :] = np.asarray(ctx.noise(fb, B)).transpose(1, 2, 0)
+        law = law._replace(noise=v)
+    return _actuator(plan, law, fb.actuator)

@@ -103,6 +103,8 @@ class LawData(NamedTuple):
         Damping range of each damper, N s/m.
     trace : ndarray (B, n_c, nt)
         Written if it has cases: the law's states at every step.
+    noise : ndarray (nt, ny, B)
+        Additive noise of the measurements (an LQG's sensors), or empty (0, 0, 0): none.
     act_on : bool
         A real actuator between the law and the force (constraint ``actuator``).
     act_a : float
@@ -139,6 +141,7 @@ class LawData(NamedTuple):
     c_min: np.ndarray
     c_max: np.ndarray
     trace: np.ndarray
+    noise: np.ndarray
     act_on: bool
     act_a: float
     act_rate: float
@@ -234,7 +237,7 @@ def _law_rows(law, b, Dk, xi, yp, Gm, LS, lr):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _prelude(D, idx, wts, mst, men, mix, mva, C, k1, q0, b, m, ny, nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS,  # noqa: C901
-             lr):  # pragma: no cover - compiled
+             lr, noise):  # pragma: no cover - compiled
     """The law at the new level ``k1`` on plain arrays (a bundle's fields passed to an inlined helper keep
     the compiler from hoisting their loads): the feedthrough ``Dk``, the predicted measurements ``y_p``, their
     force columns ``Gm`` and the law rows ``LS u = lr`` (:func:`_gain`, :func:`_measure`,
@@ -274,6 +277,9 @@ def _prelude(D, idx, wts, mst, men, mix, mva, C, k1, q0, b, m, ny, nd, nz, ne, x
             elif j >= nz + ne and j < nz + ne + m:
                 Gm[i, j - nz - ne] += v
         yp[i] = t
+    if noise.shape[0] > 0:  # the sensors' noise at this step
+        for i in range(ny):
+            yp[i] += noise[k1, i, b]
     nc = xi.size
     for a in range(m):
         t = 0.0
@@ -410,7 +416,7 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
         mr = law.meas
         _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
                  (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS,
-                 lr)
+                 lr, law.noise)
     cols = False  # Gc, LSc computed at this step (read only for airborne wheels)
     lim = -1.0 if law.passive else law.limit
     clipped = False
@@ -495,7 +501,8 @@ def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: 
     xn[nz + ne + m] = 1.0
     mr = law.meas
     _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
-             (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS, lr)
+             (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS, lr,
+             law.noise)
     aa = law.act_a
     sampled = law.sample[k + 1] and law.delay == 0
     cols = False
@@ -597,7 +604,7 @@ def _start_forces(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compil
     mr = law.meas
     Wz = np.zeros((nz, m))  # the initial state is given: only the forces' own columns
     _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, 0, 0, b, m, law.ny, law.nd, nz, ne,
-             x, Wz, xi, Dk, yp, Gm, LS, lr)
+             x, Wz, xi, Dk, yp, Gm, LS, lr, law.noise)
     if xi.size > 0:  # D = D_eff - C L^-1 B_1 at the start (xi_0 is the whole state)
         for a in range(m):
             for i in range(law.ny):
