@@ -3,12 +3,13 @@
 import time
 
 
-def best(f, n=5):
-    """Minimum wall time (s) of ``n`` calls of ``f`` after one warm-up call."""
+def best(f, n=5, clock=time.perf_counter):
+    """Minimum time (s, wall clock by default; ``time.process_time``: CPU time, robust to other jobs) of ``n``
+    calls of ``f`` after one warm-up call."""
     f()
     ts = []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0 = clock()
         f()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return min(ts)

@@ -22,21 +22,12 @@ import tempfile
 import time
 
 import numpy as np
+from _timing import best
 
 from vbikit import bridge, control, road, simulate, system, vehicle
 
 W = (1e8, 1.96e8, 1e10, 1e12)
 OUTS = ("body_acceleration", "pitch_acceleration", "suspension_travel_1")
-
-
-def cpu_best(f, n=15):
-    f()
-    ts = []
-    for _ in range(n):
-        t0 = time.process_time()
-        f()
-        ts.append(time.process_time() - t0)
-    return min(ts)
 
 
 def main() -> None:
@@ -58,7 +49,7 @@ def main() -> None:
     }
     print(f"one half-car crossing ({plan.nt} steps, {len(OUTS)} outputs, statistics only), CPU time:")
     for name, (p, fb) in cases.items():
-        t = cpu_best(lambda p=p, fb=fb: simulate.simulate(p, prof, fb, store=False, outputs=OUTS))
+        t = best(lambda p=p, fb=fb: simulate.simulate(p, prof, fb, store=False, outputs=OUTS), 15, time.process_time)
         print(f"  {name:24s} {t * 1e3:8.2f} ms  ({t / p.nt * 1e6:.2f} us per step)")
     if "--cold" in sys.argv:
         code = ("import time; from vbikit import bridge, control, simulate, system, vehicle; "

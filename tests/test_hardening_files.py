@@ -23,25 +23,11 @@ from pathlib import Path
 
 import pytest
 
-from vbikit import cli, files, study
+from vbikit import files, study
+from test_reliability import SMALL, one_line, run  # the reliability suite's CLI helpers
 
-SMALL = "[road]\nn_harmonics = 200\n[simulation]\nt_after = 0.2\n"
 STUDY = ("[study]\nseeds = 2\nchunk = 1\n[study.axes]\n\"simulation.speed\" = [15.0, 20.0]\n" + SMALL)
 NOBODY = 65534
-
-
-def run(argv, capsys):
-    code = cli.main([str(a) for a in argv])
-    c = capsys.readouterr()
-    return code, c.out, c.err
-
-
-def one_line(err: str, fragment: str = "") -> str:
-    lines = [l for l in err.splitlines() if l.strip()]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("vbikit: error:") and fragment in lines[0], lines[0]
-    assert "Traceback" not in err
-    return lines[0]
 
 
 def listing(folder: Path) -> dict:

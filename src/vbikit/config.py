@@ -521,7 +521,7 @@ class ControllerConfig:
     def __post_init__(self):
         if self.kind not in CONTROLLER_KINDS:
             raise ParameterError(f"controller.kind = {self.kind!r} must be one of {', '.join(CONTROLLER_KINDS)}")
-        law_keys = [k for k in _LAW_KEYS if k != "dt" and getattr(self, k)] + (["dt"] if self.dt is not None else [])
+        law_keys = [k for k in _LAW_KEYS if getattr(self, k) not in ((), None)]
         if self.kind != "state-space" and law_keys:
             raise ParameterError(f"controller.{law_keys[0]} belongs to a state-space law: set controller.kind = "
                                  f"'state-space' (got {self.kind!r})")

@@ -1134,12 +1134,7 @@ def _table2(summary, num) -> list[str]:
         return _table2_lift_off(summary, num)
     cs = summary["cases"]
     pap = summary["paper_table2"]
-    ctl = summary["controllers"]
-    pso = summary["pso"]
-    L = [f"LQR = untuned baseline weights theta = ({', '.join(f'{x:.3g}' for x in ctl['lqr']['weights'])}); "
-         f"PSO-LQR = theta = ({', '.join(f'{x:.4g}' for x in ctl['pso-lqr']['weights'])}) from a "
-         f"{pso['particles']} x {pso['iterations_requested']} PSO (road-aware reading, {ctl['lqr']['design']} design, "
-         f"{ctl['lqr']['schedule']} schedule).\n"]
+    L = [_controllers_line(summary)]
     L.append(num("Table", "RMS of the performance indicators over the on-bridge window (the paper's Table 2 and "
                           "Sec. 4), three significant figures; the paper's values in their own columns.") + "\n")
     L.append("| RMS | unit | passive | LQR | PSO-LQR | PSO-LQR vs passive | paper: passive | paper: LQR "
@@ -1149,12 +1144,7 @@ def _table2(summary, num) -> list[str]:
     for key, label, unit, sc in CASE_KEYS:
         v = [cs[k]["rms"].get(key) for k in ("passive", "lqr", "pso-lqr")]
         p = [pap[k].get(key) for k in ("passive", "lqr", "pso-lqr")]
-        big = [abs(a / b - 1) > LARGE_DIFFERENCE for a, b in zip(v, p) if a is not None and b]
-        note = "-"
-        if any(big):
-            d = _EXPLAINED_BY.get(key, "d1")
-            note = f"[{d.upper()}]({_anchor(d)})"
-            noted.setdefault(d, []).append(label.lower())
+        note = _paper_note(key, label, v, p, noted)
         L.append(f"| {label} | {unit} | {' | '.join(_sig(x, sc) for x in v)} | {_pct(v[2], v[0])} | "
                  f"{' | '.join(_sig(x, sc) for x in p)} | {note} |")
     L.append("")
@@ -1177,6 +1167,16 @@ def _table2(summary, num) -> list[str]:
     L.append("")
     L.extend(_lift_off_md(summary, num))  # (no lift-off crossings: nothing)
     return L
+
+
+def _paper_note(key: str, label: str, ours, paper, noted: dict) -> str:
+    """The note of a Table 2 row: the explanation a value more than LARGE_DIFFERENCE from the paper's points to
+    (recorded in ``noted``), or ``-``."""
+    if not any(abs(a / b - 1) > LARGE_DIFFERENCE for a, b in zip(ours, paper) if a is not None and b):
+        return "-"
+    d = _EXPLAINED_BY.get(key, "d1")
+    noted.setdefault(d, []).append(label.lower())
+    return f"[{d.upper()}]({_anchor(d)})"
 
 
 def _controllers_line(summary) -> str:
@@ -1207,12 +1207,7 @@ def _table2_lift_off(summary, num) -> list[str]:
         w = [lo[k]["rms"].get(key) for k in ks]
         v = [cs[k]["rms"].get(key) for k in ks]
         p = [pap[k].get(key) for k in ks]
-        big = [abs(a / b - 1) > LARGE_DIFFERENCE for a, b in zip(v, p) if a is not None and b]
-        note = "-"
-        if any(big):
-            d = _EXPLAINED_BY.get(key, "d1")
-            note = f"[{d.upper()}]({_anchor(d)})"
-            noted.setdefault(d, []).append(label.lower())
+        note = _paper_note(key, label, v, p, noted)
         L.append(f"| {label} | {unit} | {' | '.join(_sig(x, sc) for x in w)} | {_pct(w[2], w[0])} | "
                  f"{' | '.join(_sig(x, sc) for x in v)} | {' | '.join(_sig(x, sc) for x in p)} | {note} |")
     air = [f"{100 * lo[k]['airborne_share']:.1f} % airborne" for k in ks]

@@ -64,15 +64,16 @@ def _command(g, k, b, z, r):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _limit(Fn, F, act, flim):  # pragma: no cover - compiled
-    """Rate and force limits; returns the force and whether it was clipped."""
+def _limit(Fn, F, rate, flim):  # pragma: no cover - compiled
+    """Rate (``|Fn - F| <= rate``, N per step; <= 0: none) and force limits; returns the force and whether it was
+    clipped (every actuator model's: the one-wheel kernels and the one loop's)."""
     clipped = False
-    if act.rate > 0.0:
-        if Fn > F + act.rate:
-            Fn = F + act.rate
+    if rate > 0.0:
+        if Fn > F + rate:
+            Fn = F + rate
             clipped = True
-        elif Fn < F - act.rate:
-            Fn = F - act.rate
+        elif Fn < F - rate:
+            Fn = F - rate
             clipped = True
     if flim > 0.0 and abs(Fn) > flim:
         Fn = flim if Fn > 0.0 else -flim
@@ -131,7 +132,7 @@ def run_actuated(st, oy, cy, g, act, rec, E, acc):  # pragma: no cover - compile
         u0 = _command(g, 0, b, z, E[0, 0, b])
         held = u0     # the command being applied
         pending = u0  # the command read at the last sample (delay 1)
-        F, c0 = _limit(u0, u0, act, g.limit)
+        F, c0 = _limit(u0, u0, act.rate, g.limit)
         if c0:
             acc.sat[b] += 1
         for k in range(nt):
@@ -144,7 +145,7 @@ def run_actuated(st, oy, cy, g, act, rec, E, acc):  # pragma: no cover - compile
             if act.sample[k + 1] and act.delay == 1:
                 held = pending
             Fu, held = _new_force(g, act.a, act.sample[k + 1] and act.delay == 0, k, b, P, wf, n0, F, held)
-            Fn, clipped = _limit(Fu, F, act, g.limit)
+            Fn, clipped = _limit(Fu, F, act.rate, g.limit)
             if clipped:
                 acc.sat[b] += 1
             F = Fn

@@ -280,47 +280,6 @@ def _tire_force(ct, k, j, s, E, b):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _start_case(st, g, E, b, x, F, Kk, m, flim):  # pragma: no cover - compiled
-    """Initial state ``z_0 = s0 r(x_w(0))`` into ``x`` and force of case ``b``; returns whether a force was clipped."""
-    nz, nw = st.s0.shape
-    for i in range(nz):
-        a0 = 0.0
-        for j in range(nw):
-            a0 += st.s0[i, j] * E[0, 2 * j, b]
-        x[i] = a0
-    F[:] = 0.0
-    clipped = False
-    if m > 0:
-        _gain_rows(g, 0, b, Kk)
-        for a in range(m):
-            u = 0.0
-            for j in range(nz):
-                u += Kk[a, j] * x[j]
-            for j in range(nw):
-                u += Kk[a, nz + j] * E[0, 2 * j, b]
-            Fa = -u
-            if flim > 0.0 and abs(Fa) > flim:
-                Fa = flim if Fa > 0.0 else -flim
-                clipped = True
-            F[a] = Fa
-    return clipped
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _gain_rows(g, k, b, Kk):  # pragma: no cover - compiled
-    """Interpolated gain rows of case ``b`` at step ``k`` into ``Kk`` (m, nz + n_w)."""
-    Kk[:, :] = 0.0
-    for s in range(4):
-        a = g.wts[k, s]
-        if a == 0.0:
-            continue
-        im = g.idx[k, s]
-        for i in range(Kk.shape[0]):
-            for j in range(Kk.shape[1]):
-                Kk[i, j] += a * g.table[im, i, j, b]
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
 def _outputs(k, oy, x, c, y, rec, acc, W, b):  # pragma: no cover - compiled
     """Outputs of case ``b`` at step ``k`` into ``y``; stored histories written."""
     ny = oy.ny
@@ -478,35 +437,10 @@ def _tire_dot(ct, q, M, col):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _feedback_rows(k, b, E, Kk, m, P, Waf, Wcf, A, na, S, rhs):  # pragma: no cover - compiled
-    """Feedback rows ``(I + K W_a) F + K W_c,A c_A = -(K P + H r)`` into ``S``, ``rhs``."""
-    nz = P.size
-    nw = Wcf.shape[1]
-    for a in range(m):
-        u = 0.0
-        for j in range(nz):
-            u += Kk[a, j] * P[j]
-        for j in range(nw):
-            u += Kk[a, nz + j] * E[k + 1, 2 * j, b]
-        rhs[a] = -u
-        for a2 in range(m):
-            s = 1.0 if a == a2 else 0.0
-            for j in range(nz):
-                s += Kk[a, j] * Waf[j, a2]
-            S[a, a2] = s
-        for l2 in range(na):
-            s = 0.0
-            for j in range(nz):
-                s += Kk[a, j] * Wcf[j, A[l2]]
-            S[a, m + l2] = s
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _new_level_system(k, b, E, ct, Kk, m, P, Waf, Wcf, A, na, fP, S, rhs):  # pragma: no cover - compiled
-    """The linear system of the new level's unknowns ``[F (m); c_A (na)]`` into ``S``, ``rhs``
-    (airborne rows ``t_a W_a F + (I + t_a W_c,A) c_A = W_a - F_t,a(P)``)."""
+def _airborne_rows(k, ct, m, na, A, fP, Waf, Wcf, S, rhs):  # pragma: no cover - compiled
+    """The airborne rows of the new level's system ``[F (m); c_A (na)]`` into ``S``, ``rhs``:
+    ``t_a W_a F + (I + t_a W_c,A) c_A = W_a - F_t,a(P)`` (``fP``: the predicted tire forces)."""
     nw = ct.W.size
-    _feedback_rows(k, b, E, Kk, m, P, Waf, Wcf, A, na, S, rhs)
     for l1 in range(na):
         w1 = A[l1]
         q = (k + 1) * nw + w1
@@ -673,7 +607,7 @@ def _lanes_predict(k, st, x, P, W):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _lanes_start(st, E, lo, x, W):  # pragma: no cover - compiled
-    """Initial states of the block (:func:`_start_case`)."""
+    """Initial states of the block (the one loop's start, :func:`.loop._start`)."""
     nz, nw = st.s0.shape
     for i in range(nz):
         for b in range(W):

@@ -302,7 +302,7 @@ def run_estimator_actuated(st, oy, cy, es, act, rec, E, acc):  # pragma: no cove
         u0 = _estimate0(es, b, z, E[0, 0, b], xh)
         held = u0
         pending = u0
-        F, clipped = _limit(u0, u0, act, es.limit)
+        F, clipped = _limit(u0, u0, act.rate, es.limit)
         if clipped:
             acc.sat[b] += 1
         _sense(es.sensors, 0, z, E[0, 0, b], E[0, 1, b], F, es.noise, b, yk)
@@ -320,7 +320,7 @@ def run_estimator_actuated(st, oy, cy, es, act, rec, E, acc):  # pragma: no cove
             if act.sample[k + 1] and act.delay == 1:
                 held = pending
             Fu, held = _lagged(es.K, b, act.a, c0, c1, F, held, act.sample[k + 1] and act.delay == 0)
-            F, clipped = _limit(Fu, F, act, es.limit)
+            F, clipped = _limit(Fu, F, act.rate, es.limit)
             if clipped:
                 acc.sat[b] += 1
             for i in range(m):

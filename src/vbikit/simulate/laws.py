@@ -226,14 +226,16 @@ def _passive_law(plan, fb: Feedback, s: np.ndarray, c_min, c_max, B: int, ctx: L
     s = np.asarray(s, dtype=float).reshape(-1, nz)
     if s.shape[0] != m:
         raise ParameterError(f"a damper per actuator: {m} velocity rows needed, got {s.shape[0]}")
-    base = _linear(plan, fb, B, ctx)
+    g = ctx.gains(fb, B)
     meas, mdc, ny, nd = _state_road_rows(plan, s)
-    D = _feedthrough(ctx.gains(fb, B), B, extra=m)
-    cmin = np.ascontiguousarray(np.broadcast_to(np.asarray(c_min, dtype=float).reshape(-1), (B,))[None].repeat(m, 0))
-    cmax = np.ascontiguousarray(np.broadcast_to(np.asarray(c_max, dtype=float).reshape(-1), (B,))[None].repeat(m, 0))
-    zy = _rows(np.zeros((0, ny)))
-    return base._replace(meas=meas, mdc=mdc, ny=ny, nd=nd, D=D, B0=zy, B1=zy,
-                         passive=True, pvel=np.arange(ny - m, ny, dtype=np.int64), c_min=cmin, c_max=cmax)
+
+    def per_damper(c):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(c, dtype=float).reshape(-1), (B,))[None].repeat(m, 0))
+
+    con = dict(_constraints(m, B, g.limit), passive=True, pvel=np.arange(ny - m, ny, dtype=np.int64),
+               c_min=per_damper(c_min), c_max=per_damper(c_max))
+    return LawData(m=m, meas=meas, mdc=mdc, mstride=0, ny=ny, nd=nd, D=_feedthrough(g, B, extra=m), idx=g.idx,
+                   wts=g.wts, **_no_states(ny, m, plan.system.vehicle.n_wheels, B), **con)
 
 
 @law_builder(PassiveFeedback)
@@ -270,7 +272,6 @@ def _input_rows(plan, law: StateSpaceLaw, ctx: LawContext):
     out_idx = [names.index(s) for s in law.inputs if s in names]
     oy = ctx.outputs(out_idx) if out_idx else None
     nt, ny = plan.nt, len(law.inputs)
-    j_out = 0
     const = np.zeros((ny, nz + ne + ma + 1))
     use = np.zeros(ny, dtype=bool)
     for i, s in enumerate(law.inputs):
@@ -288,44 +289,22 @@ def _input_rows(plan, law: StateSpaceLaw, ctx: LawContext):
                                  f"' for a velocity) nor road_1 .. road_{nw}") from None
     if oy is None:  # every input constant: one set of rows for every step
         return _rows(const), _rows(np.zeros((nw, 1))), 0
-    # per step: the outputs' rows where named, the constant rows elsewhere
-    per = []
-    for i in range(ny):
-        if use[i]:
-            per.append(("out", j_out))
-            j_out += 1
-        else:
-            per.append(("const", i))
-    cptr, cidx, cval = [], [], []
-    for k in range(nt):
-        for kind, j in per:
-            if kind == "out":
-                q = k * oy.ny + j
-                a, e = oy.rows.start[q], oy.rows.end[q]
-                cidx.append(oy.rows.idx[a:e])
-                cval.append(oy.rows.val[a:e])
-            else:
-                nzc = np.flatnonzero(const[j])
-                cidx.append(nzc.astype(np.int32))
-                cval.append(const[j, nzc])
-            cptr.append(cidx[-1].size)
-    ptr = np.zeros(len(cptr) + 1, dtype=np.int64)
-    np.cumsum(cptr, out=ptr[1:])
-    meas = compressed.Rows(start=ptr[:-1], end=ptr[1:], idx=np.concatenate(cidx).astype(np.int32),
-                           val=np.concatenate(cval).astype(float))
-    # lift-off columns: column w of step k touches the input rows of the outputs it touches
-    pos = np.full(oy.ny, -1, dtype=np.int64)
-    pos[np.arange(oy.ny)] = np.flatnonzero(use)
-    dptr, didx, dval = [0], [], []
-    for q in range(nt * nw):
-        a, e = oy.dc.start[q], oy.dc.end[q]
-        didx.append(pos[oy.dc.idx[a:e]].astype(np.int32))
-        dval.append(oy.dc.val[a:e])
-        dptr.append(dptr[-1] + (e - a))
-    ptr = np.asarray(dptr, dtype=np.int64)
-    mdc = compressed.Rows(start=ptr[:-1], end=ptr[1:], idx=np.concatenate(didx).astype(np.int32),
-                          val=np.concatenate(dval).astype(float))
-    return compressed.share_equal_rows(meas), mdc, 1
+    # per step: the selected outputs' own rows where an output is named (their entries read in place), one
+    # shared copy of each constant row elsewhere (appended after them)
+    crow = _rows(const)
+    n_out, base = oy.ny, oy.rows.idx.size
+    start = np.empty((nt, ny), dtype=np.int64)
+    end = np.empty((nt, ny), dtype=np.int64)
+    start[:, use] = oy.rows.start.reshape(nt, n_out)
+    end[:, use] = oy.rows.end.reshape(nt, n_out)
+    start[:, ~use] = base + crow.start[~use]
+    end[:, ~use] = base + crow.end[~use]
+    meas = compressed.Rows(start=start.reshape(-1), end=end.reshape(-1), idx=np.concatenate([oy.rows.idx, crow.idx]),
+                           val=np.concatenate([oy.rows.val, crow.val]))
+    # lift-off columns: a correction touches the inputs of the outputs it touches (output j is input pos[j])
+    pos = np.flatnonzero(use).astype(np.int32)
+    mdc = compressed.Rows(start=oy.dc.start, end=oy.dc.end, idx=pos[oy.dc.idx], val=oy.dc.val)
+    return meas, mdc, 1
 
 
 @law_builder(StateSpaceLaw)

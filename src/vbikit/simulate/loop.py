@@ -15,7 +15,7 @@ feedthrough ``D + C L^-1 B_1`` (folded in by :mod:`.laws`), so at the new level
     u_{k+1} = C xi_p + D_eff y_{k+1},    xi_p = L^-1 (N xi_k + B_0 y_k) ,
 
 and ``y_{k+1} = y_p + G_F u_{k+1} + G_c c_{k+1}`` is linear in the unknowns of the new level: the law
-rows join the lift-off rows of :func:`.compressed._new_level_system` in one small exact solve. After
+rows join the lift-off rows (:func:`.compressed._airborne_rows`) in one small exact solve. After
 it, ``xi_{k+1} = L^-1 (N xi_k + B_0 y_k + B_1 y_{k+1})``.
 
 The nonlinear parts are a fixed set of constraints, applied in the new-level solve:
@@ -48,8 +48,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .compressed import (_accumulate, _airborne_at_prediction, _copy_window, _dot, _first_off,
-                         _full_columns, _holds, _load_level, _outputs, _predict, _reset, _tire_dot, _update_active,
+from .actuator import _limit
+from .compressed import (_accumulate, _airborne_at_prediction, _airborne_rows, _apply_new_level, _copy_window, _dot,
+                         _first_off, _full_columns, _holds, _load_level, _outputs, _predict, _reset, _update_active,
                          _write_case)
 from .general import _solve_new_level, _solve_small
 
@@ -153,20 +154,6 @@ class LawData(NamedTuple):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _gain(law, k, b, Dk):  # pragma: no cover - compiled
-    """Interpolated feedthrough of case ``b`` at step ``k`` into ``Dk`` (m, ny)."""
-    Dk[:, :] = 0.0
-    for s in range(4):
-        a = law.wts[k, s]
-        if a == 0.0:
-            continue
-        im = law.idx[k, s]
-        for i in range(law.m):
-            for j in range(law.ny):
-                Dk[i, j] += a * law.D[im, i, j, b]
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
 def _correction_columns(law, k, nz, Wcf, Dk, Gc, LSc):  # pragma: no cover - compiled
     """The measurements' coefficients of the corrections ``Gc`` (ny, n_w) and the law rows' ``LSc = -D Gc``
     (needed only while a wheel flies)."""
@@ -216,32 +203,31 @@ def _state_rhs(law, xi, ym, rx):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _law_rows(law, b, Dk, xi, yp, Gm, LS, lr):  # pragma: no cover - compiled
+def _law_rows(C, b, m, ny, Dk, xi, yp, Gm, LS, lr):  # pragma: no cover - compiled
     """The law's rows of the new level: ``LS u + LSc c = lr`` with ``LS = I - D Gm``, ``lr = C xi_p + D y_p``
     (``LSc``: :func:`_correction_columns`)."""
-    m = law.m
     nc = xi.size
     for a in range(m):
-        s = 0.0
+        t = 0.0
         for l1 in range(nc):
-            s += law.C[a, l1, b] * xi[l1]
-        for i in range(law.ny):
-            s += Dk[a, i] * yp[i]
-        lr[a] = s
+            t += C[a, l1, b] * xi[l1]
+        for i in range(ny):
+            t += Dk[a, i] * yp[i]
+        lr[a] = t
         for a2 in range(m):
-            s = 1.0 if a == a2 else 0.0
-            for i in range(law.ny):
-                s -= Dk[a, i] * Gm[i, a2]
-            LS[a, a2] = s
+            t = 1.0 if a == a2 else 0.0
+            for i in range(ny):
+                t -= Dk[a, i] * Gm[i, a2]
+            LS[a, a2] = t
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _prelude(D, idx, wts, mst, men, mix, mva, C, k1, q0, b, m, ny, nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS,  # noqa: C901
              lr, noise):  # pragma: no cover - compiled
     """The law at the new level ``k1`` on plain arrays (a bundle's fields passed to an inlined helper keep
-    the compiler from hoisting their loads): the feedthrough ``Dk``, the predicted measurements ``y_p``, their
-    force columns ``Gm`` and the law rows ``LS u = lr`` (:func:`_gain`, :func:`_measure`,
-    :func:`_measure_columns`, :func:`_law_rows`, the same operations in the same order)."""
+    the compiler from hoisting their loads): the feedthrough ``Dk`` interpolated on the stencil, the predicted
+    measurements ``y_p`` (the state and road read directly for the first ``nd``), their force columns ``Gm``
+    and the law rows ``LS u = lr`` (:func:`_law_rows`)."""
     for i in range(m):
         for j in range(ny):
             Dk[i, j] = 0.0
@@ -280,19 +266,7 @@ def _prelude(D, idx, wts, mst, men, mix, mva, C, k1, q0, b, m, ny, nd, nz, ne, x
     if noise.shape[0] > 0:  # the sensors' noise at this step
         for i in range(ny):
             yp[i] += noise[k1, i, b]
-    nc = xi.size
-    for a in range(m):
-        t = 0.0
-        for l1 in range(nc):
-            t += C[a, l1, b] * xi[l1]
-        for i in range(ny):
-            t += Dk[a, i] * yp[i]
-        lr[a] = t
-        for a2 in range(m):
-            t = 1.0 if a == a2 else 0.0
-            for i in range(ny):
-                t -= Dk[a, i] * Gm[i, a2]
-            LS[a, a2] = t
+    _law_rows(C, b, m, ny, Dk, xi, yp, Gm, LS, lr)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -316,7 +290,6 @@ def _regime(Fd, v, cmin, cmax, lim):  # pragma: no cover - compiled
 @numba.njit(cache=True, nogil=True, inline="always")
 def _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg, S, rhs):  # pragma: no cover
     """The new level's system ``[u (m); c_A (na)]``: each actuator's row by its regime, the airborne rows."""
-    nw = ct.W.size
     for a in range(m):
         r = reg[a]
         if r == 0:
@@ -339,14 +312,7 @@ def _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg,
                 S[a, a2] = 1.0 if a == a2 else 0.0
             for l2 in range(na):
                 S[a, m + l2] = 0.0
-    for l1 in range(na):
-        w1 = A[l1]
-        q = (k + 1) * nw + w1
-        rhs[m + l1] = ct.W[w1] - fP[w1]
-        for a2 in range(m):
-            S[m + l1, a2] = _tire_dot(ct, q, Waf, a2)
-        for l2 in range(na):
-            S[m + l1, m + l2] = (1.0 if l1 == l2 else 0.0) + _tire_dot(ct, q, Wcf, A[l2])
+    _airborne_rows(k, ct, m, na, A, fP, Waf, Wcf, S, rhs)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -363,16 +329,12 @@ def _new_measure(yp, Gm, Gc, F, c, m, yn):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _update_regimes(law, b, LS, LSc, lr, F, c, yn, reg, m):  # pragma: no cover - compiled
-    """Each damper's regime from its desired force and velocity at the new level; returns whether one changed."""
+def _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, m):  # pragma: no cover - compiled
+    """Each damper's regime from its desired force (:func:`_command_of`) and velocity at the new level; returns
+    whether one changed."""
     changed = False
     for a in range(m):
-        Fd = lr[a]  # F_d = C xi_p + D y_{k+1} = lr + (I - LS) F - LSc c
-        for a2 in range(m):
-            Fd += ((1.0 if a == a2 else 0.0) - LS[a, a2]) * F[a2]
-        for w in range(c.size):
-            if c[w] != 0.0:
-                Fd -= LSc[a, w] * c[w]
+        Fd = _command_of(a, m, LS, LSc, lr, F, c, na, A)
         r = _regime(Fd, yn[law.pvel[a]], law.c_min[a, b], law.c_max[a, b], law.limit)
         if r != reg[a]:
             reg[a] = r
@@ -381,15 +343,19 @@ def _update_regimes(law, b, LS, LSc, lr, F, c, yn, reg, m):  # pragma: no cover 
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _apply(P, Waf, Wcf, F, c, A, m, na, z):  # pragma: no cover - compiled
-    """``z = P + W_a F + W_c,A c_A``."""
-    for i in range(P.size):
-        zi = P[i]
-        for a in range(m):
-            zi += Waf[i, a] * F[a]
-        for l1 in range(na):
-            zi += Wcf[i, A[l1]] * c[A[l1]]
-        z[i] = zi
+def _law_at(k, b, law, E, P, Waf, xi, xn, lw, nz, ne):  # pragma: no cover - compiled
+    """The law at the new level ``k + 1`` (:func:`_prelude` on ``x = [P | e_{k+1} | 0 | 1]``)."""
+    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg = lw
+    m = law.m
+    xn[:nz] = P
+    for cc in range(ne):
+        xn[nz + cc] = E[k + 1, cc, b]
+    xn[nz + ne:nz + ne + m] = 0.0
+    xn[nz + ne + m] = 1.0
+    mr = law.meas
+    _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
+             (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS, lr,
+             law.noise)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -408,15 +374,7 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
         return False
     _full_columns(st, k, Waf, Wcf)
     if m > 0:
-        xn[:nz] = P
-        for cc in range(ne):
-            xn[nz + cc] = E[k + 1, cc, b]
-        xn[nz + ne:nz + ne + m] = 0.0
-        xn[nz + ne + m] = 1.0
-        mr = law.meas
-        _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
-                 (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS,
-                 lr, law.noise)
+        _law_at(k, b, law, E, P, Waf, xi, xn, lw, nz, ne)
     cols = False  # Gc, LSc computed at this step (read only for airborne wheels)
     lim = -1.0 if law.passive else law.limit
     clipped = False
@@ -426,11 +384,11 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
             cols = True
         _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg, S, rhs)
         clipped = _solve_new_level(S, rhs, m, na, A, lim, F, c)
-        _apply(P, Waf, Wcf, F, c, A, m, na, z)
+        _apply_new_level(P, Waf, Wcf, F, c, A, m, na, z)
         changed = False
         if law.passive:
             _new_measure(yp, Gm, Gc, F, c, m, yn)
-            changed = _update_regimes(law, b, LS, LSc, lr, F, c, yn, reg, m)
+            changed = _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, m)
         if ct.on:
             na2 = _update_active(k, b, E, ct, z, c, isair, A)
             if na2 >= 0:
@@ -440,8 +398,8 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
             break
     for j in range(nw):
         isair[j] = c[j] < 0.0
-    if m > 0 and (xi.size > 0 or law.passive):  # the measurements of the new level: the law's next step
-        _new_measure(yp, Gm, Gc, F, c, m, yn)
+    if m > 0 and xi.size > 0 and not law.passive:  # the new level's measurements, for the law's next step
+        _new_measure(yp, Gm, Gc, F, c, m, yn)  # (a passive law's last iteration formed them already)
     if law.passive:
         for a in range(m):
             if reg[a] >= 3:
@@ -450,32 +408,22 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _limit_rate(Fn, F, rate, flim):  # pragma: no cover - compiled
-    """Rate (``|Fn - F| <= rate``) and size limits; returns the force and whether it was limited."""
-    clipped = False
-    if rate > 0.0:
-        if Fn > F + rate:
-            Fn = F + rate
-            clipped = True
-        elif Fn < F - rate:
-            Fn = F - rate
-            clipped = True
-    if flim > 0.0 and abs(Fn) > flim:
-        Fn = flim if Fn > 0.0 else -flim
-        clipped = True
-    return Fn, clipped
+def _command_of(a, m, LS, LSc, lr, F, c, na, A):  # pragma: no cover - compiled
+    """The law's force (command) of actuator ``a`` at the new level for the forces ``F`` and the airborne
+    corrections ``c``: ``u = C xi_p + D_eff y_{k+1} = lr + (I - LS) F - LSc c``."""
+    s = lr[a]
+    for a2 in range(m):
+        s += ((1.0 if a == a2 else 0.0) - LS[a, a2]) * F[a2]
+    for l1 in range(na):
+        s -= LSc[a, A[l1]] * c[A[l1]]
+    return s
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _command(m, LS, LSc, lr, F, c, na, A, u):  # pragma: no cover - compiled
-    """The law's command at the new level for the forces ``F`` and corrections ``c``: ``lr + (I - LS) F - LSc c``."""
+    """Every actuator's command at the new level into ``u`` (:func:`_command_of`)."""
     for a in range(m):
-        s = lr[a]
-        for a2 in range(m):
-            s += ((1.0 if a == a2 else 0.0) - LS[a, a2]) * F[a2]
-        for l1 in range(na):
-            s -= LSc[a, A[l1]] * c[A[l1]]
-        u[a] = s
+        u[a] = _command_of(a, m, LS, LSc, lr, F, c, na, A)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -494,15 +442,7 @@ def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: 
         fixed[a] = False
     na = _airborne_at_prediction(k, b, E, ct, P, isair, A, fP, m)
     _full_columns(st, k, Waf, Wcf)
-    xn[:nz] = P
-    for cc in range(ne):
-        xn[nz + cc] = E[k + 1, cc, b]
-    xn[nz + ne:nz + ne + m] = 0.0
-    xn[nz + ne + m] = 1.0
-    mr = law.meas
-    _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
-             (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS, lr,
-             law.noise)
+    _law_at(k, b, law, E, P, Waf, xi, xn, lw, nz, ne)
     aa = law.act_a
     sampled = law.sample[k + 1] and law.delay == 0
     cols = False
@@ -526,16 +466,9 @@ def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: 
                         S[a, a2] = d - (1.0 - aa) * (d - LS[a, a2])
                     for l2 in range(na):
                         S[a, m + l2] = (1.0 - aa) * LSc[a, A[l2]]
-            for l1 in range(na):
-                w1 = A[l1]
-                q = (k + 1) * nw + w1
-                rhs[m + l1] = ct.W[w1] - fP[w1]
-                for a2 in range(m):
-                    S[m + l1, a2] = _tire_dot(ct, q, Waf, a2)
-                for l2 in range(na):
-                    S[m + l1, m + l2] = (1.0 if l1 == l2 else 0.0) + _tire_dot(ct, q, Wcf, A[l2])
+            _airborne_rows(k, ct, m, na, A, fP, Waf, Wcf, S, rhs)
             _solve_new_level(S, rhs, m, na, A, -1.0, F, c)
-            _apply(P, Waf, Wcf, F, c, A, m, na, z)
+            _apply_new_level(P, Waf, Wcf, F, c, A, m, na, z)
             if not ct.on:
                 break
             na2 = _update_active(k, b, E, ct, z, c, isair, A)
@@ -551,7 +484,7 @@ def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: 
         new = False
         for a in range(m):
             if not fixed[a]:
-                Fa, ca = _limit_rate(F[a], Fold[a], law.act_rate, law.limit)
+                Fa, ca = _limit(F[a], Fold[a], law.act_rate, law.limit)
                 if ca:
                     fixed[a] = True
                     fixv[a] = Fa
@@ -609,7 +542,7 @@ def _start_forces(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compil
         for a in range(m):
             for i in range(law.ny):
                 Dk[a, i] -= law.CLB[a, i, b]
-        _law_rows(law, b, Dk, xi, yp, Gm, LS, lr)
+        _law_rows(law.C, b, m, law.ny, Dk, xi, yp, Gm, LS, lr)
     Gc[:, :] = 0.0
     for a in range(m):
         rhs[a] = lr[a]
@@ -709,7 +642,7 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
             for a in range(m):
                 aw[0][a] = F[a]
                 aw[1][a] = F[a]
-                Fa, ca = _limit_rate(F[a], F[a], law.act_rate, law.limit)
+                Fa, ca = _limit(F[a], F[a], law.act_rate, law.limit)
                 F[a] = Fa
                 lim0 = lim0 or ca
             if lim0:
