@@ -343,22 +343,6 @@ def _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, m):  # pragma: no
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _law_at(k, b, law, E, P, Waf, xi, xn, lw, nz, ne):  # pragma: no cover - compiled
-    """The law at the new level ``k + 1`` (:func:`_prelude` on ``x = [P | e_{k+1} | 0 | 1]``)."""
-    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg = lw
-    m = law.m
-    xn[:nz] = P
-    for cc in range(ne):
-        xn[nz + cc] = E[k + 1, cc, b]
-    xn[nz + ne:nz + ne + m] = 0.0
-    xn[nz + ne + m] = 1.0
-    mr = law.meas
-    _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
-             (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS, lr,
-             law.noise)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
 def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - compiled
     """The new time level: ``z``, ``F``, ``c`` (and the measurements ``yn``) at ``k + 1``; returns whether a
     force was clipped or held at its limit."""
@@ -373,8 +357,17 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
         z[:] = P
         return False
     _full_columns(st, k, Waf, Wcf)
-    if m > 0:
-        _law_at(k, b, law, E, P, Waf, xi, xn, lw, nz, ne)
+    if m > 0:  # the law at the new level (written out here and in _actuated_level: the same lines as a helper
+        # taking the law bundle made every controlled crossing 15 % slower, bench_loop.py)
+        xn[:nz] = P
+        for cc in range(ne):
+            xn[nz + cc] = E[k + 1, cc, b]
+        xn[nz + ne:nz + ne + m] = 0.0
+        xn[nz + ne + m] = 1.0
+        mr = law.meas
+        _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
+                 (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS,
+                 lr, law.noise)
     cols = False  # Gc, LSc computed at this step (read only for airborne wheels)
     lim = -1.0 if law.passive else law.limit
     clipped = False
@@ -442,7 +435,15 @@ def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: 
         fixed[a] = False
     na = _airborne_at_prediction(k, b, E, ct, P, isair, A, fP, m)
     _full_columns(st, k, Waf, Wcf)
-    _law_at(k, b, law, E, P, Waf, xi, xn, lw, nz, ne)
+    xn[:nz] = P  # the law at the new level (as in _level)
+    for cc in range(ne):
+        xn[nz + cc] = E[k + 1, cc, b]
+    xn[nz + ne:nz + ne + m] = 0.0
+    xn[nz + ne + m] = 1.0
+    mr = law.meas
+    _prelude(law.D, law.idx, law.wts, mr.start, mr.end, mr.idx, mr.val, law.C, k + 1,
+             (k + 1) * law.mstride * (law.ny - law.nd), b, m, law.ny, law.nd, nz, ne, xn, Waf, xi, Dk, yp, Gm, LS, lr,
+             law.noise)
     aa = law.act_a
     sampled = law.sample[k + 1] and law.delay == 0
     cols = False
