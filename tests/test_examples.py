@@ -57,14 +57,30 @@ def test_every_example_states_what_it_shows():
         assert "What it shows:" in f.read_text().split("\n\n", 1)[0] or "What it shows:" in f.read_text()[:600], f.name
 
 
+def _terminal(monkeypatch):
+    """stderr a terminal and the progress line shown at once (off a terminal there is none: issue 22, item 7)."""
+    import sys
+
+    from vbikit import _progress
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    monkeypatch.setattr(_progress, "AFTER", 0.0)
+    monkeypatch.setattr(cli, "NOTICE_AFTER", 1e6)
+    monkeypatch.setenv("COLUMNS", "200")  # the whole line (a captured stderr has no terminal size)
+
+
+def _last_progress_line(err: str) -> str:
+    return [ln for ln in err.replace("\r", "\n").splitlines() if ln.startswith("optimize: PSO  [")][-1]
+
+
 def _last_progress_fitness(err: str) -> float:
-    lines = [ln for ln in err.splitlines() if ln.startswith("iteration ")]
-    return float(re.search(r"best fitness ([0-9.]+)", lines[-1]).group(1))
+    return float(re.search(r"best fitness ([0-9.]+)", _last_progress_line(err)).group(1))
 
 
-def test_half_car_optimize_is_feasible_and_beats_passive_and_its_start(tmp_path, capsys):
+def test_half_car_optimize_is_feasible_and_beats_passive_and_its_start(tmp_path, capsys, monkeypatch):
     """Every one of the six RMS below the passive half car's (feasible, H < 6), H below the scenario's
     weights', and the last progress line prints the fitness of the result (a 10 x 10 swarm)."""
+    _terminal(monkeypatch)
     out = tmp_path / "pso"
     res = _run(["optimize", "--config", EX / "half_car_optimize.toml", "--particles", "10", "--iterations", "10",
                 "--out", out], capsys)
@@ -72,12 +88,13 @@ def test_half_car_optimize_is_feasible_and_beats_passive_and_its_start(tmp_path,
     assert best["feasible"] and all(v < 1.0 for v in best["ratios"].values()), best["ratios"]
     assert best["fitness"] < 6.0 and best["fitness"] < best["start"]["fitness"]
     assert _last_progress_fitness(res.err) == pytest.approx(best["fitness"], abs=5e-6)
-    assert "(feasible)" in res.err.splitlines()[-1]
+    assert "10/10 iterations" in _last_progress_line(res.err) and "(feasible)" in _last_progress_line(res.err)
 
 
-def test_skyhook_comfort_beats_its_passive_car_within_the_damper(tmp_path, capsys):
+def test_skyhook_comfort_beats_its_passive_car_within_the_damper(tmp_path, capsys, monkeypatch):
     """The tuned skyhook's W_k comfort below the passive car's (the damper held at c_passive), travel and
     tire deflection no larger, c_sky within the damper's range; progress fitness = result's (6 x 3)."""
+    _terminal(monkeypatch)
     out = tmp_path / "sky"
     res = _run(["optimize", "--config", EX / "skyhook_comfort.toml", "--fitness", "comfort", "--particles", "6",
                 "--iterations", "3", "--out", out], capsys)

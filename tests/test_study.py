@@ -359,16 +359,25 @@ def test_plot_lines_and_bands_are_the_summary(serial, monkeypatch, tmp_path):
         max(mean[[0, 2]] + std[[0, 2]]))
 
 
-def test_progress_reports_cases_rate_and_time_left():
+def test_progress_reports_cases_rate_and_time_left(monkeypatch):
     import io
 
-    buf = io.StringIO()
-    p = StudyProgress(stream=buf, every_s=0.0)
+    monkeypatch.setenv("COLUMNS", "200")  # the width of a stream without a terminal size
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    clock = iter([0.0, 2.0, 6.0, 6.0]).__next__  # start, two updates, close
+    buf = Terminal()
+    p = StudyProgress(stream=buf, after=0.0, clock=clock, tick=0)
     p({"done": 6, "total": 12, "ran": 3, "skipped": 3, "elapsed": 2.0, "rate": 1.5, "remaining": 4.0})
-    p({"done": 12, "total": 12, "ran": 9, "skipped": 3, "elapsed": 6.0, "rate": 1.5, "remaining": 0.0})
-    lines = buf.getvalue().splitlines()
-    assert lines[0].startswith("6/12 cases (3 already done, skipped)") and "1.5 cases/s" in lines[0]
-    assert "left 4 s" in lines[0] and lines[1].startswith("12/12 cases")
+    p({"done": 9, "total": 12, "ran": 6, "skipped": 3, "elapsed": 6.0, "rate": 0.75, "remaining": 4.0})
+    p.line.close()
+    lines = [s.rstrip() for s in buf.getvalue().split("\r") if s.strip()]
+    assert lines[0] == "study  [######......] 6/12 cases  50%  elapsed 2 s, left ?  3 found done  1.5 cases/s"
+    # 3 cases in the 4 s since the first update: 3 more take 4 s
+    assert lines[1] == "study  [#########...] 9/12 cases  75%  elapsed 6 s, left 4 s  3 found done  0.8 cases/s"
+    assert buf.getvalue().endswith("\n")
 
 
 def test_study_parser_options():

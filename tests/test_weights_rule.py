@@ -73,12 +73,20 @@ def _controller_table(path):
     return tomllib.loads(path.read_text())["controller"]
 
 
-def test_best_toml_round_trip_quarter_car_lqr(tmp_path, capsys):
+def test_best_toml_round_trip_quarter_car_lqr(tmp_path, capsys, monkeypatch):
     """optimize (a tiny swarm) writes best.toml with the LQR keys only; ``simulate --config best.toml`` gives
     RMS whose ratios to the passive RMS of best.json sum to the reported fitness (1e-9)."""
     cfg = tmp_path / "q.toml"
     cfg.write_text(FAST + "[controller]\nkind = 'lqr'\nschedule = 'constant'\n")
     out = tmp_path / "pso"
+    import sys
+
+    from vbikit import _progress
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)  # the progress line is a terminal's
+    monkeypatch.setattr(_progress, "AFTER", 0.0)
+    monkeypatch.setattr(cli, "NOTICE_AFTER", 1e6)
+    monkeypatch.setenv("COLUMNS", "200")  # the whole line (a captured stderr has no terminal size)
     assert cli.main(["optimize", "--config", str(cfg), "--particles", "4", "--iterations", "2", "--landscape", "0",
                      "--out", str(out)]) == 0
     text = capsys.readouterr()
@@ -87,7 +95,7 @@ def test_best_toml_round_trip_quarter_car_lqr(tmp_path, capsys):
     assert set(ctrl) <= set(config.controller_keys("lqr")) and "c_sky" not in ctrl and "sensors" not in ctrl
     assert ctrl["kind"] == "lqr" and ctrl["weights"] == pytest.approx(best["weights"], rel=1e-15)
     # the progress line's last fitness is the result's
-    last = [ln for ln in text.err.splitlines() if ln.startswith("iteration 2/2")][-1]
+    last = [ln for ln in text.err.replace("\r", "\n").splitlines() if "2/2 iterations" in ln][-1]
     assert f"best fitness {best['fitness']:.5f}" in last
     assert cli.main(["simulate", "--config", str(out / "best.toml"), "--json"]) == 0
     rms = json.loads(capsys.readouterr().out)["rms"]

@@ -17,13 +17,13 @@ import math
 import os
 import re
 import sys
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from ._progress import Progress
 from .errors import AccuracyWarning, VbikitError
 
 __all__ = ["main"]
@@ -302,13 +302,17 @@ def _check_road_memory(s, m: float, args) -> None:
 
 # ------------------------------------------------------------------ simulate
 
-def run_case(s, store=True):
-    """Simulate one scenario: returns (plan, results, controller)."""
+def run_case(s, store=True, stage=None):
+    """Simulate one scenario: returns (plan, results, controller); ``stage(text)``, if given, is told what runs."""
     from . import config, simulate
 
+    if stage is not None:
+        stage("building the model")
     ctl = config.build_controller(s)  # first: a controller the vehicle cannot take is refused before any work
     plan = config.build_plan(s)
     road = config.build_road(s, plan)
+    if stage is not None:
+        stage("running the crossing")
     res = simulate.simulate(plan, road, ctl.feedback(plan), store=store)
     return plan, res, ctl
 
@@ -412,8 +416,9 @@ def cmd_simulate(args) -> int:
            else s.vehicle.build().matrices(gravity=False).n_wheels)
     _check_crossing_memory(s, "the crossing", histories=14 + 4 * len(s.simulation.positions) + 6 * (n_w - 1),
                            text=out is not None)
-    with _lock(out, args) if out is not None else contextlib.nullcontext():
-        return _simulate(args, s, out, metrics, plot_responses, sections)
+    with _lock(out, args) if out is not None else contextlib.nullcontext(), \
+            Progress("simulate", quiet=getattr(args, "quiet", False)) as line:  # stage names, after 2 s, on a terminal
+        return _simulate(args, s, out, metrics, plot_responses, sections, line)
 
 
 def _with_sections(s, sections, n: int):
@@ -478,27 +483,33 @@ def crossing_summary(plan, res, ctl, sections=None) -> tuple[dict, object]:
     return summ, env
 
 
-def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
+def _simulate(args, s, out, metrics, plot_responses, sections=None, line=None) -> int:
     from .files import FileSet
+
+    line = Progress("simulate", quiet=True) if line is None else line  # the progress line: ended before stdout
 
     # a non-finite result is reported below, in one line; the warnings of the run are shown only if it is not
     with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", AccuracyWarning)
-        plan, res, ctl = run_case(s)
+        plan, res, ctl = run_case(s, stage=lambda text: line.update(stage=text))
+        line.update(stage="summarising")
         summ, env = crossing_summary(plan, res, ctl, sections)
     # every parameter the crossing used (a smooth or measured road has no class or seed)
     summ["settings"] = _settings_block(s)  # an ideal support's k_t = inf written as "inf"
     summ["settings"]["simulation"]["dt"] = plan.dt
     _check_summary_finite(summ, s)
-    for w in caught:
-        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-    _contact_warning(summ)
-    if np.any(plan.system.modes.rigid) and plan.system.vehicle.load > 0:
-        print("vbikit: warning: the bridge has rigid-body modes (free supports) and carries a static load: it has "
-              "no equilibrium, so its displacements grow without bound", file=sys.stderr)
+    with line.paused():  # whole lines on stderr, the progress line below them
+        for w in caught:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        _contact_warning(summ)
+        if np.any(plan.system.modes.rigid) and plan.system.vehicle.load > 0:
+            print("vbikit: warning: the bridge has rigid-body modes (free supports) and carries a static load: it "
+                  "has no equilibrium, so its displacements grow without bound", file=sys.stderr)
     plotted = ("tire_force", "body_acceleration", "suspension_travel", "bridge_contact_displacement",
                "bridge_midspan_displacement")  # and their numbered copies (several wheels or vehicles)
     names = [n for b in plotted for n in res.histories if _split_numbered(n)[0] == b] if args.plot else []
+    if out is not None or args.plot:
+        line.update(stage=f"writing {'the files' if out is not None else 'the figures'}")
     if out is not None:  # the run's files as one set: staged, moved in together, manifest.json last
         with FileSet(out) as fs:
             fs.write_json("summary.json", summ)
@@ -510,7 +521,11 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None) -> int:
         folder = Path(PLOT_FOLDER)
         with _lock(folder, args, flag="--plot"), FileSet(folder) as fs:
             _write_plots(fs, names, res, ctl, env, plot_responses, _parts(s))
+        line.update(stage="done")
+        line.close()
         print(f"figures ({len(fs.names)}) written to {folder.resolve()}", file=sys.stderr if args.json else sys.stdout)
+    line.update(stage="done")
+    line.close()
     if args.json:
         from .files import strict_json_dumps
 
@@ -698,6 +713,11 @@ def _print_envelope(env: dict, out) -> None:
 
 # ------------------------------------------------------------------ parser
 
+#: ``--quiet``, the same on every command that runs crossings.
+_QUIET_HELP = ("no progress line or announcements on stderr (warnings and errors still); the progress line shows "
+               "only on a terminal, after 2 s")
+
+
 def _common(p, road=False, sim=False, ctrl=False):
     p.add_argument("--config", metavar="FILE", help="TOML scenario (defaults: the paper's case)")
     if road:
@@ -784,6 +804,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", action="store_true",
                    help=f"write time/frequency-domain figures (to --out, else to the folder ./{PLOT_FOLDER})")
+    p.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     p.add_argument("--envelope", type=int, metavar="N",
                    help="max/min of deck displacement, moment and shear at N sections and of the reactions, "
                         "beside the static envelope: the governing sections are printed, the full table written "
@@ -829,32 +850,31 @@ _EXTRA = []  # sub-command registrars added by later features
 # ------------------------------------------------------------------ optimize
 
 class _Progress:
-    """Progress bar on a terminal (iteration, best fitness, elapsed, remaining), plain lines otherwise."""
+    """The PSO's progress line on a terminal's stderr (``_progress.Progress``: iterations done, elapsed, time
+    left, the best particle's fitness and whether it is feasible); nothing off a terminal or when quiet.
 
-    def __init__(self, total: int, stream=None, every: int = 10):
+    A context manager (the line is ended with a newline on leaving); called as the PSO's callback.
+    """
+
+    def __init__(self, total: int, quiet: bool = False, stream=None, label: str = "optimize", **kw):
         self.total = total
-        self.stream = stream or sys.stderr
-        self.tty = self.stream.isatty()
-        self.every = every
+        self.line = Progress(label, total, "iterations", stream=stream, quiet=quiet, **kw)
+        self.line.update(stage="PSO")
 
     def __call__(self, it: int, state: dict):
-        el = state["elapsed"]
-        done = max(it - state.get("start_iteration", 0), 1)
-        rem = el / done * (self.total - it)
         # the fitness the result reports (tuning adds it; the PSO's cost ranks an infeasible particle n higher)
         if "best_fitness" in state:
             best = f"best fitness {state['best_fitness']:.5f} ({'feasible' if state['best_feasible'] else 'infeasible'})"
         else:
             best = f"best cost {state['best_cost']:.5f}"
-        msg = f"iteration {it}/{self.total}  {best}  elapsed {el:.1f} s  remaining {rem:.1f} s"
-        if self.tty:
-            w = 24
-            fill = int(w * it / self.total)
-            print(f"\r[{'#' * fill}{'.' * (w - fill)}] {msg}", end="", file=self.stream, flush=True)
-            if it == self.total:
-                print(file=self.stream)
-        elif it % self.every == 0 or it == self.total or it == 1:
-            print(msg, file=self.stream, flush=True)
+        self.line.update(it, detail=best)
+        return False
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.line.close()
         return False
 
 
@@ -904,13 +924,17 @@ def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, readi
     out.mkdir(parents=True, exist_ok=True)
     if run_info is not None:
         write_json(out / "run.json", run_info)
-    cb = None if quiet else _Progress(opts.iterations)
     preload_pyplot()  # the figures come after the swarm: import matplotlib while it runs
-    res = tuning.tune(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume, tag=tag)
+    with _Progress(opts.iterations, quiet=quiet) as cb:
+        res = tuning.tune(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume,
+                          tag=tag)
     if res.pso.stopped == "interrupted":
         return res, tuning_record(prob, res, opts, seed)
     # the result files as one set (files.FileSet: staged, moved in together, manifest.json last)
-    return res, write_tuning_files(out, s, prob, res, opts, seed, landscape_n=landscape_n).best
+    with Progress("optimize", quiet=quiet) as line:
+        line.update(stage=f"fitness landscape ({landscape_n} x {landscape_n}) and figures" if landscape_n else
+                    "figures")
+        return res, write_tuning_files(out, s, prob, res, opts, seed, landscape_n=landscape_n).best
 
 
 #: Largest ``optimize --landscape N`` (an N x N map: 40000 crossings, four times the default swarm's).
@@ -1024,7 +1048,8 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
     prob = tuning.hook_problem(s, kind, fitness=fitness, force_penalty=force_penalty)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
-    res = tuning.tune_hook(prob, opts, seed=seed, callback=None if quiet else _Progress(opts.iterations))
+    with _Progress(opts.iterations, quiet=quiet) as cb:
+        res = tuning.tune_hook(prob, opts, seed=seed, callback=cb)
     params = {k: float(v) for k, v in zip(prob.parameters, res.theta)}
     ratio_names = (("weighted_body_acceleration",) + tuning.RATIO_KEYS[1:]) if fitness == "comfort" else prob.keys
     best = {"controller": kind, "mode": prob.law.mode, "fitness_kind": fitness, "force_penalty": float(force_penalty),
@@ -1129,7 +1154,7 @@ def cmd_optimize(args) -> int:
     with _lock(out, args, "--resume" if args.resume is not None else "--out"):
         res, best = run_optimize(s, out, options["particles"], options["iterations"], options["pso_seed"],
                                  resume=args.resume is not None, landscape_n=options["landscape"],
-                                 run_info=run_info, tag=tag, **tuned)
+                                 quiet=args.quiet, run_info=run_info, tag=tag, **tuned)
     if res.pso.stopped == "interrupted":
         print(f"interrupted after iteration {res.pso.iterations}; the checkpoint in {out} is intact. "
               f"Resume with: vbikit optimize --resume {out}", file=sys.stderr)
@@ -1166,7 +1191,7 @@ def _cmd_optimize_hook(args) -> int:
         raise VbikitError(f"--force-penalty {args.force_penalty!r} must be a finite number >= 0 (per kN of RMS force)")
     with _lock(out, args, "--out"):
         best = run_optimize_hook(s, out, args.controller, fitness, args.particles, args.iterations, args.pso_seed,
-                                 force_penalty=args.force_penalty or 0.0)
+                                 quiet=args.quiet, force_penalty=args.force_penalty or 0.0)
     print(f"PSO of the {best['mode']} {best['controller']} ({fitness} fitness): {best['particles']} particles x "
           f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
     print("  " + ", ".join(f"{k} = {v:.4g} N s/m" for k, v in best["parameters"].items())
@@ -1226,7 +1251,8 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
     prob = tuning.multi_problem(s)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
-    res = tuning.tune_multi(prob, opts, seed=seed, callback=None if quiet else _Progress(opts.iterations))
+    with _Progress(opts.iterations, quiet=quiet) as cb:
+        res = tuning.tune_multi(prob, opts, seed=seed, callback=cb)
     c = prob.lqr
     weights = [float(x) for x in res.theta]
     best = {"controller": "lqr", "inputs": int(prob.plan.system.vehicle.actuators.shape[1]),
@@ -1286,7 +1312,7 @@ def _cmd_optimize_multi(args) -> int:
                                                                          "iterations": opts.iterations,
                                                           "pso_seed": seed}}
     with _lock(out, args, "--out"):
-        best = run_optimize_multi(s, out, opts.particles, opts.iterations, seed, run_info=run_info)
+        best = run_optimize_multi(s, out, opts.particles, opts.iterations, seed, quiet=args.quiet, run_info=run_info)
     print(f"PSO of the multi-input LQR ({best['inputs']} actuators; {best['reading']}, {best['design']}, "
           f"{best['schedule']}): {best['particles']} particles x {best['iterations']} iterations in "
           f"{best['elapsed_s']:.1f} s")
@@ -1324,6 +1350,7 @@ def _add_optimize(sub):
                         "tire-deflection limits")
     p.add_argument("--force-penalty", dest="force_penalty", type=float, metavar="P",
                    help="comfort fitness: added cost per kN of RMS actuator force (default 0)")
+    p.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     where = p.add_mutually_exclusive_group(required=True)  # the usage shows one of them is required
     where.add_argument("--out", metavar="DIR", help="output folder of a new run")
     where.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
@@ -1351,9 +1378,9 @@ def cmd_paper(args) -> int:
         if not os.access(rd, os.W_OK) or not os.access(rd.parent if str(rd.parent) else Path("."), os.W_OK):
             raise VbikitError(f"--readme {args.readme}: cannot be rewritten (no write permission)")
         _check_readme(rd, args.readme)
-    with _lock(out, args):
-        log = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
-        summ = run_paper(s, out, quick=args.quick, log=log)
+    with _lock(out, args), Progress("paper", unit="stages", quiet=args.quiet, eta=False) as line:
+        summ = run_paper(s, out, quick=args.quick, log=None if args.quiet else _paper_log(line))
+        line.update(line.total, detail="done")
     if args.readme:
         from .paper import update_readme
 
@@ -1365,6 +1392,18 @@ def cmd_paper(args) -> int:
     print(f"report written in {summ['elapsed_s']:.0f} s (with report.md, summary.json, figures/, pso/); open "
           f"{Path(summ['report']).resolve()}")
     return 0
+
+
+def _paper_log(line):
+    """The case study's log: each line written on stderr (above the progress line on a terminal); a phase's
+    announcement, ``[k/n] what``, moves the progress line to stage k - 1 of n done."""
+    def log(msg: str) -> None:
+        m = re.match(r"\[(\d+)/(\d+)\] (.*)", msg)
+        if m:
+            line.update(int(m.group(1)) - 1, total=int(m.group(2)), detail=m.group(3))  # (cut on a narrow one)
+        line.write(msg)
+
+    return log
 
 
 def _check_readme(rd: Path, given: str) -> None:
@@ -1392,7 +1431,7 @@ def _add_paper(sub):
     p.add_argument("--out", metavar="DIR", default="results/paper")
     p.add_argument("--quick", action="store_true", help="small swarm and few seeds (about 30 s)")
     p.add_argument("--readme", metavar="README.md", help="also rewrite the results section of this README")
-    p.add_argument("--quiet", action="store_true", help="no phase announcements or PSO progress")
+    p.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     p.set_defaults(func=cmd_paper)
 
 
@@ -1413,46 +1452,33 @@ def _is_number(v) -> bool:
     return isnum(v)
 
 class StudyProgress:
-    """Progress bar on a terminal (cases done, rate, time left), plain lines otherwise."""
+    """The study's progress line on a terminal's stderr (``_progress.Progress``: cases done, elapsed, time left,
+    the rate); nothing off a terminal or when quiet. A context manager; called as ``run_study``'s ``progress``.
 
-    def __init__(self, stream=None, every_s: float = 10.0):
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.every_s = every_s
-        self._last = -math.inf
-        self._first = True
+    Parameters
+    ----------
+    stream : file-like, optional
+        Default ``sys.stderr``.
+    quiet : bool
+    **kw
+        Passed to ``_progress.Progress`` (``after``, ``clock``, ``tick``).
+    """
+
+    def __init__(self, stream=None, quiet: bool = False, **kw):
+        self.line = Progress("study", unit="cases", stream=stream, quiet=quiet, **kw)
 
     def __call__(self, st: dict) -> None:
-        done, total = st["done"], st["total"]
-        rate = st["rate"]
-        msg = f"{done}/{total} cases"
-        if st["skipped"] and self._first:
-            msg += f" ({st['skipped']} already done, skipped)"
-        if rate:
-            msg += f"  {rate:.1f} cases/s  elapsed {_hms(st['elapsed'])}  left {_hms(st['remaining'])}"
-        self._first = False
-        if self.tty:
-            w = 24
-            fill = int(w * done / total) if total else w
-            print(f"\r[{'#' * fill}{'.' * (w - fill)}] {msg}\033[K", end="", file=self.stream, flush=True)
-            if done == total:
-                print(file=self.stream, flush=True)
-            return
-        now = time.monotonic()
-        if done == total or now - self._last >= self.every_s:
-            self._last = now
-            print(msg, file=self.stream, flush=True)
+        detail = [f"{st['skipped']} found done"] if st["skipped"] else []
+        if st["rate"]:
+            detail.append(f"{st['rate']:.1f} cases/s")
+        self.line.update(st["done"], total=st["total"], detail="  ".join(detail))
 
+    def __enter__(self):
+        return self
 
-def _hms(s) -> str:
-    if s is None or not math.isfinite(s):
-        return "?"
-    s = int(round(s))
-    if s < 60:
-        return f"{s} s"
-    if s < 3600:
-        return f"{s // 60} min {s % 60:02d} s"
-    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+    def __exit__(self, *exc):
+        self.line.close()
+        return False
 
 
 # ------------------------------------------------------------------ plots
@@ -1511,16 +1537,14 @@ def cmd_study(args) -> int:
             plots.append(out / name)
 
     try:
-        with _lock(out, args):
-            if not args.quiet:
-                print(f"study {args.study}: {len(st.points)} point{'s' if len(st.points) != 1 else ''} x {st.seeds} "
-                      f"seed{'s' if st.seeds != 1 else ''} = {st.n_cases} cases in {n_chunks} "
-                      f"chunk{'s' if n_chunks != 1 else ''}, {mode}", file=sys.stderr, flush=True)
+        with _lock(out, args), StudyProgress(quiet=args.quiet) as bar:  # the line ended before anything below
+            bar.line.write(f"study {args.study}: {len(st.points)} point{'s' if len(st.points) != 1 else ''} x "
+                           f"{st.seeds} seed{'s' if st.seeds != 1 else ''} = {st.n_cases} cases in {n_chunks} "
+                           f"chunk{'s' if n_chunks != 1 else ''}, {mode}")
             run = st_mod.run_study(st, out, workers=args.workers, scheduler=args.scheduler,
-                                   progress=None if args.quiet else StudyProgress(), also=plot_into)
+                                   progress=bar if bar.line.enabled else None, also=plot_into)
     except KeyboardInterrupt:  # the finished chunks are on disk: the re-run resumes exactly
-        tty = not args.quiet and sys.stderr.isatty()  # end the progress line first
-        print(f"{chr(10) if tty else ''}vbikit: interrupted; re-run the same command to resume (finished chunks "
+        print("vbikit: interrupted; re-run the same command to resume (finished chunks "
               f"are kept in {out / 'chunks'})", file=sys.stderr)
         return 130
     if not run.complete:  # pragma: no cover - only with max_chunks
@@ -1614,7 +1638,7 @@ def add_study_parser(sub) -> None:
     p.add_argument("--plot", nargs="+", action="extend", metavar="METRIC[:AXIS]",
                    help="plot a metric (a results.csv column, e.g. wk_rms_body_acceleration) against an axis "
                         "(default: the first numeric one), one line per value of the other axes, band = +/- std")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--quiet", action="store_true", help=_QUIET_HELP)
     p.set_defaults(func=cmd_study)
 
 
@@ -1711,7 +1735,7 @@ def _first_run_notice(args):
         return None
     if kernels_cached():
         return None
-    t = threading.Timer(NOTICE_AFTER, lambda: print("vbikit: compiling the time-stepping kernels (first run only: "
+    t = threading.Timer(NOTICE_AFTER, lambda: print("\r\033[Kvbikit: compiling the time-stepping kernels (first run only: "
                                                     "about 1-2 min on 2 cores; later runs use numba's cache)",
                                                     file=sys.stderr, flush=True))
     t.daemon = True
