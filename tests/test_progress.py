@@ -246,3 +246,14 @@ def test_paper_log_moves_the_line_by_phase():
 def test_quiet_is_an_option_of_every_command_that_runs_crossings(command):
     sp = cli.build_parser()._subparsers._group_actions[0].choices[command]
     assert "--quiet" in sp.option_names()
+
+
+def test_a_broken_stderr_turns_the_line_off_without_an_error():
+    class Broken(Terminal):
+        def write(self, s):
+            raise BrokenPipeError(32, "Broken pipe")
+
+    with Progress("study", 4, stream=Broken(), after=0.0, tick=0) as p:
+        p.update(1)
+        assert not p.enabled
+        p.update(2)

@@ -321,7 +321,9 @@ def test_cli_runs_resumes_and_plots(serial, study_file, tmp_path, capsys):
     assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
     for name in ("wk_rms_body_acceleration_vs_simulation.speed.png", "rms_tire_force_vs_controller.kind.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "12 computed now" in cap.out and "12/12 cases" in cap.err
+    # off a terminal stderr has the banner only (the progress line is a terminal's: test_progress.py)
+    assert "12 computed now" in cap.out and cap.err.splitlines() == [
+        f"study {study_file}: 4 points x 3 seeds = 12 cases in 4 chunks, serially"]
     assert {"study.json", "manifest.json"} <= set(strict_load_all(out))  # strict JSON: no NaN or Infinity
     # the table's forces in kN (summary.csv stays SI)
     head = next(i for i, ln in enumerate(cap.out.splitlines()) if "RMS tire force (kN)" in ln)

@@ -118,7 +118,7 @@ class Progress:
 
     def update(self, done: int | None = None, total: int | None = None, stage: str | None = None,
                detail: str | None = None) -> None:
-        """Record progress and redraw when due.
+        """Record progress and redraw (once the run has lasted ``after`` s).
 
         Parameters
         ----------
@@ -127,7 +127,7 @@ class Progress:
         total : int, optional
             A new total.
         stage : str, optional
-            What runs now (a stage change redraws at once).
+            What runs now.
         detail : str, optional
             Text after the numbers (e.g. the best fitness).
         """
@@ -214,8 +214,12 @@ class Progress:
             if len(text) <= cols:
                 break
         text = text if len(text) <= cols else text[:max(cols - 3, 0)] + "..."
-        self.stream.write("\r" + text + " " * max(self._width - len(text), 0))
-        self.stream.flush()
+        try:
+            self.stream.write("\r" + text + " " * max(self._width - len(text), 0))
+            self.stream.flush()
+        except (OSError, ValueError):  # a closed or broken stderr: no line rather than a traceback from a thread
+            self.enabled = False
+            return
         self._width = len(text)
         self.shown = self._drawn = True
 
