@@ -42,8 +42,10 @@ def _segments(text: str) -> list[str]:
 def _screen(text: str) -> list[str]:
     """What a terminal shows at the end: a carriage return moves to column 0, later text overwrites."""
     lines, cur, col = [], [], 0
-    for ch in text:
-        if ch == "\r":
+    for ch in text.replace("\033[K", "\0"):  # ESC [ K: erase from the cursor to the end of the line
+        if ch == "\0":
+            del cur[col:]
+        elif ch == "\r":
             col = 0
         elif ch == "\n":
             lines.append("".join(cur).rstrip())
@@ -257,3 +259,14 @@ def test_a_broken_stderr_turns_the_line_off_without_an_error():
         p.update(1)
         assert not p.enabled
         p.update(2)
+
+
+def test_a_warning_during_the_run_takes_the_progress_lines_place(monkeypatch, capsys):
+    """The CLI's warnings (cli._show_warning, its warnings.showwarning) erase a progress line drawn there."""
+    _terminal(monkeypatch)
+    with Progress("study", 4, "cases", tick=0) as p:  # sys.stderr, the captured one that says it is a terminal
+        p.update(1, detail="x" * 60)
+        cli._show_warning(UserWarning("short"), UserWarning, "f", 1)
+        p.update(2)
+    err = capsys.readouterr().err
+    assert _screen(err) == ["vbikit: warning: short", _segments(err)[-1]] and "2/4 cases" in _screen(err)[-1]

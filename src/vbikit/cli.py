@@ -1689,8 +1689,11 @@ def _parse(ap: _Parser, argv: list) -> argparse.Namespace:
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
-    """Warnings as one line on stderr: ``vbikit: warning: ...``."""
-    print(f"vbikit: warning: {message}", file=sys.stderr)
+    """Warnings as one line on stderr: ``vbikit: warning: ...`` (on a terminal, in place of a progress line
+    drawn there, which is drawn again below it)."""
+    from ._progress import on_terminal
+
+    print(f"{ERASE_LINE if on_terminal(sys.stderr) else ''}vbikit: warning: {message}", file=sys.stderr)
 
 
 def _deprecated_seed(args) -> None:
@@ -1706,6 +1709,8 @@ def _deprecated_seed(args) -> None:
         setattr(args, old, None)
 
 
+#: Carriage return and erase to the end of the line (ANSI): a line written in place of a progress line.
+ERASE_LINE = "\r\033[K"
 #: Commands that run crossings (compiled kernels), and how long after their start the first-run notice shows.
 _COMPILING = ("simulate", "study", "optimize", "paper")
 NOTICE_AFTER = 3.0
@@ -1735,7 +1740,7 @@ def _first_run_notice(args):
         return None
     if kernels_cached():
         return None
-    t = threading.Timer(NOTICE_AFTER, lambda: print("\r\033[Kvbikit: compiling the time-stepping kernels (first run only: "
+    t = threading.Timer(NOTICE_AFTER, lambda: print(f"{ERASE_LINE}vbikit: compiling the time-stepping kernels (first run only: "
                                                     "about 1-2 min on 2 cores; later runs use numba's cache)",
                                                     file=sys.stderr, flush=True))
     t.daemon = True
