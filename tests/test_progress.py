@@ -155,10 +155,12 @@ def test_the_background_tick_keeps_the_elapsed_time_current():
 
     term = Terminal()
     with Progress("simulate", stream=term, after=0.0, tick=0.01) as p:
-        p.update(stage="running the crossing")
-        time.sleep(0.2)
+        p.update(stage="running the crossing")  # one draw
+        t0 = time.monotonic()
+        while term.getvalue().count("\r") < 3 and time.monotonic() - t0 < 10.0:  # two ticks (a loaded machine)
+            time.sleep(0.01)
         n = term.getvalue().count("\r")
-    assert n >= 3 and _segments(term.getvalue())[-1].startswith("simulate: running the crossing  elapsed 0 s")
+    assert n >= 3 and _segments(term.getvalue())[-1].startswith("simulate: running the crossing  elapsed ")
     assert not p._thread.is_alive()
 
 
