@@ -219,13 +219,14 @@ def test_study_line_counts_cases_and_off_a_terminal_only_the_banner(tmp_path, mo
     capsys.readouterr()
     assert cli.main(["study", str(f), "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
-    seg = _segments(err)
-    assert seg[0].startswith(f"study {f}: 2 points x 2 seeds = 4 cases in 4 chunks")
-    assert "4/4 cases 100%" in seg[-1] and err.endswith("\n")
+    screen = _screen(err)  # the banner, then the line (ended)
+    banner = f"study {f}: 2 points x 2 seeds = 4 cases in 4 chunks, serially"
+    assert len(screen) == 2 and screen[0] == banner and err.endswith("\n")
+    assert screen[1].startswith("study  [############] 4/4 cases 100%  elapsed ") and "cases/s" in screen[1]
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     assert cli.main(["study", str(f), "--out", str(tmp_path / "b")]) == 0
     err = capsys.readouterr().err
-    assert "\r" not in err and err.splitlines() == [seg[0]]
+    assert "\r" not in err and err.splitlines() == [banner]
     assert cli.main(["study", str(f), "--out", str(tmp_path / "c"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
 
