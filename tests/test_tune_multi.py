@@ -140,10 +140,11 @@ def test_cli_optimize_half_car(tmp_path, capsys):
     assert code == 0
     for k, v in best["ratios"].items():  # (the passive RMS at the controlled time step, as the fitness's)
         assert active[k] / best["passive_rms"][k] == pytest.approx(v, rel=1e-9)
-    # no resume for the multi-input tuning: one line, exit 2
-    code = cli.main(["optimize", "--resume", str(out)])
-    err = capsys.readouterr().err.strip()
-    assert code == 2 and "does not resume" in err and len(err.splitlines()) == 1
+    # the multi-input tuning resumes (tests/test_resume_all.py): a finished run resumed gives the same best
+    assert cli.main(["optimize", "--resume", str(out)]) == 0
+    again = json.loads((out / "best.json").read_text())
+    again.pop("elapsed_s"), best.pop("elapsed_s")
+    assert again == best
 
 
 def test_quarter_car_takes_three_weights():

@@ -18,7 +18,9 @@ import os
 import re
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -965,8 +967,34 @@ def _check_pso_flags(args, s) -> None:
                           f"vectors alone take {format_bytes(8.0 * 4 * float(n) ** 2)}; give at most {MAX_LANDSCAPE}")
 
 
-def _stored_run(args, out: Path):
-    """The scenario and options stored in ``out/run.json``; options given now must agree with them."""
+#: The hook laws ``optimize --controller`` tunes the damping of.
+_HOOK_LAWS = ("skyhook", "groundhook", "hybrid")
+#: Format of ``run.json`` of a multi-input LQR tuning of vbikit before every tuning resumed (such a run
+#: did not write a checkpoint); a tuning now writes :data:`RUN_FORMAT` whatever it tunes.
+MULTI_RUN_FORMAT = "vbikit.optimize.multi/1"
+
+
+def _tuning_kind(controller: str, s) -> str:
+    """What ``optimize`` tunes for ``--controller`` (stored in run.json) on scenario ``s``: ``"weights"`` (the
+    LQR or LQG weights of a quarter car), ``"hook"`` (a hook law's damping) or ``"multi"`` (the multi-input LQR
+    weights of one vehicle with an actuator per axle). A new run and a resumed one dispatch alike."""
+    from . import config
+
+    if controller in _HOOK_LAWS:
+        return "hook"
+    if len(s.fleet) == 1 and config.vehicle_model(s)[1] != "quarter-car":
+        return "multi"
+    return "weights"
+
+
+def _tuning_what(controller: str, kind: str) -> str:
+    """The tuning in words, for messages: ``"a tuning of the multi-input LQR weights"``."""
+    return {"hook": f"a tuning of the {controller} law's damping", "multi": "a tuning of the multi-input LQR weights",
+            "weights": f"a tuning of the {controller.upper()} weights"}[kind]
+
+
+def _read_run(args, out: Path):
+    """The scenario, options and whole record stored in ``out/run.json`` (format and tag checked)."""
     from . import config
 
     run_file = out / "run.json"
@@ -978,6 +1006,9 @@ def _stored_run(args, out: Path):
             raise ValueError("not a JSON object")
     except (ValueError, UnicodeDecodeError) as e:
         raise VbikitError(f"--resume {args.resume}: run.json is damaged ({e}); start a new run with --out") from None
+    if saved.get("format") == MULTI_RUN_FORMAT:
+        raise VbikitError(f"--resume {args.resume}: run.json is of a multi-input LQR tuning written by an earlier "
+                          "vbikit, which kept no checkpoint; start a new run with --out")
     if saved.get("format") != RUN_FORMAT:
         raise VbikitError(f"--resume {args.resume}: run.json has format {saved.get('format')!r}, not {RUN_FORMAT!r} "
                           "(written by another vbikit version?); start a new run with --out")
@@ -990,7 +1021,13 @@ def _stored_run(args, out: Path):
     except (KeyError, TypeError, ValueError, VbikitError) as e:
         raise VbikitError(f"--resume {args.resume}: run.json is damaged ({type(e).__name__}: {e}); "
                           "start a new run with --out") from None
-    # options given now: each must agree with the stored run
+    return stored, options, saved
+
+
+def _check_resume_flags(args, stored, options) -> None:
+    """Options given with ``--resume`` must agree with the stored run (its swarm options and scenario)."""
+    from . import config
+
     for attr, flag in _RUN_OPTIONS:
         v = getattr(args, attr, None)
         if v is not None and v != options[attr]:
@@ -1006,6 +1043,12 @@ def _stored_run(args, out: Path):
             raise VbikitError(f"--resume {args.resume}: {' '.join(given)} give{'s' if len(given) == 1 else ''} "
                               f"{shown}{f' and {len(diff) - 3} more' if len(diff) > 3 else ''}, contradicting the "
                               "stored scenario; leave them out to resume, or start a new run with --out")
+
+
+def _stored_run(args, out: Path):
+    """The scenario and options stored in ``out/run.json``; options given now must agree with them."""
+    stored, options, saved = _read_run(args, out)
+    _check_resume_flags(args, stored, options)
     return stored, options, saved
 
 
@@ -1020,7 +1063,7 @@ def _flat_dict(d, prefix=""):
 
 
 def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, iterations=None, seed=None,
-                      quiet=False, force_penalty: float = 0.0) -> dict:
+                      quiet=False, force_penalty: float = 0.0, resume: bool = False, run_info=None, tag: str = ""):
     """``vbikit optimize --controller skyhook|groundhook|hybrid``: the PSO of the law's damping
     (``tuning.tune_hook``); ``best.json``, ``best.toml`` and ``history.csv`` written as one set.
 
@@ -1036,20 +1079,30 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
         No progress lines.
     force_penalty : float
         Comfort fitness: cost per kN of RMS actuator force, 1/kN.
+    resume : bool
+        Continue from ``out/checkpoint.npz``.
+    run_info : dict, optional
+        Written to ``out/run.json`` once the problem is built; ``tag`` identifies the run in the checkpoint.
 
     Returns
     -------
-    dict
-        What ``best.json`` holds.
+    (tuning.TuningResult, dict or None)
+        The PSO's result and what ``best.json`` holds (None when the run was interrupted: no result files).
     """
     from . import config, report, tuning
-    from .files import FileSet
+    from .files import FileSet, write_json
 
     prob = tuning.hook_problem(s, kind, fitness=fitness, force_penalty=force_penalty)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
+    out.mkdir(parents=True, exist_ok=True)
+    if run_info is not None:
+        write_json(out / "run.json", run_info)
     with _Progress(opts.iterations, quiet=quiet) as cb:
-        res = tuning.tune_hook(prob, opts, seed=seed, callback=cb)
+        res = tuning.tune_hook(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume,
+                               tag=tag)
+    if res.pso.stopped == "interrupted":
+        return res, None
     params = {k: float(v) for k, v in zip(prob.parameters, res.theta)}
     ratio_names = (("weighted_body_acceleration",) + tuning.RATIO_KEYS[1:]) if fitness == "comfort" else prob.keys
     best = {"controller": kind, "mode": prob.law.mode, "fitness_kind": fitness, "force_penalty": float(force_penalty),
@@ -1068,7 +1121,7 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
         fs.write_text("history.csv", "\n".join(rows) + "\n")
         fs.write_text("best.toml", f"# written by vbikit {__version__}: the tuned {kind} law and every parameter "
                       "of the run\n" + config.to_toml(best_s, full=True))
-    return best
+    return res, best
 
 
 def _improves(fitness: str, ratios) -> bool:
@@ -1087,9 +1140,9 @@ def _verdict(best: dict) -> str:
     return "feasible, but no better than the passive car in its objective"
 
 
-def _tuning_choice(args, stored=None) -> dict:
-    """``--controller``, ``--fitness``, ``--force-penalty`` of a weight tuning (LQR, LQG), checked before any work;
-    on ``--resume`` those stored in run.json, which the options given now must agree with."""
+def _tuning_choice(args, stored=None, what: str = "") -> dict:
+    """``--controller``, ``--fitness``, ``--force-penalty`` of a tuning, checked before any work; on ``--resume``
+    those stored in run.json (``what``: the stored tuning in words), which the options given now must agree with."""
     given = {"controller": getattr(args, "controller", None), "fitness": getattr(args, "fitness", None),
              "force_penalty": getattr(args, "force_penalty", None)}
     flags = {"controller": "--controller", "fitness": "--fitness", "force_penalty": "--force-penalty"}
@@ -1097,8 +1150,9 @@ def _tuning_choice(args, stored=None) -> dict:
         run = {k: stored.get(k, v) for k, v in _TUNING_DEFAULTS.items()}
         for k, v in given.items():
             if v is not None and v != run[k]:
+                of = f", {what}" if k == "controller" and what else ""
                 raise VbikitError(f"--resume {args.resume}: {flags[k]} {v} contradicts the stored run "
-                                  f"({flags[k]} {run[k]}); leave it out to resume, or start a new run with --out")
+                                  f"({flags[k]} {run[k]}{of}); leave it out to resume, or start a new run with --out")
         return run
     run = {k: _TUNING_DEFAULTS[k] if v is None else v for k, v in given.items()}
     if run["force_penalty"] and run["fitness"] != "comfort":
@@ -1111,54 +1165,82 @@ def _tuning_choice(args, stored=None) -> dict:
     return run
 
 
-def cmd_optimize(args) -> int:
+# Each kind of tuning (_tuning_kind): the options given now that it refuses, its scenario check, its memory
+# check, its run and its summary on stdout. cmd_optimize does the rest alike for all: run.json (the scenario,
+# the swarm options, --controller/--fitness/--force-penalty and a tag), the checkpoint, --resume.
+
+def _weights_flags(args, controller: str) -> None:
+    pass  # --schedule with the LQG: _tuning_choice
+
+
+def _hook_flags(args, controller: str) -> None:
+    for flag, attr in (("--reading", "reading"), ("--design", "design"), ("--schedule", "schedule")):
+        if getattr(args, attr, None) is not None:
+            raise VbikitError(f"{flag} is an LQR option; --controller {controller} has none")
+    if getattr(args, "landscape", None):
+        raise VbikitError(f"--landscape: the {controller} tuning has no weight-ratio map; leave it out")
+
+
+def _multi_flags(args, controller: str) -> None:
+    if args.fitness not in (None, "H"):
+        raise VbikitError(f"--fitness {args.fitness}: the multi-input LQR tuning uses the generalised H")
+    if controller == "lqg":
+        raise VbikitError("--controller lqg: the LQG's weights are tuned on a quarter car (on a vehicle with several "
+                          "actuators the LQG simulates, with design = 'vehicle', but is not tuned); a vehicle with "
+                          "several actuators tunes the multi-input LQR (--controller lqr)")
+    if getattr(args, "force_penalty", None) is not None:
+        raise VbikitError("--force-penalty: a term of the comfort fitness, which the multi-input LQR tuning does not "
+                          "have; bound the force with [controller] force_limit")
+    if getattr(args, "landscape", None):
+        raise VbikitError("--landscape: the multi-input LQR tuning has no weight-ratio map; leave it out")
+
+
+def _weights_scenario(s, tuned) -> None:
     from . import config
 
-    if getattr(args, "controller", None) is None and args.resume is None and args.out is not None:
-        kind = _scenario(args).controller.kind  # a config that names a tunable controller tunes that one
-        if kind in ("lqg", "skyhook", "groundhook", "hybrid"):
-            args.controller = kind
-    if getattr(args, "controller", None) not in (None, "lqr", "lqg"):
-        return _cmd_optimize_hook(args)
-    if _is_multi_input(args):
-        return _cmd_optimize_multi(args)
-    if args.resume is None and args.out is None:
-        raise VbikitError("give --out DIR (or --resume DIR to continue an interrupted run)")
-    if args.resume is not None and args.out is not None:
-        raise VbikitError("give --out DIR for a new run or --resume DIR to continue one, not both")
-    out = _out_path(args.resume, "--resume") if args.resume is not None else _out_path(args.out)
-    if args.resume is not None:
-        if not out.is_dir():
-            raise VbikitError(f"--resume {args.resume}: no such folder; start a run with --out {args.resume}")
-        s, options, _ = _stored_run(args, out)
-        tuned = _tuning_choice(args, options)
-    else:
-        tuned = _tuning_choice(args)
-        s = _scenario(args)
-        config.check_one_quarter_car(s, "vbikit optimize", actuator=True)
-        _check_pso_flags(args, s)
-        opts = s.pso.options(args.particles, args.iterations)
-        options = {"particles": opts.particles, "iterations": opts.iterations,
-                   "pso_seed": s.pso.seed if args.pso_seed is None else args.pso_seed,
-                   "landscape": 25 if args.landscape is None else args.landscape}
-        options.update({k: v for k, v in tuned.items() if v != _TUNING_DEFAULTS[k]})
+    config.check_one_quarter_car(s, "vbikit optimize", actuator=True)
+
+
+def _hook_scenario(s, tuned) -> None:
+    from .tuning import check_hook_scenario
+
+    check_hook_scenario(s, "vbikit optimize", tuned["fitness"])
+
+
+def _multi_scenario(s, tuned) -> None:
+    from .tuning import check_multi_input
+
+    check_multi_input(s, "vbikit optimize")
+
+
+def _pso_memory(s, options, tuned) -> None:
     n_seeds = 1 if (s.road.file is not None or s.road.smooth) else max(1, len(s.pso.road_seeds))
     batch = max(options["particles"], 100 if options["landscape"] else 0)  # the landscape runs 100 at a time
     _check_crossing_memory(s, f"a PSO iteration ({batch} weight vectors x {n_seeds} road seeds)",
                            batch=batch * n_seeds, histories=int(tuned["fitness"] == "comfort"), controlled=True)
-    scen = config.to_dict(s)
-    tag = _run_tag(scen, options)
-    run_info = None if args.resume is not None else {
-        "format": RUN_FORMAT, "vbikit": __version__, "command": _command_line(args), "scenario": _json_inputs(scen),
-        "options": options, "tag": tag}
-    with _lock(out, args, "--resume" if args.resume is not None else "--out"):
-        res, best = run_optimize(s, out, options["particles"], options["iterations"], options["pso_seed"],
-                                 resume=args.resume is not None, landscape_n=options["landscape"],
-                                 quiet=args.quiet, run_info=run_info, tag=tag, **tuned)
-    if res.pso.stopped == "interrupted":
-        print(f"interrupted after iteration {res.pso.iterations}; the checkpoint in {out} is intact. "
-              f"Resume with: vbikit optimize --resume {out}", file=sys.stderr)
-        return 130
+
+
+def _no_memory_check(s, options, tuned) -> None:
+    pass  # a hook law's crossings: as many as the swarm's particles, estimated by the scenario check
+
+
+def _weights_run(s, out, options, tuned, resume, run_info, tag, quiet):
+    return run_optimize(s, out, options["particles"], options["iterations"], options["pso_seed"], resume=resume,
+                        landscape_n=options["landscape"], quiet=quiet, run_info=run_info, tag=tag, **tuned)
+
+
+def _hook_run(s, out, options, tuned, resume, run_info, tag, quiet):
+    return run_optimize_hook(s, out, tuned["controller"], tuned["fitness"], options["particles"],
+                             options["iterations"], options["pso_seed"], quiet=quiet,
+                             force_penalty=tuned["force_penalty"], resume=resume, run_info=run_info, tag=tag)
+
+
+def _multi_run(s, out, options, tuned, resume, run_info, tag, quiet):
+    return run_optimize_multi(s, out, options["particles"], options["iterations"], options["pso_seed"], quiet=quiet,
+                              run_info=run_info, resume=resume, tag=tag)
+
+
+def _weights_report(best, out, options) -> None:
     r = best["ratios"]
     print(f"PSO-{best['controller'].upper()} ({best['reading']}, {best['design']}, {best['schedule']}): "
           f"{best['particles']} particles x "
@@ -1169,65 +1251,106 @@ def cmd_optimize(args) -> int:
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in r.items()))
     files = "best.json, best.toml, history.csv, convergence.png" + (", landscape.csv, landscape.png" if options["landscape"] else "")
     print(f"results written to {out} ({files})")
-    return 0
 
 
-def _cmd_optimize_hook(args) -> int:
-    if args.resume is not None:
-        raise VbikitError(f"--resume: only the LQR tuning resumes; run --controller {args.controller} again with --out")
-    for flag, attr in (("--reading", "reading"), ("--design", "design"), ("--schedule", "schedule")):
-        if getattr(args, attr, None) is not None:
-            raise VbikitError(f"{flag} is an LQR option; --controller {args.controller} has none")
-    from .tuning import check_hook_scenario
-
-    out = _out_path(args.out)
-    s = _scenario(args)
-    fitness = args.fitness or "H"
-    check_hook_scenario(s, "vbikit optimize", fitness)
-    _check_pso_flags(args, s)
-    if args.force_penalty and fitness != "comfort":
-        raise VbikitError(f"--force-penalty {args.force_penalty:g}: a term of the comfort fitness; give --fitness comfort")
-    if args.force_penalty is not None and not (math.isfinite(args.force_penalty) and args.force_penalty >= 0):
-        raise VbikitError(f"--force-penalty {args.force_penalty!r} must be a finite number >= 0 (per kN of RMS force)")
-    with _lock(out, args, "--out"):
-        best = run_optimize_hook(s, out, args.controller, fitness, args.particles, args.iterations, args.pso_seed,
-                                 quiet=args.quiet, force_penalty=args.force_penalty or 0.0)
-    print(f"PSO of the {best['mode']} {best['controller']} ({fitness} fitness): {best['particles']} particles x "
-          f"{best['iterations']} iterations in {best['elapsed_s']:.1f} s")
+def _hook_report(best, out, options) -> None:
+    print(f"PSO of the {best['mode']} {best['controller']} ({best['fitness_kind']} fitness): {best['particles']} "
+          f"particles x {best['iterations']} iterations in {best['elapsed_s']:.1f} s")
     print("  " + ", ".join(f"{k} = {v:.4g} N s/m" for k, v in best["parameters"].items())
           + f"; fitness {best['fitness']:.5f} ({_verdict(best)}): "
           + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
     if "c_passive" in best:
         print(f"  passive reference: the same car with its damper held at c_passive = {best['c_passive']:.4g} N s/m")
     print(f"results written to {out} (best.json, best.toml, history.csv)")
+
+
+def _multi_report(best, out, options) -> None:
+    print(f"PSO of the multi-input LQR ({best['inputs']} actuators; {best['reading']}, {best['design']}, "
+          f"{best['schedule']}): {best['particles']} particles x {best['iterations']} iterations in "
+          f"{best['elapsed_s']:.1f} s")
+    print("  weights " + ", ".join(f"{k} {v:.4g}" for k, v in best["weights"].items())
+          + f"; fitness H = {best['fitness']:.5f} ({_verdict(best)}; "
+          f"scenario's weights: {best['start']['fitness']:.5f})")
+    print("  " + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
+    print(f"results written to {out} (best.json, best.toml, history.csv)")
+
+
+class _Tuning(NamedTuple):
+    """One kind of ``optimize`` tuning: ``flags(args, controller)`` refuses the options given now that it does
+    not take, ``scenario(s, tuned)`` the scenario, ``memory(s, options, tuned)`` a swarm that would not fit;
+    ``run(s, out, options, tuned, resume, run_info, tag, quiet) -> (TuningResult, best or None)`` tunes
+    (checkpoint ``out/checkpoint.npz``), ``report(best, out, options)`` prints the summary."""
+
+    flags: Callable
+    scenario: Callable
+    memory: Callable
+    run: Callable
+    report: Callable
+
+
+_TUNINGS = {
+    "weights": _Tuning(_weights_flags, _weights_scenario, _pso_memory, _weights_run, _weights_report),
+    "hook": _Tuning(_hook_flags, _hook_scenario, _no_memory_check, _hook_run, _hook_report),
+    "multi": _Tuning(_multi_flags, _multi_scenario, _pso_memory, _multi_run, _multi_report),
+}
+
+
+def cmd_optimize(args) -> int:
+    from . import config
+
+    if getattr(args, "controller", None) is None and args.resume is None and args.out is not None:
+        kind = _scenario(args).controller.kind  # a config that names a tunable controller tunes that one
+        if kind in ("lqg",) + _HOOK_LAWS:
+            args.controller = kind
+    if args.resume is None and args.out is None:
+        raise VbikitError("give --out DIR (or --resume DIR to continue an interrupted run)")
+    if args.resume is not None and args.out is not None:
+        raise VbikitError("give --out DIR for a new run or --resume DIR to continue one, not both")
+    out = _out_path(args.resume, "--resume") if args.resume is not None else _out_path(args.out)
+    if args.resume is not None:
+        if not out.is_dir():
+            raise VbikitError(f"--resume {args.resume}: no such folder; start a run with --out {args.resume}")
+        s, options, _ = _read_run(args, out)
+        stored_controller = options.get("controller", _TUNING_DEFAULTS["controller"])
+        kind = _tuning_kind(stored_controller, s)
+        tuned = _tuning_choice(args, options, what=_tuning_what(stored_controller, kind))
+        tuning = _TUNINGS[kind]
+        tuning.flags(args, tuned["controller"])
+        _check_resume_flags(args, s, options)
+    else:
+        s = _scenario(args)
+        kind = _tuning_kind(getattr(args, "controller", None) or _TUNING_DEFAULTS["controller"], s)
+        tuning = _TUNINGS[kind]
+        tuning.flags(args, getattr(args, "controller", None) or _TUNING_DEFAULTS["controller"])
+        tuned = _tuning_choice(args)
+        tuning.scenario(s, tuned)
+        _check_pso_flags(args, s)
+        opts = s.pso.options(args.particles, args.iterations)
+        options = {"particles": opts.particles, "iterations": opts.iterations,
+                   "pso_seed": s.pso.seed if args.pso_seed is None else args.pso_seed,
+                   "landscape": 0 if kind != "weights" else 25 if args.landscape is None else args.landscape}
+        options.update({k: v for k, v in tuned.items() if v != _TUNING_DEFAULTS[k]})
+    tuning.memory(s, options, tuned)
+    scen = config.to_dict(s)
+    tag = _run_tag(scen, options)
+    run_info = None if args.resume is not None else {
+        "format": RUN_FORMAT, "vbikit": __version__, "command": _command_line(args), "scenario": _json_inputs(scen),
+        "options": options, "tag": tag}
+    with _lock(out, args, "--resume" if args.resume is not None else "--out"):
+        res, best = tuning.run(s, out, options, tuned, args.resume is not None, run_info, tag, args.quiet)
+    if res.pso.stopped == "interrupted":
+        print(f"interrupted after iteration {res.pso.iterations}; the checkpoint in {out} is intact. "
+              f"Resume with: vbikit optimize --resume {out}", file=sys.stderr)
+        return 130
+    tuning.report(best, out, options)
     return 0
 
 
-#: Format of ``run.json`` of a multi-input LQR tuning (``vbikit optimize`` on a half car, a truck).
-MULTI_RUN_FORMAT = "vbikit.optimize.multi/1"
-
-
-def _is_multi_input(args) -> bool:
-    """Whether ``optimize`` tunes the multi-input LQR: a new run on one vehicle other than the quarter
-    car, or ``--resume`` of a folder such a run wrote."""
-    if args.resume is not None:
-        try:
-            saved = json.loads((Path(args.resume) / "run.json").read_text(encoding="utf-8"))
-            return isinstance(saved, dict) and saved.get("format") == MULTI_RUN_FORMAT
-        except (OSError, ValueError, UnicodeDecodeError):
-            return False
-    if args.out is None:
-        return False
-    from . import config
-
-    s = _scenario(args)
-    return len(s.fleet) == 1 and config.vehicle_model(s)[1] != "quarter-car"
-
-
-def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None, quiet=False, run_info=None) -> dict:
+def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None, quiet=False, run_info=None,
+                       resume: bool = False, tag: str = ""):
     """``vbikit optimize`` on a vehicle with one actuator per axle: the PSO of the multi-input LQR
-    weights (``tuning.tune_multi``, one weight per kind); ``best.json``, ``best.toml``,
-    ``history.csv`` (and ``run.json``) written as one set.
+    weights (``tuning.tune_multi``, one weight per kind); ``best.json``, ``best.toml`` and
+    ``history.csv`` written as one set.
 
     Parameters
     ----------
@@ -1238,21 +1361,29 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
     quiet : bool
         No progress lines.
     run_info : dict, optional
-        Written as ``run.json``.
+        Written to ``out/run.json`` once the problem is built; ``tag`` identifies the run in the checkpoint.
+    resume : bool
+        Continue from ``out/checkpoint.npz``.
 
     Returns
     -------
-    dict
-        What ``best.json`` holds.
+    (tuning.TuningResult, dict or None)
+        The PSO's result and what ``best.json`` holds (None when the run was interrupted: no result files).
     """
     from . import config, report, tuning
-    from .files import FileSet
+    from .files import FileSet, write_json
 
     prob = tuning.multi_problem(s)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
+    out.mkdir(parents=True, exist_ok=True)
+    if run_info is not None:
+        write_json(out / "run.json", run_info)
     with _Progress(opts.iterations, quiet=quiet) as cb:
-        res = tuning.tune_multi(prob, opts, seed=seed, callback=cb)
+        res = tuning.tune_multi(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume,
+                                tag=tag)
+    if res.pso.stopped == "interrupted":
+        return res, None
     c = prob.lqr
     weights = [float(x) for x in res.theta]
     best = {"controller": "lqr", "inputs": int(prob.plan.system.vehicle.actuators.shape[1]),
@@ -1275,53 +1406,7 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
         fs.write_text("history.csv", "\n".join(rows) + "\n")
         fs.write_text("best.toml", f"# written by vbikit {__version__}: the tuned multi-input LQR weights ("
                       f"{', '.join(prob.names)}) and every parameter of the run\n" + config.to_toml(best_s, full=True))
-        if run_info is not None:
-            fs.write_json("run.json", run_info)
-    return best
-
-
-def _cmd_optimize_multi(args) -> int:
-    from . import config
-
-    if args.resume is not None:
-        raise VbikitError(f"--resume {args.resume}: the multi-input LQR tuning does not resume; run it again with --out")
-    if args.fitness not in (None, "H"):
-        raise VbikitError(f"--fitness {args.fitness}: the multi-input LQR tuning uses the generalised H")
-    if getattr(args, "controller", None) == "lqg":
-        raise VbikitError("--controller lqg: the LQG's weights are tuned on a quarter car (on a vehicle with several "
-                          "actuators the LQG simulates, with design = 'vehicle', but is not tuned); a vehicle with "
-                          "several actuators tunes the multi-input LQR (--controller lqr)")
-    if getattr(args, "force_penalty", None) is not None:
-        raise VbikitError("--force-penalty: a term of the comfort fitness, which the multi-input LQR tuning does not "
-                          "have; bound the force with [controller] force_limit")
-    if args.landscape is not None:
-        raise VbikitError("--landscape: the multi-input LQR tuning has no weight-ratio map; leave it out")
-    out = _out_path(args.out)
-    s = _scenario(args)
-    from .tuning import check_multi_input
-
-    check_multi_input(s, "vbikit optimize")
-    _check_pso_flags(args, s)
-    opts = s.pso.options(args.particles, args.iterations)
-    n_seeds = 1 if (s.road.file is not None or s.road.smooth) else max(1, len(s.pso.road_seeds))
-    _check_crossing_memory(s, f"a PSO iteration ({opts.particles} weight vectors x {n_seeds} road seeds)",
-                           batch=opts.particles * n_seeds, controlled=True)
-    seed = s.pso.seed if args.pso_seed is None else args.pso_seed
-    run_info = {"format": MULTI_RUN_FORMAT, "vbikit": __version__, "command": _command_line(args),
-                "scenario": _json_inputs(config.to_dict(s)), "options": {"particles": opts.particles,
-                                                                         "iterations": opts.iterations,
-                                                          "pso_seed": seed}}
-    with _lock(out, args, "--out"):
-        best = run_optimize_multi(s, out, opts.particles, opts.iterations, seed, quiet=args.quiet, run_info=run_info)
-    print(f"PSO of the multi-input LQR ({best['inputs']} actuators; {best['reading']}, {best['design']}, "
-          f"{best['schedule']}): {best['particles']} particles x {best['iterations']} iterations in "
-          f"{best['elapsed_s']:.1f} s")
-    print("  weights " + ", ".join(f"{k} {v:.4g}" for k, v in best["weights"].items())
-          + f"; fitness H = {best['fitness']:.5f} ({_verdict(best)}; "
-          f"scenario's weights: {best['start']['fitness']:.5f})")
-    print("  " + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
-    print(f"results written to {out} (best.json, best.toml, history.csv, run.json)")
-    return 0
+    return res, best
 
 
 def _add_optimize(sub):

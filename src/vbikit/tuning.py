@@ -760,7 +760,8 @@ def evaluate_hook(problem: HookProblem, params) -> Evaluation:
                                 problem.force_penalty)
 
 
-def tune_hook(problem: HookProblem, options: _pso.PSOOptions, seed: int = 0, callback=None) -> TuningResult:
+def tune_hook(problem: HookProblem, options: _pso.PSOOptions, seed: int = 0, callback=None, checkpoint=None,
+              resume: bool = False, tag: str = "") -> TuningResult:
     """PSO of a hook law's damping parameters (log10 of N s/m in ``[lower, upper]``).
 
     Parameters
@@ -773,26 +774,40 @@ def tune_hook(problem: HookProblem, options: _pso.PSOOptions, seed: int = 0, cal
         PSO seed.
     callback : callable, optional
         Passed to :func:`pso.minimize`.
+    checkpoint, resume, tag
+        The PSO checkpoint, as :func:`tune` takes them (a resumed run ends bit-identical to an
+        uninterrupted one).
 
     Returns
     -------
     TuningResult
         ``theta`` holds the best parameters (N s/m, in the order of ``problem.parameters``).
+
+    Raises
+    ------
+    TuningError
+        A checkpoint that is damaged or belongs to another run.
     """
     return _tune_log_box(lambda p: evaluate_hook(problem, p), len(problem.parameters), problem.lower, problem.upper,
-                         options, seed, callback, "no hook-law parameters in the search box gave a finite fitness")
+                         options, seed, callback, "no hook-law parameters in the search box gave a finite fitness",
+                         checkpoint=checkpoint, resume=resume, tag=tag)
 
 
 def _tune_log_box(evaluate_fn, d: int, lower: float, upper: float, options: _pso.PSOOptions, seed: int, callback,
-                  failure: str) -> TuningResult:
+                  failure: str, checkpoint=None, resume: bool = False, tag: str = "") -> TuningResult:
     """The PSO of ``d`` parameters searched as ``log10`` in ``[lower, upper]``, costed by :func:`_cost` of
     ``evaluate_fn`` (a batch of parameter vectors -> :class:`Evaluation`); the best re-evaluated alone.
-    ``failure``: the message when no particle gave a finite cost."""
+    ``failure``: the message when no particle gave a finite cost; ``checkpoint``, ``resume``, ``tag`` as
+    :func:`tune` takes them."""
     lo, hi = math.log10(lower), math.log10(upper)
     t0 = time.perf_counter()
     track = _BestFitness(evaluate_fn, callback)
-    res = _pso.minimize(lambda X: track.cost(10.0 ** np.asarray(X, dtype=float)), [lo] * d, [hi] * d,
-                        options, seed=seed, callback=track.callback if callback is not None else None)
+    try:
+        res = _pso.minimize(lambda X: track.cost(10.0 ** np.asarray(X, dtype=float)), [lo] * d, [hi] * d,
+                            options, seed=seed, callback=track.callback if callback is not None else None,
+                            checkpoint=checkpoint, resume=resume, tag=tag)
+    except _pso.PSOError as e:
+        raise TuningError(str(e)) from None
     if not np.isfinite(res.cost):
         raise NonFiniteError(failure)
     best = np.clip(10.0 ** np.asarray(res.x, dtype=float), lower, upper)  # (10**log10(upper) may round above it)
@@ -1063,7 +1078,8 @@ def fitness_multi(problem: MultiTuningProblem, log_weights) -> np.ndarray:
     return _cost(ev)
 
 
-def tune_multi(problem: MultiTuningProblem, options: _pso.PSOOptions, seed: int = 0, callback=None) -> TuningResult:
+def tune_multi(problem: MultiTuningProblem, options: _pso.PSOOptions, seed: int = 0, callback=None, checkpoint=None,
+               resume: bool = False, tag: str = "") -> TuningResult:
     """PSO of the multi-input LQR weights (``log10`` of each weight in ``[lower, upper]``).
 
     One batched evaluation per iteration; each particle's designs start from its previous
@@ -1079,6 +1095,9 @@ def tune_multi(problem: MultiTuningProblem, options: _pso.PSOOptions, seed: int 
         PSO seed.
     callback : callable, optional
         Passed to :func:`pso.minimize`.
+    checkpoint, resume, tag
+        The PSO checkpoint, as :func:`tune` takes them (a resumed run ends bit-identical to an
+        uninterrupted one: the designs are not warm-started across a resume, so use ``warm=False``).
 
     Returns
     -------
@@ -1088,6 +1107,8 @@ def tune_multi(problem: MultiTuningProblem, options: _pso.PSOOptions, seed: int 
 
     Raises
     ------
+    TuningError
+        A checkpoint that is damaged or belongs to another run.
     files.NonFiniteError
         No weight vector of the box gave a finite fitness.
     """
@@ -1096,4 +1117,4 @@ def tune_multi(problem: MultiTuningProblem, options: _pso.PSOOptions, seed: int 
     return _tune_log_box(lambda W: evaluate_multi(problem, W), d, problem.lower, problem.upper, options, seed, callback,
                          f"no finite PSO fitness: no weight vector in [{problem.lower:g}, {problem.upper:g}]^{d} "
                          "gave a stabilising multi-input LQR design with finite RMS; widen [pso] lower/upper or "
-                         "check the vehicle")
+                         "check the vehicle", checkpoint=checkpoint, resume=resume, tag=tag)
