@@ -236,6 +236,8 @@ def simulate(scenario=None, *, envelope: int | None = None, values: Mapping | No
     from .cli import run_case
 
     s = _with_overrides(load(scenario), overrides, values)
+    if overrides.get("controller") is None and "controller.kind" not in (values or {}):
+        _config.check_passive_keys(s)  # as `vbikit simulate`: a passive car given actuator keys it would ignore
     sections = ()
     if envelope is not None:
         if isinstance(envelope, bool) or not isinstance(envelope, (int, np.integer)):

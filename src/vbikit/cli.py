@@ -128,6 +128,10 @@ def _check_unused(args, s) -> None:
     """A controller option the chosen controller does not use (``--weights`` with a passive car) is an error."""
     if getattr(args, "command", None) != "simulate":  # optimize checks its own (it tunes another controller)
         return
+    if getattr(args, "controller", None) is None:  # (--controller passive: the same scenario's passive car)
+        from . import config
+
+        config.check_passive_keys(s)  # a config's passive car with actuator keys it would ignore
     kind = s.controller.kind
     for attr, flag, kinds in _CONTROLLER_FLAGS:
         v = getattr(args, attr, None)

@@ -1076,6 +1076,37 @@ def _param(where: str, key: str, value):
     return float(value)
 
 
+def _named_param(where: str, key: str, value):
+    """The generic vehicle's parameters that hold names: ``dof_names`` (a list of strings) and ``accelerations``
+    (a list of ``[name, dof]`` or ``[name, [n_v coefficients]]``); any other key is :func:`_param`'s."""
+    w = "[vehicle] " if where == "vehicle" else f"{where}."
+    if key == "dof_names":
+        if not isinstance(value, (list, tuple)) or not all(isinstance(x, str) for x in value):
+            raise ConfigError(f"{w}dof_names = {value!r} must be a list of names (strings), one per degree of freedom")
+        return tuple(value)
+    if key != "accelerations":
+        return _param(where, key, value)
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{w}accelerations = {value!r} must be a list of [name, dof] pairs "
+                          "(dof: a degree of freedom, or a list of one coefficient per degree of freedom)")
+    out = []
+    for i, item in enumerate(value):
+        if not (isinstance(item, (list, tuple)) and len(item) == 2 and isinstance(item[0], str)):
+            raise ConfigError(f"{w}accelerations[{i}] = {item!r} must be [name, dof] (a name, then a degree of "
+                              "freedom or a list of one coefficient per degree of freedom), e.g. "
+                              "[\"body_acceleration\", 0]")
+        name, row = item
+        if isinstance(row, (list, tuple)):
+            row = _param(where, f"accelerations[{i}][1]", row)
+        elif isinstance(row, bool) or not isinstance(row, (int, float)) or not float(row).is_integer():
+            raise ConfigError(f"{w}accelerations[{i}] = {item!r}: {row!r} must be a degree of freedom (an integer) "
+                              "or a list of one coefficient per degree of freedom")
+        else:
+            row = int(row)  # (a number written back by to_toml is a float: 0.0 is degree of freedom 0)
+        out.append((name, row))
+    return tuple(out)
+
+
 def _parse_vehicle(where: str, vsec: dict, extra: tuple = ()) -> VehicleConfig:
     """A ``[vehicle]`` table (``where = "vehicle"``) or the model part of a ``[[vehicles]]`` one (``"vehicles.2"``)."""
     model = vsec.pop("model", "quarter-car")
@@ -1092,7 +1123,7 @@ def _parse_vehicle(where: str, vsec: dict, extra: tuple = ()) -> VehicleConfig:
                 raise ConfigError(f"unknown key {k!r} in [vehicle]{hint}; model {model!r} takes: {takes}")
             raise ConfigError(f"unknown key '{where}.{k}'{hint}; model {model!r} takes: {takes}")
     try:
-        return VehicleConfig(model=model, params=tuple((k, _param(where, k, v)) for k, v in vsec.items()))
+        return VehicleConfig(model=model, params=tuple((k, _named_param(where, k, v)) for k, v in vsec.items()))
     except ParameterError as e:
         raise _vehicle_error(where, e) from None
 
@@ -1784,6 +1815,70 @@ def _check_hook_vehicles(s: Scenario) -> None:
                              f"{key} has none (a moving force or mass): use controller.kind = 'passive'")
 
 
+#: ``[controller]`` keys of a force actuator (its limit and its dynamics), which a passive car does not have.
+ACTUATOR_KEYS = ("force_limit", "bandwidth", "rate_limit", "sample_rate", "delay")
+
+
+def check_passive_keys(s: Scenario) -> None:
+    """Refuse actuator keys (:data:`ACTUATOR_KEYS`) on a passive car's crossing, which would ignore them.
+
+    ``vbikit simulate`` and ``vbikit.simulate`` call it when the scenario itself says
+    ``kind = "passive"`` (not for ``--controller passive``: the passive car of an active scenario,
+    for comparison). A study or a tuning may carry them with ``kind = "passive"``: a study's
+    ``controller.kind`` axis runs the same ``[controller]`` as an active law, and ``optimize`` tunes
+    the LQR of a passive scenario.
+
+    Parameters
+    ----------
+    s : Scenario
+
+    Returns
+    -------
+    None
+        Raises :class:`errors.ParameterError` naming the first such key.
+    """
+    c = s.controller
+    if c.kind != "passive":
+        return
+    for k in ACTUATOR_KEYS:
+        v = getattr(c, k)
+        if v is not None and not (k == "delay" and v == 0):
+            raise ParameterError(f"controller.{k} = {v!r}: the passive car (controller.kind = 'passive') has no "
+                                 f"actuator, so its crossing would ignore it; leave it out, or set controller.kind "
+                                 f"to an active law (lqr, lqg, skyhook, ...)")
+
+
+def check_force_weight(s: Scenario) -> None:
+    """Refuse ``controller.r = 0`` for the LQR of a vehicle with more actuators than weighted accelerations.
+
+    The LQR cost weighs the actuator forces only through the body (and pitch) accelerations they
+    cause; with more actuators than accelerations (a 3-axle truck: 3 forces, body and pitch) a
+    combination of the forces costs nothing and the design has no solution without a force weight.
+
+    Parameters
+    ----------
+    s : Scenario
+
+    Returns
+    -------
+    None
+        Raises :class:`errors.ParameterError` saying which key to set.
+    """
+    if s.controller.r > 0.0:
+        return
+    tables = [(f"vehicles.{i + 1}.model", e.vehicle) for i, e in enumerate(s.vehicles)] if s.vehicles else \
+        [("vehicle.model", s.vehicle)]
+    for key, vc in tables:
+        vm = vc.build().matrices(gravity=False)
+        n_f, acc = vm.actuators.shape[1], [name for name, _ in vm.accelerations]
+        if n_f > len(acc):
+            raise ParameterError(f"controller.r = {s.controller.r!r} with {key} = {vc.model!r}: its {n_f} "
+                                 f"actuator forces are more than the {len(acc)} accelerations the LQR cost weighs "
+                                 f"({', '.join(dict.fromkeys(acc))}{' of each body' if len(set(acc)) < len(acc) else ''}), so a combination of the forces costs nothing and no design "
+                                 f"exists; set [controller] r > 0, the weight of the actuator forces (1/N^2; any small "
+                                 f"value, e.g. r = 1e-4)")
+
+
 def build_controller(s: Scenario, weights=None):
     """The controller of a scenario (``control.Passive`` or ``control.LQR``); ``weights`` overrides."""
     from . import control
@@ -1821,6 +1916,7 @@ def build_controller(s: Scenario, weights=None):
             raise ParameterError(f"controller.kind = 'lqr' needs a vehicle with actuators; {key} = {model!r} has none "
                                  "(a moving force or mass): use controller.kind = 'passive'")
         # a vehicle with one actuator per axle: the multi-input LQR (control.MultiLQR, docs/model.md §9)
+        check_force_weight(s)
     law = s.controller.lqr(weights, n_min=s.road.n_min)
     if model == "quarter-car" and isinstance(law, control.MultiLQR):
         raise ParameterError(f"controller.weights = {list(s.controller.weights)!r}: controller.kind = "
