@@ -26,6 +26,10 @@ HALF_HOOK = ('[vehicle]\nmodel = "half-car"\nc_s = 300.0\n[bridge]\nn_modes = 3\
 HALF_LQR = ('[vehicle]\nmodel = "half-car"\n[bridge]\nn_modes = 3\n[road]\nn_harmonics = 200\n'
             '[controller]\nkind = "lqr"\nschedule = "constant"\n[simulation]\ndt = 1e-3\nt_after = 0.2\n'
             '[pso]\nlower = 1e7\nupper = 1e14\n')
+TRUCK3_LQR = ('[vehicle]\nmodel = "truck"\naxles = [3.0, -1.0, -2.3]\nm_u = [700, 1000, 1000]\n'
+              'k_s = [4e5, 1e6, 1e6]\nc_s = [1e4, 1e4, 1e4]\nb_s = 0\nk_u = [1.75e6, 3.5e6, 3.5e6]\nc_u = 0\n'
+              '[bridge]\nn_modes = 3\n[road]\nn_harmonics = 200\n[controller]\nkind = "lqr"\nr = 1e-4\n'
+              'schedule = "constant"\n[simulation]\ndt = 1e-3\nt_after = 0.2\n[pso]\nlower = 1e7\nupper = 1e14\n')
 
 # id: (config, options of the new run, the objective the swarm calls (patched to interrupt it), the stored
 # controller, another --controller the resume refuses)
@@ -38,6 +42,7 @@ CASES = {
     "hybrid-H": (QUARTER_HOOK, ["--controller", "hybrid"], "evaluate_hook", "hybrid", "lqg"),
     "skyhook-half-car-H": (HALF_HOOK, [], "evaluate_hook", "skyhook", "lqr"),
     "multi-lqr-half-car-H": (HALF_LQR, [], "evaluate_multi", "lqr", "groundhook"),
+    "multi-lqr-3-axle-truck-H": (TRUCK3_LQR, [], "evaluate_multi", "lqr", "skyhook"),
 }
 
 
@@ -123,6 +128,10 @@ def test_resume_of_another_kind_and_kind_options_are_one_line(tmp_path, capsys):
     ):
         assert cli.main(["optimize", "--resume", *argv]) == 2, argv
         _one_line(capsys, *words)
+    # the checkpoint of another run (the hook's, copied into the multi-input run): one line, never taken
+    (multi / "checkpoint.npz").write_bytes((hook / "checkpoint.npz").read_bytes())
+    assert cli.main(["optimize", "--resume", str(multi)]) == 2
+    _one_line(capsys, "checkpoint")
     old = tmp_path / "old"
     old.mkdir()
     (old / "run.json").write_text(json.dumps({"format": cli.MULTI_RUN_FORMAT, "scenario": {}, "options": {}}))
