@@ -1049,13 +1049,6 @@ def _check_resume_flags(args, stored, options) -> None:
                               "stored scenario; leave them out to resume, or start a new run with --out")
 
 
-def _stored_run(args, out: Path):
-    """The scenario and options stored in ``out/run.json``; options given now must agree with them."""
-    stored, options, saved = _read_run(args, out)
-    _check_resume_flags(args, stored, options)
-    return stored, options, saved
-
-
 def _flat_dict(d, prefix=""):
     out = {}
     for k, v in d.items():
