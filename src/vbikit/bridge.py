@@ -1459,8 +1459,35 @@ def _static_mesh(beam, x_out: np.ndarray):
     return nodes, h, ke, np.searchsorted(nodes, xs - 1e-9 * L)
 
 
+#: The last few :func:`_static_flexibility` results, by beam and output positions (one output map of a
+#: crossing asks for the same mesh for every quantity and block of time points).
+_FLEXIBILITY_CACHE: dict = {}
+_FLEXIBILITY_CACHE_SIZE = 8
+
+
 def _static_flexibility(beam, x_out: np.ndarray):
-    """Static mesh and the flexibility ``K^-1`` (zero on rigid DOFs) of the beam on its springs."""
+    """Static mesh and the flexibility ``K^-1`` (zero on rigid DOFs) of the beam on its springs
+    (read-only arrays, kept for the next call with the same beam and ``x_out``)."""
+    try:
+        key = (beam, np.asarray(x_out, dtype=float).tobytes())
+        hit = _FLEXIBILITY_CACHE.get(key)
+    except TypeError:  # pragma: no cover - a beam that does not hash
+        key, hit = None, None
+    if hit is not None:
+        return hit
+    out = _static_flexibility_of(beam, x_out)
+    for a in out:
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    if key is not None:
+        if len(_FLEXIBILITY_CACHE) >= _FLEXIBILITY_CACHE_SIZE:
+            _FLEXIBILITY_CACHE.pop(next(iter(_FLEXIBILITY_CACHE)))
+        _FLEXIBILITY_CACHE[key] = out
+    return out
+
+
+def _static_flexibility_of(beam, x_out: np.ndarray):
+    """:func:`_static_flexibility`, computed."""
     sups = _layout(beam)[1]
     nodes, h, ke, sup_node = _static_mesh(beam, x_out)
     nd = 2 * nodes.size

@@ -302,12 +302,20 @@ def _check_road_memory(s, m: float, args) -> None:
 
 # ------------------------------------------------------------------ simulate
 
+def lazy_crossing(s) -> bool:
+    """Whether :func:`run_case` prepares the crossing of ``s`` without output rows per step
+    (``simulate.prepare(lazy_outputs=True)``): every controller but the LQG, whose design reads them."""
+    return s.controller.kind != "lqg"
+
+
 def run_case(s, store=True):
     """Simulate one scenario: returns (plan, results, controller)."""
     from . import config, simulate
 
     ctl = config.build_controller(s)  # first: a controller the vehicle cannot take is refused before any work
-    plan = config.build_plan(s)
+    # one crossing: no output rows per step (its outputs are made from its states); an LQG's
+    # one-wheel design reads the plan's rows
+    plan = config.build_plan(s, lazy_outputs=lazy_crossing(s))
     road = config.build_road(s, plan)
     res = simulate.simulate(plan, road, ctl.feedback(plan), store=store)
     return plan, res, ctl

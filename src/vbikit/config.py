@@ -1726,18 +1726,20 @@ def resolve_dt(s: Scenario, controlled: bool | None = None, system=None) -> floa
     return default_dt(system, _n_max_checked(s), controlled)
 
 
-def build_plan(s: Scenario, system=None, controlled: bool | None = None):
+def build_plan(s: Scenario, system=None, controlled: bool | None = None, lazy_outputs: bool = False):
     """The :class:`simulate.Plan` (time grid and discretised matrices) of a scenario.
 
     ``controlled`` picks the default time step when ``simulation.dt`` is not
-    set (default: whether the scenario's controller is active).
+    set (default: whether the scenario's controller is active); ``lazy_outputs``
+    keeps no output rows per step (``simulate.prepare``: for one crossing).
     """
     from .simulate import prepare
 
     system = build_system(s) if system is None else system
     return prepare(system, resolve_dt(s, controlled, system), lead(s).x_start, s.simulation.t_after,
                    positions=s.simulation.positions, n_max_road=_n_max_checked(s), strict=s.simulation.strict_dt,
-                   lift_off=s.simulation.lift_off, position_quantities=s.simulation.position_quantities)
+                   lift_off=s.simulation.lift_off, position_quantities=s.simulation.position_quantities,
+                   lazy_outputs=lazy_outputs)
 
 
 def build_road(s: Scenario, plan=None, seeds=None):

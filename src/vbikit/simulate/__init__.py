@@ -88,6 +88,16 @@ PORTABLE_WIDTHS = (8, 16, 32, 64, 128, 256)
 
 #: Time points per block of :func:`prepare` (bounds its memory to about 3 x PREPARE_BLOCK x nz^2 doubles).
 PREPARE_BLOCK = 2048
+#: Bytes of one block's state matrices in :func:`prepare` (fewer time points per block for large models).
+PREPARE_BYTES = 4 * 2**20
+#: Bytes of one block of output rows made from a plan without them (``Plan.lazy_outputs``).
+OUTPUT_BLOCK_BYTES = 8 * 2**20
+
+
+def _prepare_block(nz: int) -> int:
+    """Time points per block of :func:`prepare` for ``nz`` states: at most :data:`PREPARE_BLOCK`, and
+    :data:`PREPARE_BYTES` of state matrices (the numbers do not depend on the block)."""
+    return int(min(PREPARE_BLOCK, max(256, PREPARE_BYTES // (8 * nz * nz))))
 
 #: Minimum number of steps per period of the highest frequency in the model.
 MIN_STEPS_PER_PERIOD = 8
@@ -181,6 +191,54 @@ class Plan:
     general_outputs: GeneralOutputs | None = field(default=None, repr=False)  # its compressed outputs
     positions: tuple = ()                    # the extra deck positions of prepare (m)
     position_quantities: tuple | None = None  # and their quantities
+    lazy_outputs: bool = False  # no output rows kept: made block by block when read (prepare)
+
+    def output_blocks(self, sel=None, size: int | None = None):
+        """The output rows ``sel`` (default all) of a one-wheel plan, block by block of time points.
+
+        Parameters
+        ----------
+        sel : sequence of int, optional
+            Output rows.
+        size : int, optional
+            Time points per block (default: :data:`OUTPUT_BLOCK_BYTES` of rows).
+
+        Yields
+        ------
+        a, e : int
+            The block's time points ``a <= k < e``.
+        rows : system.OutputMap
+            Its rows (``C`` (e - a, ny, nz), ``D_r``, ``d_0``, ``D_c``), the same numbers as the plan's.
+        """
+        sys_, nz = self.system, self.system.n_state
+        ny = len(self.outputs.names)
+        idx = None if sel is None or list(sel) == list(range(ny)) else list(sel)
+        if size is None:
+            size = max(1, min(_prepare_block(nz), OUTPUT_BLOCK_BYTES // (8 * ny * (nz + 4))))
+        for a in range(0, self.nt, size):
+            e = min(a + size, self.nt)
+            if not self.lazy_outputs:
+                o = self.outputs
+                om = replace(o, C=o.C[a:e], D_r=o.D_r[a:e], d_0=o.d_0[a:e], D_c=None)
+            else:
+                om = output_map(sys_, self.x_c[a:e], self.positions, quantities=self.position_quantities)
+            if idx is not None:
+                om = replace(om, names=tuple(om.names[i] for i in idx), units=tuple(om.units[i] for i in idx),
+                             C=om.C[:, idx], D_r=om.D_r[:, idx], d_0=om.d_0[:, idx], d_a=om.d_a[idx],
+                             D_a=None if om.D_a is None else om.D_a[idx],
+                             D_c=None if om.D_c is None else om.D_c[:, idx])
+            yield a, e, om
+
+    def _lazy_rows(self, sel) -> OutputMap:
+        """The dense rows ``sel`` of every step of a plan without rows (``lazy_outputs``)."""
+        out = None
+        for a, e, om in self.output_blocks(sel):
+            if out is None:
+                out = replace(om, **{f: np.empty((self.nt,) + getattr(om, f).shape[1:])
+                                     for f in ("C", "D_r", "d_0", "D_c")})
+            for f in ("C", "D_r", "d_0", "D_c"):
+                getattr(out, f)[a:e] = getattr(om, f)
+        return out
 
     def output_arrays(self, sel: tuple) -> OutputRows:
         """Contiguous output matrices of the outputs ``sel`` (computed once per selection).
@@ -198,8 +256,16 @@ class Plan:
         if sel not in self.cache.outputs:
             out = self.outputs
             idx = list(sel)
-            self.cache.outputs[sel] = OutputRows(*(np.ascontiguousarray(a[..., idx, :] if a.ndim == 3 else a[..., idx])
-                                                   for a in (out.C, out.D_r, out.d_a, out.d_0)))
+            if self.lazy_outputs:  # made for this selection only, block by block
+                om = self._lazy_rows(idx)
+                self.cache.outputs[sel] = OutputRows(om.C, om.D_r, np.ascontiguousarray(om.d_a), om.d_0)
+            elif idx == list(range(len(out.names))):  # every row, in order: the plan's own arrays, not a copy
+                self.cache.outputs[sel] = OutputRows(*(np.ascontiguousarray(a) for a in (out.C, out.D_r, out.d_a,
+                                                                                          out.d_0)))
+            else:
+                self.cache.outputs[sel] = OutputRows(*(np.ascontiguousarray(a[..., idx, :] if a.ndim == 3
+                                                                            else a[..., idx])
+                                                       for a in (out.C, out.D_r, out.d_a, out.d_0)))
         return self.cache.outputs[sel]
 
     def dense_outputs(self) -> OutputMap:
@@ -213,6 +279,8 @@ class Plan:
         out = self.outputs
         if out.C is not None:
             return out
+        if self.lazy_outputs:
+            return self._lazy_rows(None)
         go = self.general_outputs
         nt, ny, nz = self.nt, len(out.names), self.system.n_state
         ne = 2 * self.system.vehicle.n_wheels
@@ -796,6 +864,7 @@ def prepare(
     strict: bool = False,
     lift_off: bool = False,
     position_quantities=None,
+    lazy_outputs: bool = False,
 ) -> Plan:
     """Discretise a crossing once; the plan serves any number of cases.
 
@@ -833,6 +902,12 @@ def prepare(
     position_quantities : sequence of str, optional
         Which bridge quantities (``system.POSITION_QUANTITIES``) to record at
         ``positions`` (default all four): each output costs time in every step.
+    lazy_outputs : bool
+        Keep no output rows (``Plan.lazy_outputs``): a one-wheel plan then makes them block by block
+        when they are read, and one crossing (:func:`simulate` with a batch of one) computes every
+        output from the crossing's states after its time loop, with the same numbers; the rows of
+        every step of a crossing with many ``positions`` would take gigabytes. Plans of several
+        contact points or lift-off keep their rows compressed anyway (the flag is ignored).
 
     Returns
     -------
@@ -869,21 +944,31 @@ def prepare(
     Gr = np.empty((m, n, 4))
     Fs = np.empty((m, n))
     w = np.empty((m, n))
-    outs = []
+    out = None
     # in blocks of time points: the state matrices of the whole crossing would be nt x nz x nz
     # (gigabytes for 40 modes at a fine step); block by block the same numbers, bit for bit
-    for a in range(0, nt, PREPARE_BLOCK):
-        e = min(a + PREPARE_BLOCK, nt)
+    block = _prepare_block(nz)
+    for a in range(0, nt, block):
+        e = min(a + block, nt)
         ss = state_space(system, x_c[a:min(e + 1, nt)])  # step e - 1 needs point e
         k = e - a
-        outs.append(output_map(system, x_c[a:e], positions, quantities=position_quantities,
-                               ss=StateSpace(A=ss.A[:k], B_r=ss.B_r[:k], f=ss.f[:k], b=ss.b)))
+        if not lazy_outputs:  # the output rows of every step, written into the whole crossing's arrays
+            om = output_map(system, x_c[a:e], positions, quantities=position_quantities,
+                            ss=StateSpace(A=ss.A[:k], B_r=ss.B_r[:k], f=ss.f[:k], b=ss.b))
+            if out is None:
+                out = replace(om, C=np.empty((nt,) + om.C.shape[1:]), D_r=np.empty((nt,) + om.D_r.shape[1:]),
+                              d_0=np.empty((nt,) + om.d_0.shape[1:]))
+            out.C[a:e], out.D_r[a:e], out.d_0[a:e] = om.C, om.D_r, om.d_0
+            del om
         sel = np.flatnonzero((steps >= a) & (steps < e))
         if sel.size:
             X2 = _step_rows(ss, steps[sel] - a, h2)
             T[sel], Gr[sel], Fs[sel], w[sel] = X2[:, :, :nz], X2[:, :, nz:nz + 4], X2[:, :, nz + 4], X2[:, :, nz + 5]
-    out = replace(outs[0], C=np.concatenate([o.C for o in outs]), D_r=np.concatenate([o.D_r for o in outs]),
-                  d_0=np.concatenate([o.d_0 for o in outs]))
+            del X2
+        del ss
+    if lazy_outputs:  # the names, units and actuator columns; the rows are made block by block when read
+        out = replace(output_map(system, x_c[:1], positions, quantities=position_quantities), C=None, D_r=None,
+                      d_0=None, D_c=None)
     # which solved step serves each step (the off-span steps share the last one)
     rows = np.where(same, m - 1, np.cumsum(~same) - 1) if same.any() else np.arange(nt - 1)
     z0_road = np.zeros(nz)
@@ -893,6 +978,7 @@ def prepare(
         system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
         T_unique=T, Gr_unique=Gr, Fs_unique=Fs, w_unique=w, step_row=rows.astype(np.int64), z0_road=z0_road,
         x_start=x_start, t_after=t_after, positions=tuple(positions), position_quantities=pq,
+        lazy_outputs=bool(lazy_outputs),
     )
 
 
@@ -1535,9 +1621,11 @@ def simulate(
     road_ok = np.zeros(B)
 
     st = plan.steps
-    oy = plan.output_arrays(tuple(sel))
     g = _writable(Gains(table=Kg, idx=kidx, wts=kw, active=has_fb, limit=flim))
     rec = Record(win=win, store=store_idx, i_act=i_act, i_vel=i_vel)
+    if plan.lazy_outputs and B == 1:  # one crossing of a plan without output rows: outputs from its states
+        return _simulate_states(plan, E_all, g, sel, names, units, stored, rec)
+    oy = plan.output_arrays(tuple(sel))
 
     every = stored == list(names)  # all outputs stored, in order: the case kernel writes the histories in place
 
@@ -1584,6 +1672,62 @@ def simulate(
         t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units,
         histories={s: hist[0][j] for j, s in enumerate(stored)}, stats=stats, saturated=sat, dt=plan.dt,
     )
+
+
+def _state_rows(nt: int, nz: int) -> OutputRows:
+    """Output rows that are the state itself and the actuator force, ``y = [z; F_a]``, at every one of ``nt``
+    steps: one matrix seen through a zero stride (no memory per step)."""
+    from numpy.lib.stride_tricks import as_strided
+
+    R = np.zeros((nz + 1, nz))
+    R[:nz] = np.eye(nz)
+    d_a = np.zeros(nz + 1)
+    d_a[nz] = 1.0
+    Z3, Z2 = np.zeros((1, nz + 1, 2)), np.zeros((1, nz + 1))
+    return OutputRows(C=as_strided(R, (nt, nz + 1, nz), (0,) + R.strides),
+                      D_r=as_strided(Z3, (nt, nz + 1, 2), (0,) + Z3.strides[1:]), d_a=d_a,
+                      d_0=as_strided(Z2, (nt, nz + 1), (0, Z2.strides[1])))
+
+
+def _simulate_states(plan: Plan, E: np.ndarray, g: Gains, sel, names, units, stored, rec: Record) -> Results:
+    """One crossing of a plan without output rows (``Plan.lazy_outputs``): the case kernel records the
+    states and the actuator force, then every output is made from them block by block of time points.
+
+    Each output is the kernel's own sum in the kernel's order,
+    ``((d_0 + D_r,0 e_0) + D_r,1 e_1) + d_a F_a``, then ``+ C_j z_j`` for ``j = 0 .. nz - 1``, so the
+    numbers are those of the plan with its rows, bit for bit; the memory is the states and the
+    histories (nz + 1 + ny values per step), not the rows of every step (ny nz values per step).
+    """
+    nt, nz = plan.nt, plan.system.n_state
+    _check_road(E)
+    Ec = np.ascontiguousarray(E[:, :, :1])
+    Z = np.empty((nz + 1, 1, nt))
+    sat = np.zeros(1, dtype=np.int64)
+    run_cases(plan.steps, _state_rows(nt, nz), g, Ec, Z, sat)
+    ny = len(names)
+    Y = np.empty((ny, 1, nt))
+    for a, e, om in plan.output_blocks(sel):
+        e0, e1, F = Ec[a:e, 0, 0][:, None], Ec[a:e, 1, 0][:, None], Z[nz, 0, a:e][:, None]
+        y = om.d_0 + om.D_r[:, :, 0] * e0
+        y += om.D_r[:, :, 1] * e1
+        y += om.d_a[None, :] * F
+        for j in range(nz):
+            y += om.C[:, :, j] * Z[j, 0, a:e][:, None]
+        Y[:, 0, a:e] = y.T
+    del Z
+    acc = Accumulators(hist=np.zeros((0, 1, nt)), s_sum=np.zeros((2, ny, 1)), s_sq=np.zeros((2, ny, 1)),
+                       s_min=np.full((2, ny, 1), np.inf), s_max=np.full((2, ny, 1), -np.inf),
+                       s_neg=np.zeros((2, ny, 1), dtype=np.int64), s_pow=np.zeros((2, 2, 1)), sat=sat,
+                       road_ok=np.zeros(1))
+    window_stats(Y, rec, acc)
+    stats = Statistics(sum=acc.s_sum, sumsq=acc.s_sq, min=acc.s_min, max=acc.s_max, neg=acc.s_neg,
+                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=acc.s_pow)
+    _warn_if_diverging(names, acc.s_min, acc.s_max)
+    every = list(stored) == list(names)  # (1, nt) each, as the case kernel's histories
+    histories = {s_: Y[j] for j, s_ in enumerate(stored)} if every else {s_: Y[names.index(s_)].copy()
+                                                                         for s_ in stored}
+    return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units,
+                   histories=histories, stats=stats, saturated=sat, dt=plan.dt)
 
 
 def _road_inputs_general(plan: Plan, road, workers: int = 1) -> np.ndarray:
