@@ -471,20 +471,24 @@ def test_workers_above_the_core_count_are_capped_with_a_note(tmp_path, capsys, m
 
 
 def test_crossing_memory_estimate_matches_the_array_sizes():
-    """The estimate grows linearly with the steps and the batch, as the arrays do (a regression on the
-    calibration: 5.4 kB per step measured for 5 modes, 2.7 x the element count)."""
+    """The estimate grows linearly with the steps and the batch, as the arrays do: the step matrices of
+    the steps on the span, the output rows of every step (the states only for one crossing without rows),
+    the road inputs and histories of every crossing, and fixed temporaries (the process is not in it)."""
     from vbikit import config
 
     s = config.load(None)
+    fixed = study._PLAN_FIXED + 8 * 2 * 1000  # prepare's blocks; the road's harmonics
     e1 = study.crossing_memory(s, 1)
     e2 = study.crossing_memory(config.with_values(s, {"simulation.dt": 2.5e-4}), 1)
     assert e1.steps == pytest.approx(45 / 20 / 5e-4 + 1 / 5e-4 + 1)
-    assert e2.bytes / e1.bytes == pytest.approx(2.0, rel=0.01)
+    assert (e2.bytes - fixed) / (e1.bytes - fixed) == pytest.approx(2.0, rel=0.01)
     per_case = study.crossing_memory(s, 101).bytes - study.crossing_memory(s, 100).bytes
     assert per_case == pytest.approx(8 * 4 * e1.steps + 8 * 2 * 1000)  # road inputs and harmonic phases
-    n = 7 * 14 + 6 * 7
-    per_step = 8 * 2.7 * (n * 4501 / 6501 + 9 * 14 + 3 * 9 + 4)
-    assert 4.5e3 < per_step < 6e3  # the measured 5.4 kB per step
+    n, nz, ny, on = 7, 14, 9, 45 / 20 / 5e-4 + 1
+    steps = 8 * on * n * (nz + 6)
+    assert e1.bytes - fixed - 8 * 2 * 1000 == pytest.approx(steps + 8 * e1.steps * (ny * (nz + 3) + 4 + 4))
+    lazy = study.crossing_memory(s, 1, lazy=True)  # one crossing: its states, not the rows of every step
+    assert lazy.bytes - fixed - 8 * 2 * 1000 == pytest.approx(steps + 8 * e1.steps * ((nz + 1) + 4 + 4))
 
 
 # ---------------------------------------------------------------- 8. durable writes, a run's files as one set

@@ -195,10 +195,10 @@ class Crossing(Results):
 
 def _check_memory(s: _config.Scenario) -> None:
     """The command line's memory guard of one crossing (refused before any work if it cannot fit)."""
-    from .study import check_memory, crossing_memory
+    from .cli import simulate_memory
+    from .study import check_memory
 
-    n_w = sum(p.vehicle.matrices(gravity=False).n_wheels for p in s.fleet)
-    check_memory(crossing_memory(s, 1, 14 + 4 * len(s.simulation.positions) + 6 * (n_w - 1)), "the crossing")
+    check_memory(simulate_memory(s), "the crossing")
 
 
 def simulate(scenario=None, *, envelope: int | None = None, values: Mapping | None = None, **overrides) -> Crossing:

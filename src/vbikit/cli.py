@@ -159,10 +159,10 @@ def _lock(out, args, flag: str = "--out"):
 
 
 def _check_crossing_memory(s, what: str, batch: int = 1, histories: int = 0, text: bool = False,
-                           controlled=None) -> None:
+                           controlled=None, lazy: bool = False) -> None:
     from .study import check_memory, crossing_memory
 
-    check_memory(crossing_memory(s, batch, histories, text, controlled=controlled), what)
+    check_memory(crossing_memory(s, batch, histories, text, controlled=controlled, lazy=lazy), what)
 
 
 def _nonfinite_cause(s) -> str:
@@ -402,11 +402,11 @@ def cmd_simulate(args) -> int:
         sections = metrics.envelope_sections(s.bridge.length, args.envelope)
         if args.envelope > MAX_ENVELOPE:
             from .files import format_bytes
-            from .study import crossing_memory
+            from .study import PROCESS_BYTES
 
             def need(k):  # the estimate is linear in the sections: extrapolated from 0 and MAX_ENVELOPE of them
                 sk = _with_sections(s, metrics.envelope_sections(s.bridge.length, k), k) if k else s
-                return crossing_memory(sk, 1, 14 + 4 * len(sk.simulation.positions), out is not None).bytes
+                return simulate_memory(sk, out is not None).bytes + PROCESS_BYTES
 
             e0, e1 = need(0), need(MAX_ENVELOPE)
             est = e0 + (e1 - e0) * args.envelope / MAX_ENVELOPE
@@ -414,14 +414,35 @@ def cmd_simulate(args) -> int:
                               f"{s.bridge.length / (args.envelope - 1):.3g} m apart; the crossing would need about "
                               f"{format_bytes(est)}); give at most {MAX_ENVELOPE}")
         s = _with_sections(s, sections, args.envelope)
+    from .study import check_memory
+
+    check_memory(simulate_memory(s, out is not None), "the crossing")
+    with _lock(out, args) if out is not None else contextlib.nullcontext():
+        return _simulate(args, s, out, metrics, plot_responses, sections)
+
+
+def simulate_memory(s, text: bool = False):
+    """The memory guard's estimate of one crossing of ``s`` as ``vbikit simulate`` runs it.
+
+    Parameters
+    ----------
+    s : config.Scenario
+    text : bool
+        Whether the histories are written as CSV text (``--out``).
+
+    Returns
+    -------
+    study.MemoryEstimate
+        The bytes of the crossing's arrays; the whole process's peak adds ``study.PROCESS_BYTES``
+        (``study.check_memory`` compares their sum with the memory available).
+    """
+    from .study import crossing_memory
+
     # outputs: 14 at midspan and the supports, 4 per position (displacement, moment, shear, acceleration),
     # about 6 more per further wheel of several (contact, tire, suspension, deck under it)
     n_w = (sum(e.vehicle.build().matrices(gravity=False).n_wheels * e.count for e in s.vehicles) if s.vehicles
            else s.vehicle.build().matrices(gravity=False).n_wheels)
-    _check_crossing_memory(s, "the crossing", histories=14 + 4 * len(s.simulation.positions) + 6 * (n_w - 1),
-                           text=out is not None)
-    with _lock(out, args) if out is not None else contextlib.nullcontext():
-        return _simulate(args, s, out, metrics, plot_responses, sections)
+    return crossing_memory(s, 1, 14 + 4 * len(s.simulation.positions) + 6 * (n_w - 1), text, lazy=lazy_crossing(s))
 
 
 def _with_sections(s, sections, n: int):

@@ -192,9 +192,19 @@ class MemoryEstimate(NamedTuple):
     driver: str
 
 
-#: Measured overhead of the plan arrays over their element count (temporaries of ``simulate.prepare``:
-#: 5.4 kB per time step measured for 5 modes against 2.0 kB counted).
-_PLAN_OVERHEAD = 2.7
+#: Memory of a process that has run a crossing, before its arrays count, bytes: the interpreter, numpy,
+#: scipy and numba, and the compiled kernels loaded from numba's cache (measured: 213 MiB peak RSS of
+#: ``vbikit simulate`` of a 10 m bridge with 2 modes, 25 steps; 165 MiB of it by the imports).
+#: :func:`check_memory` adds it once per process to the estimate of what runs in that process.
+PROCESS_BYTES = 213 * 2**20
+#: Measured overhead of the arrays over their element count: temporaries of ``simulate.prepare`` (its
+#: blocks of state matrices and output rows, ``simulate.PREPARE_BYTES``) and of the run (road
+#: generation, copies made by the statistics): fitted to the peak RSS of crossings of 10 to 40 modes
+#: and of studies of 1000 crossings (benchmarks/bench_memory.py).
+_PLAN_OVERHEAD = 1.0
+#: Bytes of the temporaries of a plan's construction and of a run that do not grow with the crossing
+#: (``simulate.prepare``'s blocks, the output blocks of a crossing without rows).
+_PLAN_FIXED = 24 * 2**20
 
 
 def _dt_for_estimate(s: _config.Scenario, controlled: bool | None) -> float:
@@ -240,13 +250,18 @@ def _default_dt_cause(s: _config.Scenario, dt: float) -> str:
 
 
 def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, text: bool = False,
-                    controlled: bool | None = None) -> MemoryEstimate:
+                    controlled: bool | None = None, lazy: bool = False) -> MemoryEstimate:
     """Estimate the memory of ``batch`` crossings of scenario ``s`` before anything is allocated.
 
     From the scenario alone (no model built): the crossing has
     ``nt = ((L - x_start) / v + t_after) / dt + 1`` steps, of which
     ``(L - max(x_start, 0)) / v / dt`` on the span have their own step matrices
-    (``n = n_modes + 2`` degrees of freedom, ``nz = 2 n`` states, ``ny`` outputs).
+    (``n = n_modes + 2`` degrees of freedom, ``nz = 2 n`` states, ``ny`` outputs):
+    ``8 n (nz + 6)`` bytes per step on the span, ``8 ny (nz + 3)`` per step of output
+    rows (``8 (nz + 1)`` for ``lazy``: one crossing of a plan without output rows, which
+    keeps its states), ``8 (4 + histories)`` per step and crossing, and fixed
+    temporaries. The process itself (:data:`PROCESS_BYTES`) is not included:
+    :func:`check_memory` adds it, once per process.
     Without ``simulation.dt`` the estimate is first made with the base step
     (``DEFAULT_DT``, which the default step only halves: a lower bound), and
     the model is built to resolve the step only when that bound fits in the
@@ -265,6 +280,9 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
         Whether the histories are also written as CSV text.
     controlled : bool, optional
         Which default time step applies (see ``config.resolve_dt``).
+    lazy : bool
+        One crossing prepared without output rows (``simulate.prepare(lazy_outputs=True)``, as
+        ``vbikit simulate`` runs it): its outputs are made from its states, block by block.
 
     Returns
     -------
@@ -272,11 +290,12 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     """
     if s.simulation.dt is None:
         c = (s.controller.kind != "passive") if controlled is None else controlled
-        bound = _crossing_memory(s, DEFAULT_DT_CONTROLLED if c else DEFAULT_DT, batch, histories, text, controlled)
+        bound = _crossing_memory(s, DEFAULT_DT_CONTROLLED if c else DEFAULT_DT, batch, histories, text, controlled,
+                                 lazy)
         avail = available_memory()
-        if avail is not None and not (bound.bytes <= avail):
+        if avail is not None and not (bound.bytes + PROCESS_BYTES <= avail):
             return bound
-    return _crossing_memory(s, _dt_for_estimate(s, controlled), batch, histories, text, controlled)
+    return _crossing_memory(s, _dt_for_estimate(s, controlled), batch, histories, text, controlled, lazy)
 
 
 def _fleet_forms(s: _config.Scenario):
@@ -306,7 +325,8 @@ def _fleet_forms(s: _config.Scenario):
     return n_v, n_w, v, x0, start, count
 
 
-def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, controlled) -> MemoryEstimate:
+def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, controlled,
+                     lazy: bool = False) -> MemoryEstimate:
     """:func:`crossing_memory` for the time step ``dt`` (s)."""
     sim, b = s.simulation, s.bridge
     L, v, x0, ta = float(b.length), float(sim.speed), float(sim.x_start), float(sim.t_after)
@@ -322,7 +342,8 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     nz, ny = 2 * n, 9 + len(sim.positions) * len(sim.position_quantities) + 5 * (n_w - 1)
     k = int(s.road.n_harmonics) if s.road.harmonic else 0
     with np.errstate(all="ignore"):
-        plan = 8.0 * _PLAN_OVERHEAD * (min(on, nt) * (n * nz + 6 * n) + nt * (ny * nz + 3 * ny + 4))
+        rows = nt * (nz + 1) if lazy and n_w == 1 and not sim.lift_off else nt * ny * (nz + 3)
+        plan = 8.0 * _PLAN_OVERHEAD * (min(on, nt) * n * (nz + 6) + rows + 4 * nt) + _PLAN_FIXED
         cases = 8.0 * nt * batch * (4 + histories) + (nt * (ny + 3) * 32.0 * batch if text else 0.0)
         harm = 8.0 * k * (2 + 2 * batch)
         total = float(plan + cases + harm)
@@ -350,6 +371,8 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
 def check_memory(est: MemoryEstimate, what: str, available: float | None = None, copies: int = 1) -> None:
     """Refuse a run whose estimate exceeds the memory available, naming the estimate and its driver.
 
+    The memory needed is the whole processes' peak: ``copies x (est.bytes + PROCESS_BYTES)``.
+
     Parameters
     ----------
     est : MemoryEstimate
@@ -370,7 +393,7 @@ def check_memory(est: MemoryEstimate, what: str, available: float | None = None,
     MemoryLimitError
     """
     avail = available_memory() if available is None else available
-    need = est.bytes * copies
+    need = (est.bytes + PROCESS_BYTES) * copies  # each process: its interpreter and kernels, and its batch
     if avail is None or (math.isfinite(need) and need <= avail):
         return
     steps = f"{est.steps:.3g}" if math.isfinite(est.steps) else "unboundedly many"

@@ -1,0 +1,92 @@
+"""Memory that scales with what is asked (issue 22, item 2): one crossing keeps no output rows per step,
+with the same numbers, and the memory guard's estimate tracks the whole process's measured peak."""
+
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vbikit import config, metrics
+from vbikit import simulate as sim
+from vbikit.cli import _with_sections, simulate_memory
+from vbikit.study import PROCESS_BYTES
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+def _plan(s, lazy):
+    system = config.build_system(s)
+    return sim.prepare(system, config.resolve_dt(s, None, system), 0.0, s.simulation.t_after,
+                       positions=s.simulation.positions, lazy_outputs=lazy)
+
+
+@pytest.mark.parametrize("kind", ["passive", "lqr"])
+def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind):
+    """Outputs made from the recorded states after the loop equal the kernel's own outputs exactly
+    (histories and statistics), and the rows a plan without them makes when asked equal the stored ones."""
+    s = config.with_values(config.load(None), {"simulation.positions": [5.0, 22.5, 40.0], "simulation.dt": 1e-3,
+                                               "controller.kind": kind, "simulation.t_after": 0.2})
+    ctl = config.build_controller(s)
+    runs = []
+    for lazy in (False, True):
+        plan = _plan(s, lazy)
+        runs.append((plan, sim.simulate(plan, config.build_road(s, plan), ctl.feedback(plan))))
+    (dense, a), (lean, b) = runs
+    assert lean.lazy_outputs and lean.outputs.C is None and not dense.lazy_outputs
+    assert a.names == b.names and len(a.names) == 9 + 3 * 4 + 5  # nine, four per position, five more at midspan
+    for name in a.names:
+        assert np.array_equal(a.histories[name], b.histories[name]), name
+        assert a.histories[name].shape == (1, dense.nt)
+    for f in ("sum", "sumsq", "min", "max", "neg", "power"):
+        assert np.array_equal(getattr(a.stats, f), getattr(b.stats, f)), f
+    assert np.array_equal(a.saturated, b.saturated)
+    sel = (0, 3, len(a.names) - 1)
+    for x, y in zip(dense.output_arrays(sel), lean.output_arrays(sel)):
+        assert np.array_equal(x, y)
+    full = lean.dense_outputs()
+    for f in ("C", "D_r", "d_0"):
+        assert np.array_equal(getattr(full, f), getattr(dense.outputs, f)), f
+    # a batch of crossings on a plan without rows runs on the rows it makes: the same numbers
+    two = [sim.simulate(p, config.build_road(s, p, seeds=[0, 3]), ctl.feedback(p), store=["body_acceleration"])
+           for p in (dense, lean)]
+    assert two[0].histories["body_acceleration"].shape == (2, dense.nt)
+    assert np.array_equal(two[0].histories["body_acceleration"], two[1].histories["body_acceleration"])
+    assert np.array_equal(two[0].stats.max, two[1].stats.max)
+
+
+def _peak_rss(argv) -> float:
+    """Peak resident memory (bytes) of ``python -m vbikit argv`` in a process of its own (``os.wait4``)."""
+    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    p = subprocess.Popen([sys.executable, "-m", "vbikit"] + [str(a) for a in argv], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, env=env)
+    _, status, usage = os.wait4(p.pid, 0)
+    err = p.stderr.read().decode()
+    p.stderr.close()
+    assert os.waitstatus_to_exitcode(status) == 0, err
+    return usage.ru_maxrss * 1024.0  # kB on Linux
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss in kB (Linux)")
+def test_the_memory_guard_estimates_the_whole_process_peak(tmp_path):
+    """``vbikit simulate --envelope 21`` of a 30 m bridge with 10 modes: the guard's estimate (the crossing's
+    arrays plus PROCESS_BYTES, as check_memory compares it with the memory available) within +-30 % of the
+    peak RSS of that process, measured."""
+    cfg = tmp_path / "b.toml"
+    cfg.write_text("[bridge]\nlength = 30.0\nn_modes = 10\n")
+    import vbikit
+
+    with warnings.catch_warnings():  # the kernels compiled here, if they were not yet (compiling takes memory)
+        warnings.simplefilter("ignore")
+        vbikit.simulate(cfg, envelope=3)
+    s = config.load(cfg)
+    s21 = _with_sections(s, metrics.envelope_sections(s.bridge.length, 21), 21)
+    est = simulate_memory(s21).bytes + PROCESS_BYTES
+    peak = _peak_rss(["simulate", "--config", cfg, "--json", "--envelope", "21"])
+    assert 0.7 < est / peak < 1.3, (est / 2**20, peak / 2**20)
+    # the crossing's arrays are a small part of it: no output rows per step (they alone would be 46 MiB)
+    nt, ny, nz = simulate_memory(s21).steps, 14 + 4 * 21, 24
+    assert 8 * nt * ny * (nz + 3) > 40 * 2**20 and est - PROCESS_BYTES < 40 * 2**20
