@@ -43,12 +43,12 @@ def peak_rss(argv) -> tuple[float, float]:
 def row(label: str, peak: float, wall: float, est: float | None, target: float | None) -> None:
     e = f"{est / 1e6:8.0f} MB {100 * (est / peak - 1):+5.0f} %" if est is not None else f"{'-':>19s}"
     t = f"<= {target:.0f} MB {'met' if peak <= target * 1e6 else 'NOT met'}" if target else ""
-    print(f"  {label:38s} {peak / 1e6:8.0f} MB {e}   {wall:6.1f} s   {t}", flush=True)
+    print(f"  {label:56s} {peak / 1e6:8.0f} MB {e}   {wall:6.1f} s   {t}", flush=True)
 
 
 def main() -> None:
     print(f"peak RSS of whole processes beside the memory guard's estimate ({os.cpu_count()} CPUs)")
-    print(f"  {'case':38s} {'peak RSS':>11s} {'estimate, vs peak':>19s}   {'wall':>8s}")
+    print(f"  {'case':56s} {'peak RSS':>11s} {'estimate, vs peak':>19s}   {'wall':>8s}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         cfg = tmp / "bridge.toml"

@@ -80,7 +80,7 @@ CASES = [
     pytest.param(["optimize", "--landscape", "100000", "--out", "{d}/o"], {},
                  "--landscape 100000: a 100000 x 100000 map is 1e+10 crossings", id="landscape-100000"),
     pytest.param(["simulate", "--envelope", "2000"], {},
-                 "--envelope 2000: more than 1000 sections (0.0225 m apart; the crossing would need about 640.5 MiB)",
+                 "--envelope 2000: more than 1000 sections (0.0225 m apart; the crossing would need about 1.6 GiB)",
                  id="envelope-2000"),
     pytest.param(["paper", "--quick", "--out", "{d}/p", "--readme", "{d}/README.md"],
                  {"README.md": "root:x:0:0:root:/root:/bin/bash\n"},

@@ -477,7 +477,7 @@ def test_crossing_memory_estimate_matches_the_array_sizes():
     from vbikit import config
 
     s = config.load(None)
-    fixed = study._PLAN_FIXED + 8 * 2 * 1000  # prepare's blocks; the road's harmonics
+    fixed = study._PLAN_FIXED + 8 * 2 * 1000 + 64 * 8**2  # prepare's blocks; the road's harmonics; the static mesh
     e1 = study.crossing_memory(s, 1)
     e2 = study.crossing_memory(config.with_values(s, {"simulation.dt": 2.5e-4}), 1)
     assert e1.steps == pytest.approx(45 / 20 / 5e-4 + 1 / 5e-4 + 1)

@@ -1460,9 +1460,11 @@ def _static_mesh(beam, x_out: np.ndarray):
 
 
 #: The last few :func:`_static_flexibility` results, by beam and output positions (one output map of a
-#: crossing asks for the same mesh for every quantity and block of time points).
+#: crossing asks for the same mesh for every quantity and block of time points), at most
+#: ``_FLEXIBILITY_CACHE_BYTES`` of them (a larger mesh is computed each time: memory before time).
 _FLEXIBILITY_CACHE: dict = {}
 _FLEXIBILITY_CACHE_SIZE = 8
+_FLEXIBILITY_CACHE_BYTES = 256 * 2**20
 
 
 def _static_flexibility(beam, x_out: np.ndarray):
@@ -1479,8 +1481,10 @@ def _static_flexibility(beam, x_out: np.ndarray):
     for a in out:
         if isinstance(a, np.ndarray):
             a.flags.writeable = False
-    if key is not None:
-        if len(_FLEXIBILITY_CACHE) >= _FLEXIBILITY_CACHE_SIZE:
+    size = lambda r: sum(a.nbytes for a in r if isinstance(a, np.ndarray))  # noqa: E731
+    if key is not None and 2 * size(out) <= _FLEXIBILITY_CACHE_BYTES:
+        while _FLEXIBILITY_CACHE and (len(_FLEXIBILITY_CACHE) >= _FLEXIBILITY_CACHE_SIZE or size(out) + sum(
+                size(r) for r in _FLEXIBILITY_CACHE.values()) > _FLEXIBILITY_CACHE_BYTES):
             _FLEXIBILITY_CACHE.pop(next(iter(_FLEXIBILITY_CACHE)))
         _FLEXIBILITY_CACHE[key] = out
     return out

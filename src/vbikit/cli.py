@@ -404,12 +404,15 @@ def cmd_simulate(args) -> int:
             from .files import format_bytes
             from .study import PROCESS_BYTES
 
-            def need(k):  # the estimate is linear in the sections: extrapolated from 0 and MAX_ENVELOPE of them
+            def need(k):  # the estimate is quadratic in the sections (output rows; the static mesh's matrices):
+                # extrapolated from 0, MAX_ENVELOPE / 2 and MAX_ENVELOPE of them
                 sk = _with_sections(s, metrics.envelope_sections(s.bridge.length, k), k) if k else s
                 return simulate_memory(sk, out is not None).bytes + PROCESS_BYTES
 
-            e0, e1 = need(0), need(MAX_ENVELOPE)
-            est = e0 + (e1 - e0) * args.envelope / MAX_ENVELOPE
+            h = MAX_ENVELOPE // 2
+            e0, e1, e2 = need(0), need(h), need(2 * h)
+            u = args.envelope / h
+            est = e0 + (e1 - e0) * u + (e2 - 2 * e1 + e0) * u * (u - 1) / 2  # Newton's form through the three
             raise VbikitError(f"--envelope {args.envelope}: more than {MAX_ENVELOPE} sections ("
                               f"{s.bridge.length / (args.envelope - 1):.3g} m apart; the crossing would need about "
                               f"{format_bytes(est)}); give at most {MAX_ENVELOPE}")

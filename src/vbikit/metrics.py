@@ -718,6 +718,10 @@ def envelope_sections(length: float, n: int) -> np.ndarray:
     return np.linspace(0.0, float(length), int(n))
 
 
+#: Bytes of the temporaries of one block of load positions in :func:`envelope`'s static envelope.
+_ENVELOPE_BLOCK_BYTES = 32 * 2**20
+
+
 def envelope(results: Results, system, sections, window: str = "record", n_grid: int = 1001) -> Envelope:
     """Envelopes of displacement, moment and shear at ``sections`` (requested ``positions``) and of the reactions.
 
@@ -778,10 +782,14 @@ def envelope(results: Results, system, sections, window: str = "record", n_grid:
     for q in dyn:
         at = x_s if q == "reaction" else x
         acc = np.zeros((at.size, X.shape[0]))
+        # in blocks of load positions (a load's response does not depend on the others solved with it):
+        # the influence of thousands of loads on a thousand sections is gigabytes of temporaries
+        blk = max(1, _ENVELOPE_BLOCK_BYTES // (8 * 8 * (at.size + 2 * x.size + 8)))
         for j in range(X.shape[1]):
-            on = (X[:, j] >= 0.0) & (X[:, j] <= L)
-            if on.any():
-                acc[:, on] += system.vehicle.loads[j] * static_influence(beam, q, at, X[on, j])
+            on = np.flatnonzero((X[:, j] >= 0.0) & (X[:, j] <= L))
+            for a in range(0, on.size, blk):
+                cols = on[a:a + blk]
+                acc[:, cols] += system.vehicle.loads[j] * static_influence(beam, q, at, X[cols, j])
         st[q] = (np.maximum(acc.max(axis=1), 0.0), np.minimum(acc.min(axis=1), 0.0))
     shear = dyn.get("shear", (None, None)) + st.get("shear", (None, None))
     return Envelope(x, *dyn["displacement"], *dyn["moment"], *st["displacement"], *st["moment"], *shear,

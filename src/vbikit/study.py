@@ -259,8 +259,9 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     (``n = n_modes + 2`` degrees of freedom, ``nz = 2 n`` states, ``ny`` outputs):
     ``8 n (nz + 6)`` bytes per step on the span, ``8 ny (nz + 3)`` per step of output
     rows (``8 (nz + 1)`` for ``lazy``: one crossing of a plan without output rows, which
-    keeps its states), ``8 (4 + histories)`` per step and crossing, and fixed
-    temporaries. The process itself (:data:`PROCESS_BYTES`) is not included:
+    keeps its states), ``8 (4 + histories)`` per step and crossing, the static mesh of
+    the outputs at ``simulation.positions`` (``64 nd^2``, ``nd = 2 (positions + 4)``) and
+    fixed temporaries. The process itself (:data:`PROCESS_BYTES`) is not included:
     :func:`check_memory` adds it, once per process.
     Without ``simulation.dt`` the estimate is first made with the base step
     (``DEFAULT_DT``, which the default step only halves: a lower bound), and
@@ -343,7 +344,10 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     k = int(s.road.n_harmonics) if s.road.harmonic else 0
     with np.errstate(all="ignore"):
         rows = nt * (nz + 1) if lazy and n_w == 1 and not sim.lift_off else nt * ny * (nz + 3)
-        plan = 8.0 * _PLAN_OVERHEAD * (min(on, nt) * n * (nz + 6) + rows + 4 * nt) + _PLAN_FIXED
+        # the static mesh of the moment and shear outputs has a node at every position: its stiffness and
+        # flexibility (nd x nd, kept by bridge._static_flexibility) and their factorisation's temporaries
+        nd = 2.0 * (len(sim.positions) + 4)
+        plan = 8.0 * _PLAN_OVERHEAD * (min(on, nt) * n * (nz + 6) + rows + 4 * nt + 8.0 * nd * nd) + _PLAN_FIXED
         cases = 8.0 * nt * batch * (4 + histories) + (nt * (ny + 3) * 32.0 * batch if text else 0.0)
         harm = 8.0 * k * (2 + 2 * batch)
         total = float(plan + cases + harm)
