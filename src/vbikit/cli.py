@@ -304,8 +304,15 @@ def _check_road_memory(s, m: float, args) -> None:
 
 def lazy_crossing(s) -> bool:
     """Whether :func:`run_case` prepares the crossing of ``s`` without output rows per step
-    (``simulate.prepare(lazy_outputs=True)``): every controller but the LQG, whose design reads them."""
-    return s.controller.kind != "lqg"
+    (``simulate.prepare(lazy_outputs=True)``): a passive or LQR crossing with the ideal actuator, which
+    the case kernel runs and whose outputs are made from its states (an LQG's design reads the rows; the
+    damper, actuator and one-loop kernels read the rows of every step)."""
+    c = s.controller
+    try:
+        ideal = c.actuator() is None
+    except VbikitError:  # refused when the controller is built, naming the setting
+        ideal = False
+    return c.kind in ("passive", "lqr") and ideal
 
 
 def run_case(s, store=True):
@@ -313,8 +320,7 @@ def run_case(s, store=True):
     from . import config, simulate
 
     ctl = config.build_controller(s)  # first: a controller the vehicle cannot take is refused before any work
-    # one crossing: no output rows per step (its outputs are made from its states); an LQG's
-    # one-wheel design reads the plan's rows
+    # one crossing: no output rows per step (its outputs are made from its states) where its kernel allows
     plan = config.build_plan(s, lazy_outputs=lazy_crossing(s))
     road = config.build_road(s, plan)
     res = simulate.simulate(plan, road, ctl.feedback(plan), store=store)

@@ -160,7 +160,10 @@ class Plan:
         Output matrices at every step. A general plan (several contact points or actuators,
         lift-off) keeps its maps compressed (``general``, ``general_outputs``): its ``outputs``
         carries the names, units and ``D_a``, and :meth:`dense_outputs` the matrices; its
-        ``T_unique`` ... ``w_unique`` are empty (``_dense_steps`` expands the steps).
+        ``T_unique`` ... ``w_unique`` are empty (``_dense_steps`` expands the steps). A plan
+        prepared with ``lazy_outputs`` (one crossing: ``vbikit simulate``, ``vbikit.simulate``)
+        keeps no rows either: its ``outputs`` has ``C``, ``D_r``, ``d_0``, ``D_c`` None, and
+        :meth:`dense_outputs`, :meth:`output_arrays` and :meth:`output_blocks` make them.
     z0_road : ndarray (nz,)
         Initial state per metre of road elevation under the wheel at ``x_start``:
         every crossing starts at ``z_0 = z0_road r(x_start)``, the static
