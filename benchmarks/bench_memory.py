@@ -1,7 +1,7 @@
 """Peak memory of whole processes beside the memory guard's estimate (issue 22, item 2).
 
-Each case runs as its own process (``python -m vbikit ...``); its peak resident memory is the
-kernel's ``ru_maxrss`` of that child (``os.wait4``), so it counts everything: the interpreter, numpy,
+Each case runs as its own process (``python -m vbikit ...``); its peak resident memory is that
+process's ``VmHWM`` (``/proc/self/status``), so it counts everything: the interpreter, numpy,
 scipy, numba and the compiled kernels (``study.PROCESS_BYTES``) and the arrays. The estimate is what
 ``study.check_memory`` compares with the memory available: the arrays of ``cli.simulate_memory`` (one
 crossing) or of ``study.crossing_memory`` for a study's chunk, plus ``PROCESS_BYTES``.
@@ -29,15 +29,29 @@ from vbikit.cli import _with_sections, simulate_memory
 BRIDGE = "[bridge]\nlength = 100.0\nn_modes = 20\n"
 
 
+#: ``python -m vbikit ...`` writing its own peak resident memory (``VmHWM``, kB) to the file named by its
+#: first argument (a child's ``ru_maxrss`` starts from this process's resident memory at the fork).
+CHILD = """
+import runpy, sys
+out = sys.argv.pop(1)
+try:
+    runpy.run_module("vbikit", run_name="__main__", alter_sys=True)
+finally:
+    with open("/proc/self/status") as f, open(out, "w") as o:
+        o.write(next(line for line in f if line.startswith("VmHWM")).split()[1])
+"""
+
+
 def peak_rss(argv) -> tuple[float, float]:
     """Peak RSS (bytes) and wall time (s) of ``python -m vbikit argv`` in a process of its own."""
     t0 = time.perf_counter()
-    p = subprocess.Popen([sys.executable, "-m", "vbikit"] + [str(a) for a in argv], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL)
-    _, status, usage = os.wait4(p.pid, 0)
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"vbikit {' '.join(map(str, argv))} failed")
-    return usage.ru_maxrss * 1024.0, time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "peak.txt"
+        r = subprocess.run([sys.executable, "-c", CHILD, str(out)] + [str(a) for a in argv],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        if r.returncode != 0:
+            raise SystemExit(f"vbikit {' '.join(map(str, argv))} failed")
+        return float(out.read_text()) * 1024.0, time.perf_counter() - t0
 
 
 def row(label: str, peak: float, wall: float, est: float | None, target: float | None) -> None:

@@ -58,23 +58,36 @@ def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind):
     assert np.array_equal(two[0].stats.max, two[1].stats.max)
 
 
-def _peak_rss(argv) -> float:
-    """Peak resident memory (bytes) of ``python -m vbikit argv`` in a process of its own (``os.wait4``)."""
+#: A process running ``python -m vbikit ...`` that writes its own peak resident memory (``VmHWM``, kB) to the
+#: file named by the first argument. Its own: a child's ``ru_maxrss`` (``os.wait4``, ``RUSAGE_CHILDREN``)
+#: starts from the parent's resident memory at the fork, which a test process of several hundred MB exceeds.
+_CHILD = """
+import runpy, sys
+out = sys.argv.pop(1)
+try:
+    runpy.run_module("vbikit", run_name="__main__", alter_sys=True)
+finally:
+    with open("/proc/self/status") as f, open(out, "w") as o:
+        o.write(next(line for line in f if line.startswith("VmHWM")).split()[1])
+"""
+
+
+def _peak_rss(argv, tmp_path) -> tuple[float, str]:
+    """Peak resident memory (bytes) of ``python -m vbikit argv`` in a process of its own, and its standard
+    error."""
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    p = subprocess.Popen([sys.executable, "-m", "vbikit"] + [str(a) for a in argv], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, env=env)
-    _, status, usage = os.wait4(p.pid, 0)
-    err = p.stderr.read().decode()
-    p.stderr.close()
-    assert os.waitstatus_to_exitcode(status) == 0, err
-    return usage.ru_maxrss * 1024.0  # kB on Linux
+    out = tmp_path / "peak.txt"
+    r = subprocess.run([sys.executable, "-c", _CHILD, str(out)] + [str(a) for a in argv], stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    return float(out.read_text()) * 1024.0, r.stderr
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss in kB (Linux)")
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="VmHWM of /proc (Linux)")
 def test_the_memory_guard_estimates_the_whole_process_peak(tmp_path):
     """``vbikit simulate --envelope 21`` of a 30 m bridge with 10 modes: the guard's estimate (the crossing's
     arrays plus PROCESS_BYTES, as check_memory compares it with the memory available) within +-30 % of the
-    peak RSS of that process, measured."""
+    peak RSS of that process, measured (its VmHWM)."""
     cfg = tmp_path / "b.toml"
     cfg.write_text("[bridge]\nlength = 30.0\nn_modes = 10\n")
     import vbikit
@@ -85,8 +98,8 @@ def test_the_memory_guard_estimates_the_whole_process_peak(tmp_path):
     s = config.load(cfg)
     s21 = _with_sections(s, metrics.envelope_sections(s.bridge.length, 21), 21)
     est = simulate_memory(s21).bytes + PROCESS_BYTES
-    peak = _peak_rss(["simulate", "--config", cfg, "--json", "--envelope", "21"])
-    assert 0.7 < est / peak < 1.3, (est / 2**20, peak / 2**20)
+    peak, err = _peak_rss(["simulate", "--config", cfg, "--json", "--envelope", "21"], tmp_path)
+    assert 0.7 < est / peak < 1.3, (est / 2**20, peak / 2**20, err)
     # the crossing's arrays are a small part of it: no output rows per step (they alone would be 46 MiB)
     nt, ny, nz = simulate_memory(s21).steps, 14 + 4 * 21, 24
     assert 8 * nt * ny * (nz + 3) > 40 * 2**20 and est - PROCESS_BYTES < 40 * 2**20
