@@ -342,7 +342,7 @@ def _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, m):  # pragma: no
     return changed
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - compiled
     """The new time level: ``z``, ``F``, ``c`` (and the measurements ``yn``) at ``k + 1``; returns whether a
     force was clipped or held at its limit."""
@@ -419,7 +419,7 @@ def _command(m, LS, LSc, lr, F, c, na, A, u):  # pragma: no cover - compiled
         u[a] = _command_of(a, m, LS, LSc, lr, F, c, na, A)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: C901 # pragma: no cover
     """The new time level through the real actuator (``aw``: held and pending commands, the old forces, the
     held values and which forces are held); returns whether a force was rate- or size-limited."""
@@ -523,7 +523,7 @@ def _start(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compiled
     return _start_forces(st, law, E, b, x, F, xi, lw, ws)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _start_forces(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compiled
     """``u_0 = C xi_0 + D y_0`` (the forces' own feedthrough solved), constrained; the measurements ``y_0``."""
     Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg = lw
