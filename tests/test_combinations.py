@@ -1,0 +1,89 @@
+"""The combination map of issue 21 (acceptance item 1) in the test suite: every controller x vehicle x
+lift-off x actuator x bridge x fleet combination on a short case (``benchmarks/bench_combinations.py``,
+800 in all), through the scenario path of ``vbikit simulate``.
+
+Each combination either runs and passes the physics checks that apply to it (finite and bounded
+outputs; |F| <= force_limit and |dF/dt| <= rate_limit on every limited run; contact forces >= 0 with
+lift-off; F v <= 0 for a semi-active damper), or is one of the refusals docs/model.md §22 lists, with
+its one-line message. A new refusal, a crash or a failed check fails the test of that vehicle.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+from pathlib import Path
+
+import pytest
+
+_BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_combinations.py"
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_combinations", _BENCH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+bench = _bench()
+
+#: The refusals left (docs/model.md §22): the start of each one-line message.
+SEMI_ACTIVE_ACTUATOR = "a semi-active damper has no actuator model here"
+CLIPPED_ACTUATOR = "controller.kind = 'clipped-optimal' is a semi-active damper, which has no actuator model here"
+PREVIEW_LONE_QUARTER_CAR = "controller.preview = 4 needs a vehicle with two or more axles"
+LQG_CONVOY = "controller.kind = 'lqg' needs one vehicle"
+
+
+def expected_refusal(ctrl: str, veh: str, act: str, fleet: int) -> str | None:
+    """The message a combination is refused with, or None: it runs."""
+    if act == "real" and ctrl in ("skyhook", "groundhook", "hybrid"):  # a valve's lag: a model not built
+        return SEMI_ACTIVE_ACTUATOR
+    if act == "real" and ctrl == "clipped-optimal":
+        return CLIPPED_ACTUATOR
+    if ctrl == "preview" and veh == "quarter-car" and fleet == 1:  # physically meaningless: no rear axle
+        return PREVIEW_LONE_QUARTER_CAR
+    if ctrl == "lqg" and fleet > 1:  # the filters of several vehicles: not built
+        return LQG_CONVOY
+    return None
+
+
+def test_the_refusals_are_the_documented_count():
+    """208 of the 800 combinations are refused (docs/model.md §22): 120 + 40 + 8 + 40."""
+    combos = itertools.product(bench.CONTROLLERS, bench.VEHICLES, bench.LIFT_OFF, bench.ACTUATORS, bench.BRIDGES,
+                               bench.FLEETS)
+    refused = [expected_refusal(c, v, a, f) for c, v, _, a, _, f in combos]
+    assert len(refused) == 800
+    assert sum(r is not None for r in refused) == 208
+    assert refused.count(SEMI_ACTIVE_ACTUATOR) == 120 and refused.count(LQG_CONVOY) == 40
+
+
+@pytest.mark.parametrize("veh", bench.VEHICLES)
+def test_every_combination_runs_within_its_limits_or_is_a_documented_refusal(veh):
+    ran, failures, saturated, airborne = 0, [], 0, 0
+    for br, fleet, lift in itertools.product(bench.BRIDGES, bench.FLEETS, bench.LIFT_OFF):
+        for ctrl, act in itertools.product(bench.CONTROLLERS, bench.ACTUATORS):
+            cid = f"{ctrl}|{veh}|lift={'on' if lift else 'off'}|{act}|{br}|fleet={fleet}"
+            status, msg, _, sc, res = bench.run_one(bench.scenario_dict(ctrl, veh, lift, act, br, fleet, "C"))
+            want = expected_refusal(ctrl, veh, act, fleet)
+            if want is not None:
+                if status != "refused" or not msg.startswith(want) or "\n" in msg:
+                    failures.append(f"{cid}: expected the refusal {want!r}, got {status}: {msg[:200]}")
+                continue
+            if status != "ran":
+                failures.append(f"{cid}: {status}: {msg.strip().splitlines()[-1] if msg else ''}")
+                continue
+            ran += 1
+            done, failed = bench.checks(res, sc)
+            if failed:
+                failures.append(f"{cid}: {'; '.join(failed)}")
+            b = bench.bite(res, sc)
+            saturated += b["saturated_steps"] > 0
+            airborne += lift and b["zero_contact_steps"] > 0
+    assert not failures, "\n".join(failures)
+    assert ran == (112 if veh == "quarter-car" else 120)
+    # the checks bite: force-limited runs saturate, and (but for the half car, whose wheels stay down on this
+    # short class C case) lift-off runs have a wheel off the deck
+    assert saturated >= 10
+    if veh != "half-car":
+        assert airborne >= 2
