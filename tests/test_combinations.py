@@ -10,23 +10,12 @@ its one-line message. A new refusal, a crash or a failed check fails the test of
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
-from pathlib import Path
 
 import pytest
+from benchmark_code import load_benchmark
 
-_BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_combinations.py"
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location("bench_combinations", _BENCH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-bench = _bench()
+bench = load_benchmark("bench_combinations")
 
 #: The refusals left (docs/model.md §22): the start of each one-line message.
 SEMI_ACTIVE_ACTUATOR = "a semi-active damper has no actuator model here"
@@ -81,9 +70,12 @@ def test_every_combination_runs_within_its_limits_or_is_a_documented_refusal(veh
             saturated += b["saturated_steps"] > 0
             airborne += lift and b["zero_contact_steps"] > 0
     assert not failures, "\n".join(failures)
+    # 160 per vehicle, less its documented refusals: 40 semi-active/clipped-optimal behind the actuator, 20 LQG
+    # convoys, and for the quarter car the 8 lone-car previews (exact counts: a change of either side fails)
     assert ran == (112 if veh == "quarter-car" else 120)
-    # the checks bite: force-limited runs saturate, and (but for the half car, whose wheels stay down on this
-    # short class C case) lift-off runs have a wheel off the deck
+    # the checks bite: of the 32-36 force-limited runs of a vehicle, 24-28 saturate on this class C case (2026-12-25;
+    # at least 10 asked), and lift-off runs have a wheel off the deck (of 56-60 lift-off runs: 4 on the tractor-trailer, 16-56 on
+    # the others; at least 2 asked) but for the half car, whose wheels stay down on this short case
     assert saturated >= 10
     if veh != "half-car":
         assert airborne >= 2

@@ -15,6 +15,8 @@ from vbikit import simulate as sim
 from vbikit.cli import _with_sections, simulate_memory
 from vbikit.study import PROCESS_BYTES
 
+from benchmark_code import load_benchmark
+
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 
@@ -59,17 +61,10 @@ def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind):
 
 
 #: A process running ``python -m vbikit ...`` that writes its own peak resident memory (``VmHWM``, kB) to the
-#: file named by the first argument. Its own: a child's ``ru_maxrss`` (``os.wait4``, ``RUSAGE_CHILDREN``)
-#: starts from the parent's resident memory at the fork, which a test process of several hundred MB exceeds.
-_CHILD = """
-import runpy, sys
-out = sys.argv.pop(1)
-try:
-    runpy.run_module("vbikit", run_name="__main__", alter_sys=True)
-finally:
-    with open("/proc/self/status") as f, open(out, "w") as o:
-        o.write(next(line for line in f if line.startswith("VmHWM")).split()[1])
-"""
+#: file named by the first argument (benchmarks/bench_memory.py's). Its own: a child's ``ru_maxrss``
+#: (``os.wait4``, ``RUSAGE_CHILDREN``) starts from the parent's resident memory at the fork, which a test
+#: process of several hundred MB exceeds.
+_CHILD = load_benchmark("bench_memory").CHILD
 
 
 def _peak_rss(argv, tmp_path) -> tuple[float, str]:

@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import __version__
-from ._progress import Progress
+from ._progress import Progress, on_terminal
 from .errors import AccuracyWarning, VbikitError
 
 __all__ = ["main"]
@@ -893,7 +893,20 @@ _EXTRA = []  # sub-command registrars added by later features
 
 # ------------------------------------------------------------------ optimize
 
-class _Progress:
+class _LineCallback:
+    """A run's callback drawing a ``_progress.Progress`` line (``self.line``), ended with a newline on leaving."""
+
+    line: Progress
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.line.close()
+        return False
+
+
+class _Progress(_LineCallback):
     """The PSO's progress line on a terminal's stderr (``_progress.Progress``: iterations done, elapsed, time
     left, the best particle's fitness and whether it is feasible); nothing off a terminal or when quiet.
 
@@ -901,7 +914,6 @@ class _Progress:
     """
 
     def __init__(self, total: int, quiet: bool = False, stream=None, label: str = "optimize", **kw):
-        self.total = total
         self.line = Progress(label, total, "iterations", stream=stream, quiet=quiet, **kw)
         self.line.update(stage="PSO")
 
@@ -914,12 +926,20 @@ class _Progress:
         self.line.update(it, detail=best)
         return False
 
-    def __enter__(self):
-        return self
 
-    def __exit__(self, *exc):
-        self.line.close()
-        return False
+def _run_swarm(tune, prob, opts, seed, out: Path, run_info, quiet: bool, resume: bool, tag: str, before=None):
+    """A tuning's swarm with its checkpoint in ``out``: ``run.json`` written first (a new run), ``before()`` called
+    (work to overlap with the swarm), the PSO's progress line shown; ``tune`` is ``tuning.tune``,
+    ``tune_hook`` or ``tune_multi``."""
+    from .files import write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    if run_info is not None:
+        write_json(out / "run.json", run_info)
+    if before is not None:
+        before()
+    with _Progress(opts.iterations, quiet=quiet) as cb:
+        return tune(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume, tag=tag)
 
 
 #: Format of ``run.json``: the resolved scenario and PSO options of an ``optimize`` run.
@@ -958,20 +978,14 @@ def run_optimize(s, out: Path, particles=None, iterations=None, seed=None, readi
     are those of ``tuning.tuning_problem``.
     """
     from . import tuning
-    from .files import write_json
     from .report import preload_pyplot, tuning_record, write_tuning_files
 
     seed = s.pso.seed if seed is None else seed
     prob = tuning.tuning_problem(s, reading=reading, design=design, fitness=fitness, controller=controller,
                                  force_penalty=force_penalty)
     opts = tuning.pso_options(s, particles, iterations)
-    out.mkdir(parents=True, exist_ok=True)
-    if run_info is not None:
-        write_json(out / "run.json", run_info)
-    preload_pyplot()  # the figures come after the swarm: import matplotlib while it runs
-    with _Progress(opts.iterations, quiet=quiet) as cb:
-        res = tuning.tune(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume,
-                          tag=tag)
+    # the figures come after the swarm: import matplotlib while it runs
+    res = _run_swarm(tuning.tune, prob, opts, seed, out, run_info, quiet, resume, tag, before=preload_pyplot)
     if res.pso.stopped == "interrupted":
         return res, tuning_record(prob, res, opts, seed)
     # the result files as one set (files.FileSet: staged, moved in together, manifest.json last)
@@ -1125,17 +1139,12 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
         The PSO's result and what ``best.json`` holds (None when the run was interrupted: no result files).
     """
     from . import config, report, tuning
-    from .files import FileSet, write_json
+    from .files import FileSet
 
     prob = tuning.hook_problem(s, kind, fitness=fitness, force_penalty=force_penalty)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
-    out.mkdir(parents=True, exist_ok=True)
-    if run_info is not None:
-        write_json(out / "run.json", run_info)
-    with _Progress(opts.iterations, quiet=quiet) as cb:
-        res = tuning.tune_hook(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume,
-                               tag=tag)
+    res = _run_swarm(tuning.tune_hook, prob, opts, seed, out, run_info, quiet, resume, tag)
     if res.pso.stopped == "interrupted":
         return res, None
     params = {k: float(v) for k, v in zip(prob.parameters, res.theta)}
@@ -1406,17 +1415,12 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
         The PSO's result and what ``best.json`` holds (None when the run was interrupted: no result files).
     """
     from . import config, report, tuning
-    from .files import FileSet, write_json
+    from .files import FileSet
 
     prob = tuning.multi_problem(s)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
-    out.mkdir(parents=True, exist_ok=True)
-    if run_info is not None:
-        write_json(out / "run.json", run_info)
-    with _Progress(opts.iterations, quiet=quiet) as cb:
-        res = tuning.tune_multi(prob, opts, seed=seed, callback=cb, checkpoint=out / "checkpoint.npz", resume=resume,
-                                tag=tag)
+    res = _run_swarm(tuning.tune_multi, prob, opts, seed, out, run_info, quiet, resume, tag)
     if res.pso.stopped == "interrupted":
         return res, None
     c = prob.lqr
@@ -1571,7 +1575,7 @@ def _is_number(v) -> bool:
 
     return isnum(v)
 
-class StudyProgress:
+class StudyProgress(_LineCallback):
     """The study's progress line on a terminal's stderr (``_progress.Progress``: cases done, elapsed, time left,
     the rate); nothing off a terminal or when quiet. A context manager; called as ``run_study``'s ``progress``.
 
@@ -1592,13 +1596,6 @@ class StudyProgress:
         if st["rate"]:
             detail.append(f"{st['rate']:.1f} cases/s")
         self.line.update(st["done"], total=st["total"], detail="  ".join(detail))
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.line.close()
-        return False
 
 
 # ------------------------------------------------------------------ plots
@@ -1811,8 +1808,6 @@ def _parse(ap: _Parser, argv: list) -> argparse.Namespace:
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     """Warnings as one line on stderr: ``vbikit: warning: ...`` (on a terminal, in place of a progress line
     drawn there, which is drawn again below it)."""
-    from ._progress import on_terminal
-
     print(f"{ERASE_LINE if on_terminal(sys.stderr) else ''}vbikit: warning: {message}", file=sys.stderr)
 
 
@@ -1856,7 +1851,7 @@ def _first_run_notice(args):
     and the kernels were not compiled yet (a bad input fails before: no line then); the timer, or None."""
     import threading
 
-    if getattr(args, "command", None) not in _COMPILING or getattr(args, "quiet", False) or not sys.stderr.isatty():
+    if getattr(args, "command", None) not in _COMPILING or getattr(args, "quiet", False) or not on_terminal(sys.stderr):
         return None
     if kernels_cached():
         return None

@@ -197,13 +197,11 @@ class MemoryEstimate(NamedTuple):
 #: ``vbikit simulate`` of a 10 m bridge with 2 modes, 25 steps; 165 MiB of it by the imports).
 #: :func:`check_memory` adds it once per process to the estimate of what runs in that process.
 PROCESS_BYTES = 213 * 2**20
-#: Measured overhead of the arrays over their element count: temporaries of ``simulate.prepare`` (its
-#: blocks of state matrices and output rows, ``simulate.PREPARE_BYTES``) and of the run (road
-#: generation, copies made by the statistics): fitted to the peak RSS of crossings of 10 to 40 modes
-#: and of studies of 1000 crossings (benchmarks/bench_memory.py).
-_PLAN_OVERHEAD = 1.0
 #: Bytes of the temporaries of a plan's construction and of a run that do not grow with the crossing
-#: (``simulate.prepare``'s blocks, the output blocks of a crossing without rows).
+#: (``simulate.prepare``'s blocks of state matrices and output rows, ``simulate.PREPARE_BYTES``, the output
+#: blocks of a crossing without rows): with it the arrays counted element by element match the peak RSS of
+#: crossings of 10 to 40 modes and of studies of 1000 crossings (benchmarks/bench_memory.py) with no
+#: proportional overhead factor.
 _PLAN_FIXED = 24 * 2**20
 
 
@@ -347,7 +345,7 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
         # the static mesh of the moment and shear outputs has a node at every position: its stiffness and
         # flexibility (nd x nd, kept by bridge._static_flexibility) and their factorisation's temporaries
         nd = 2.0 * (len(sim.positions) + 4)
-        plan = 8.0 * _PLAN_OVERHEAD * (min(on, nt) * n * (nz + 6) + rows + 4 * nt + 8.0 * nd * nd) + _PLAN_FIXED
+        plan = 8.0 * (min(on, nt) * n * (nz + 6) + rows + 4 * nt + 8.0 * nd * nd) + _PLAN_FIXED
         cases = 8.0 * nt * batch * (4 + histories) + (nt * (ny + 3) * 32.0 * batch if text else 0.0)
         harm = 8.0 * k * (2 + 2 * batch)
         total = float(plan + cases + harm)
