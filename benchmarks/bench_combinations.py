@@ -179,8 +179,9 @@ def checks(res, sc) -> tuple[list[str], list[str]]:
         top = max(float(np.max(np.abs(f))) for f in forces)
         if top > c.force_limit * (1 + 1e-9):
             failed.append(f"|F| {top:.6g} > force_limit {c.force_limit:g}")
-    if c.rate_limit is not None and c.kind != "passive" and forces:
-        done.append("rate_limit")
+    semi = c.kind == "clipped-optimal" or (c.kind in ("skyhook", "groundhook", "hybrid") and c.mode == "semi-active")
+    if c.rate_limit is not None and c.kind != "passive" and not semi and forces:  # (a valve limits a damper's
+        done.append("rate_limit")  # demand; its force -c v follows the velocity: docs/model.md §22)
         top = max(float(np.max(np.abs(np.diff(f)))) / res.dt for f in forces)
         if top > c.rate_limit * (1 + 1e-6):
             failed.append(f"|dF/dt| {top:.6g} > rate_limit {c.rate_limit:g}")
@@ -190,7 +191,6 @@ def checks(res, sc) -> tuple[list[str], list[str]]:
         low = min(float(np.min(f)) for f in cf) if cf else 0.0
         if low < -1e-6:
             failed.append(f"contact force {low:.6g} N < 0 with lift-off")
-    semi = c.kind == "clipped-optimal" or (c.kind in ("skyhook", "groundhook", "hybrid") and c.mode == "semi-active")
     if semi and forces:
         vel = _series(h, "suspension_velocity")
         if len(vel) == len(forces):

@@ -18,18 +18,12 @@ from benchmark_code import load_benchmark
 bench = load_benchmark("bench_combinations")
 
 #: The refusals left (docs/model.md §22): the start of each one-line message.
-SEMI_ACTIVE_ACTUATOR = "a semi-active damper has no actuator model here"
-CLIPPED_ACTUATOR = "controller.kind = 'clipped-optimal' is a semi-active damper, which has no actuator model here"
 PREVIEW_LONE_QUARTER_CAR = "controller.preview = 4 needs a vehicle with two or more axles"
 LQG_CONVOY = "controller.kind = 'lqg' needs one vehicle"
 
 
 def expected_refusal(ctrl: str, veh: str, act: str, fleet: int) -> str | None:
     """The message a combination is refused with, or None: it runs."""
-    if act == "real" and ctrl in ("skyhook", "groundhook", "hybrid"):  # a valve's lag: a model not built
-        return SEMI_ACTIVE_ACTUATOR
-    if act == "real" and ctrl == "clipped-optimal":
-        return CLIPPED_ACTUATOR
     if ctrl == "preview" and veh == "quarter-car" and fleet == 1:  # physically meaningless: no rear axle
         return PREVIEW_LONE_QUARTER_CAR
     if ctrl == "lqg" and fleet > 1:  # the filters of several vehicles: not built
@@ -38,13 +32,13 @@ def expected_refusal(ctrl: str, veh: str, act: str, fleet: int) -> str | None:
 
 
 def test_the_refusals_are_the_documented_count():
-    """208 of the 800 combinations are refused (docs/model.md §22): 120 + 40 + 8 + 40."""
+    """48 of the 800 combinations are refused (docs/model.md §22): 8 + 40."""
     combos = itertools.product(bench.CONTROLLERS, bench.VEHICLES, bench.LIFT_OFF, bench.ACTUATORS, bench.BRIDGES,
                                bench.FLEETS)
     refused = [expected_refusal(c, v, a, f) for c, v, _, a, _, f in combos]
     assert len(refused) == 800
-    assert sum(r is not None for r in refused) == 208
-    assert refused.count(SEMI_ACTIVE_ACTUATOR) == 120 and refused.count(LQG_CONVOY) == 40
+    assert sum(r is not None for r in refused) == 48
+    assert refused.count(PREVIEW_LONE_QUARTER_CAR) == 8 and refused.count(LQG_CONVOY) == 40
 
 
 @pytest.mark.parametrize("veh", bench.VEHICLES)
@@ -70,9 +64,9 @@ def test_every_combination_runs_within_its_limits_or_is_a_documented_refusal(veh
             saturated += b["saturated_steps"] > 0
             airborne += lift and b["zero_contact_steps"] > 0
     assert not failures, "\n".join(failures)
-    # 160 per vehicle, less its documented refusals: 40 semi-active/clipped-optimal behind the actuator, 20 LQG
-    # convoys, and for the quarter car the 8 lone-car previews (exact counts: a change of either side fails)
-    assert ran == (112 if veh == "quarter-car" else 120)
+    # 160 per vehicle, less its documented refusals: 8 LQG convoys, and for the quarter car the 8 lone-car
+    # previews (exact counts: a change of either side fails)
+    assert ran == (144 if veh == "quarter-car" else 152)
     # the checks bite: of the 32-36 force-limited runs of a vehicle, 24-28 saturate on this class C case (2026-12-25;
     # at least 10 asked), and lift-off runs have a wheel off the deck (of 56-60 lift-off runs: 4 on the tractor-trailer, 16-56 on
     # the others; at least 2 asked) but for the half car, whose wheels stay down on this short case

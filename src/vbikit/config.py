@@ -525,9 +525,6 @@ class ControllerConfig:
         if self.kind != "state-space" and law_keys:
             raise ParameterError(f"controller.{law_keys[0]} belongs to a state-space law: set controller.kind = "
                                  f"'state-space' (got {self.kind!r})")
-        if self.kind == "clipped-optimal" and self.actuator() is not None:
-            raise ParameterError("controller.kind = 'clipped-optimal' is a semi-active damper, which has no actuator "
-                                 "model here: leave out bandwidth, rate_limit, sample_rate and delay")
         if self.kind == "state-space":
             self.state_space()
             return
@@ -755,7 +752,8 @@ _CONTROLLER_KEYS = {
     "skyhook": ("kind", "c_sky", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
     "groundhook": ("kind", "c_ground", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
     "hybrid": ("kind", "c_sky", "c_ground", "mode", "c_min", "c_max", "c_passive", "force_limit", *_ACTUATOR_KEYS),
-    "clipped-optimal": ("kind", "weights", "reading", "design", "schedule", "r", "force_limit", "c_min", "c_max"),
+    "clipped-optimal": ("kind", "weights", "reading", "design", "schedule", "r", "force_limit", "c_min", "c_max",
+                        *_ACTUATOR_KEYS),
     "state-space": ("kind", "A", "B", "C", "D", "inputs", "dt", "x0", "force_limit", *_ACTUATOR_KEYS),
 }
 
@@ -1905,7 +1903,8 @@ def build_controller(s: Scenario, weights=None):
         return law if act is None else control.Actuated(law, act)
     if s.controller.kind == "clipped-optimal":
         _check_hook_vehicles(s)
-        return s.controller.clipped(weights, n_min=s.road.n_min)
+        law, act = s.controller.clipped(weights, n_min=s.road.n_min), s.controller.actuator()
+        return law if act is None else control.Actuated(law, act)
     if s.controller.kind in _HOOKS and weights is None:
         _check_hook_vehicles(s)
         law = s.controller.hook()

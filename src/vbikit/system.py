@@ -1142,6 +1142,9 @@ class DamperFeedback:
         Damping range, N s/m (``0 <= c_min <= c_max``).
     force_limit : float or None
         ``|F| <= force_limit`` (N).
+    actuator : Actuator or None
+        The damper's valve (docs/model.md §22): the desired force sampled and held, through the lag, rate
+        and force limits, is the damper's force demand; ``None`` or ideal: the desired force itself.
     """
 
     g: np.ndarray
@@ -1149,6 +1152,7 @@ class DamperFeedback:
     c_min: np.ndarray
     c_max: np.ndarray
     force_limit: float | None = None
+    actuator: Actuator | None = None
 
     def __post_init__(self):
         g = np.atleast_2d(np.asarray(self.g, dtype=float))

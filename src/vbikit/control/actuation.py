@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from ..errors import ParameterError
-from ..system import Actuator, DamperFeedback
+from ..system import Actuator
+from .clipped import PassiveFeedback
 
 __all__ = ["Actuated"]
 
@@ -44,10 +44,9 @@ class Actuated:
         fb = self.controller.feedback(plan)
         if fb is None:
             return None
-        if isinstance(fb, DamperFeedback):
-            raise ParameterError("a semi-active damper has no actuator model here: use mode = 'active' for an "
-                                 "actuator with bandwidth, rate limit or sampling")
-        return replace(fb, actuator=self.actuator)
+        if isinstance(fb, PassiveFeedback):  # clipped-optimal: the valve of its dampers
+            return replace(fb, feedback=replace(fb.feedback, actuator=self.actuator))
+        return replace(fb, actuator=self.actuator)  # (a semi-active damper, DamperFeedback: its valve)
 
     def describe(self) -> str:
         """One line for reports.

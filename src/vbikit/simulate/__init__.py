@@ -1583,7 +1583,8 @@ def simulate(
         return _simulate_general(plan, road, feedback, store, chunk, nw, outputs)
     if isinstance(feedback, PreviewFeedback):
         raise ParameterError("wheelbase preview needs a vehicle with two or more contact points (a general plan)")
-    if isinstance(feedback, _LOOP_ONLY):  # laws the one-wheel kernels do not run: the same crossing, general
+    valve = isinstance(feedback, DamperFeedback) and feedback.actuator is not None and not feedback.actuator.ideal
+    if isinstance(feedback, _LOOP_ONLY) or valve:  # laws the one-wheel kernels do not run: the same crossing, general
         return _simulate_general(general_plan(plan), road, feedback, store, chunk, nw, outputs)
     E_all = _road_inputs(plan, road, nw, check=False)  # checked below, by the batch kernel as it reads it
     if isinstance(feedback, DamperFeedback):

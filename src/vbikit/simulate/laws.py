@@ -128,12 +128,9 @@ def _constraints(m: int, B: int, limit: float) -> dict:
 
 def _actuator(plan, law: LawData, actuator) -> LawData:
     """``law`` through a real actuator (``system.Actuator``; None or ideal: unchanged): lag factor, rate per
-    step, sample instants and delay (docs/model.md §20)."""
+    step, sample instants and delay (docs/model.md §20; a semi-active damper's valve, §22)."""
     if actuator is None or actuator.ideal:
         return law
-    if law.passive:
-        raise ParameterError("a semi-active damper has no actuator model here: use mode = 'active' for an "
-                             "actuator with bandwidth, rate limit or sampling")
     from . import sample_instants  # the sample rule of the plan's time grid (one source)
 
     a = 0.0 if actuator.bandwidth is None else math.exp(-plan.dt * 2.0 * math.pi * actuator.bandwidth)
@@ -240,11 +237,9 @@ def _passive_law(plan, fb: Feedback, s: np.ndarray, c_min, c_max, B: int, ctx: L
 
 @law_builder(PassiveFeedback)
 def _clipped(plan, fb: PassiveFeedback, B: int, ctx: LawContext) -> LawData:
-    """Clipped-optimal: the linear feedback's force made passive by a damper per actuator."""
-    if fb.feedback.actuator is not None and not fb.feedback.actuator.ideal:
-        raise ParameterError("a semi-active damper has no actuator model here: clipped-optimal runs with an ideal "
-                             "actuator")
-    return _passive_law(plan, fb.feedback, fb.s, fb.c_min, fb.c_max, B, ctx)
+    """Clipped-optimal: the linear feedback's force made passive by a damper per actuator (behind the
+    feedback's actuator as a valve, if it has a real one)."""
+    return _actuator(plan, _passive_law(plan, fb.feedback, fb.s, fb.c_min, fb.c_max, B, ctx), fb.feedback.actuator)
 
 
 @law_builder(DamperFeedback)
@@ -260,7 +255,7 @@ def _damper(plan, fb: DamperFeedback, B: int, ctx: LawContext) -> LawData:
                              f"(one damper per actuator); got {g.shape} and {sv.shape}")
     lin = Feedback(K=g[:, None], h=np.zeros((g.shape[0], 1, m, nwh)), grid=np.array([0.5 * plan.system.length]),
                    force_limit=fb.force_limit, K_off=g, h_off=np.zeros((g.shape[0], m, nwh)))
-    return _passive_law(plan, lin, sv, fb.c_min, fb.c_max, B, ctx)
+    return _actuator(plan, _passive_law(plan, lin, sv, fb.c_min, fb.c_max, B, ctx), fb.actuator)
 
 
 def _input_rows(plan, law: StateSpaceLaw, ctx: LawContext):

@@ -288,11 +288,18 @@ def _regime(Fd, v, cmin, cmax, lim):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg, S, rhs):  # pragma: no cover
-    """The new level's system ``[u (m); c_A (na)]``: each actuator's row by its regime, the airborne rows."""
+def _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg, dem, S, rhs):  # pragma: no cover
+    """The new level's system ``[u (m); c_A (na)]``: each actuator's row by its regime, the airborne rows
+    (behind a valve, ``law.act_on``, the desired force is the valve's demand ``dem``, known)."""
     for a in range(m):
         r = reg[a]
-        if r == 0:
+        if r == 0 and law.act_on:  # the damper realises the valve's demand
+            rhs[a] = dem[a]
+            for a2 in range(m):
+                S[a, a2] = 1.0 if a == a2 else 0.0
+            for l2 in range(na):
+                S[a, m + l2] = 0.0
+        elif r == 0:
             rhs[a] = lr[a]
             for a2 in range(m):
                 S[a, a2] = LS[a, a2]
@@ -329,12 +336,12 @@ def _new_measure(yp, Gm, Gc, F, c, m, yn):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, m):  # pragma: no cover - compiled
-    """Each damper's regime from its desired force (:func:`_command_of`) and velocity at the new level; returns
-    whether one changed."""
+def _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, dem, m):  # pragma: no cover - compiled
+    """Each damper's regime from its desired force (:func:`_command_of`; behind a valve its demand ``dem``) and
+    velocity at the new level; returns whether one changed."""
     changed = False
     for a in range(m):
-        Fd = _command_of(a, m, LS, LSc, lr, F, c, na, A)
+        Fd = dem[a] if law.act_on else _command_of(a, m, LS, LSc, lr, F, c, na, A)
         r = _regime(Fd, yn[law.pvel[a]], law.c_min[a, b], law.c_max[a, b], law.limit)
         if r != reg[a]:
             reg[a] = r
@@ -343,11 +350,13 @@ def _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, m):  # pragma: no
 
 
 @numba.njit(cache=True, nogil=True)
-def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - compiled
+def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # noqa: C901 # pragma: no cover - compiled
     """The new time level: ``z``, ``F``, ``c`` (and the measurements ``yn``) at ``k + 1``; returns whether a
-    force was clipped or held at its limit."""
+    force was clipped or held at its limit. Semi-active dampers behind a valve (``law.passive`` and
+    ``law.act_on``) realise the valve's demand ``dem`` (given); at a sample instant ``dem`` is then overwritten
+    by the law's desired force at the new level (the valve's next command)."""
     Waf, Wcf, S, rhs, A, isair, fP, xn = ws
-    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg = lw
+    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg, dem = lw
     m = law.m
     nz = P.size
     nw = ct.W.size
@@ -375,13 +384,13 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
         if na > 0 and m > 0 and not cols:
             _correction_columns(law, k + 1, nz, Wcf, Dk, Gc, LSc)
             cols = True
-        _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg, S, rhs)
+        _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg, dem, S, rhs)
         clipped = _solve_new_level(S, rhs, m, na, A, lim, F, c)
         _apply_new_level(P, Waf, Wcf, F, c, A, m, na, z)
         changed = False
         if law.passive:
             _new_measure(yp, Gm, Gc, F, c, m, yn)
-            changed = _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, m)
+            changed = _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, dem, m)
         if ct.on:
             na2 = _update_active(k, b, E, ct, z, c, isair, A)
             if na2 >= 0:
@@ -397,6 +406,10 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # pragma: no cover - 
         for a in range(m):
             if reg[a] >= 3:
                 clipped = True
+        if law.act_on and law.sample[k + 1]:  # the valve's next command: the law's force at the new level
+            if not cols and na > 0:
+                _correction_columns(law, k + 1, nz, Wcf, Dk, Gc, LSc)
+            _command(m, LS, LSc, lr, F, c, na, A, dem)
     return clipped
 
 
@@ -424,7 +437,7 @@ def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: 
     """The new time level through the real actuator (``aw``: held and pending commands, the old forces, the
     held values and which forces are held); returns whether a force was rate- or size-limited."""
     Waf, Wcf, S, rhs, A, isair, fP, xn = ws
-    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg = lw
+    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg, _ = lw
     held, pending, Fold, fixv, fixed = aw
     m = law.m
     nz = P.size
@@ -526,7 +539,7 @@ def _start(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compiled
 @numba.njit(cache=True, nogil=True)
 def _start_forces(st, law, E, b, x, F, xi, lw, ws):  # pragma: no cover - compiled
     """``u_0 = C xi_0 + D y_0`` (the forces' own feedthrough solved), constrained; the measurements ``y_0``."""
-    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg = lw
+    Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg, _ = lw
     S, rhs = ws[2], ws[3]
     nz, nw = st.s0.shape
     ne = 2 * nw
@@ -623,8 +636,10 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
           np.zeros(nx))
     lw = (np.zeros((max(m, 1), max(ny, 1))), np.zeros(max(ny, 1)), np.zeros(max(ny, 1)),
           np.zeros((max(ny, 1), max(m, 1))), np.zeros((max(ny, 1), max(nw, 1))), np.zeros((max(m, 1), max(m, 1))),
-          np.zeros((max(m, 1), max(nw, 1))), np.zeros(max(m, 1)), np.zeros(max(m, 1), dtype=np.int64))
+          np.zeros((max(m, 1), max(nw, 1))), np.zeros(max(m, 1)), np.zeros(max(m, 1), dtype=np.int64),
+          np.zeros(max(m, 1)))
     yn = lw[2]
+    dem = lw[9]
     mm = max(m, 1)
     aw = (np.zeros(mm), np.zeros(mm), np.zeros(mm), np.zeros(mm), np.zeros(mm, dtype=np.bool_))
     k_off = _first_off(rec.win)
@@ -638,7 +653,18 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
         lw[8][:] = 0
         if _start(st, law, E, b, x, F, xi, lw, ws):
             acc.sat[b] += 1
-        if law.act_on:  # in equilibrium with the controller running: commands, held commands and forces all u_0
+        valve = law.act_on and law.passive
+        if valve:  # the valve's demand, held and pending commands start at the law's desired force u_0
+            lim0 = False
+            for a in range(m):
+                Fa, ca = _limit(ws[3][a], ws[3][a], law.act_rate, law.limit)
+                aw[0][a] = Fa
+                aw[1][a] = Fa
+                aw[2][a] = Fa
+                lim0 = lim0 or ca
+            if lim0:
+                acc.sat[b] += 1
+        elif law.act_on:  # in equilibrium with the controller running: commands, held commands and forces all u_0
             lim0 = False
             for a in range(m):
                 aw[0][a] = F[a]
@@ -667,7 +693,24 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
             if nc > 0:
                 _state_rhs(law, xi, yn, rx)
                 _substitute(law, rx, xi)  # xi_p; rx stays the right-hand side of xi_{k+1} but for B_1 y_{k+1}
-            if law.act_on:
+            if valve:  # the demand through the valve's lag and limits from the command held over the step
+                lim0 = False
+                for a in range(m):
+                    Fa, ca = _limit(law.act_a * aw[2][a] + (1.0 - law.act_a) * aw[0][a], aw[2][a], law.act_rate,
+                                    law.limit)
+                    aw[2][a] = Fa
+                    dem[a] = Fa
+                    lim0 = lim0 or ca
+                if _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi) or lim0:
+                    acc.sat[b] += 1
+                if law.sample[k + 1]:  # dem: the law's force at the new level, read now
+                    for a in range(m):
+                        if law.delay == 1:
+                            aw[0][a] = aw[1][a]
+                            aw[1][a] = dem[a]
+                        else:
+                            aw[0][a] = dem[a]
+            elif law.act_on:
                 if law.sample[k + 1] and law.delay == 1:
                     for a in range(m):
                         aw[0][a] = aw[1][a]
