@@ -1,6 +1,6 @@
 """Several contact points, several vehicles and unilateral tires (issue 13; docs/model.md §18).
 
-The general kernel (simulate/general.py) against exact properties of the linear
+The general kernels (simulate/loop.py, compressed.py) against exact properties of the linear
 model (superposition, independence of far-apart vehicles, the fast one-wheel
 kernels) and against the contact law (no tensile contact force, no lift-off
 without tension).

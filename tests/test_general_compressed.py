@@ -1,4 +1,5 @@
-"""The compressed general kernels (simulate/compressed.py) against the dense reference kernel (general.py).
+"""The compressed general kernels (simulate/compressed.py, loop.py) against the dense reference kernel
+(tests/dense_reference.py).
 
 Both integrate the same step; the compressed ones skip the structural zeros and sum in another
 order, so every output agrees to rounding: within 1e-12 of its peak, for histories and statistics.
@@ -7,6 +8,7 @@ order, so every output agrees to rounding: within 1e-12 of its peak, for histori
 import numpy as np
 import pytest
 
+from dense_reference import dense_steps, simulate_dense
 from vbikit import bridge, simulate, system, vehicle
 from vbikit.road import RoadSpec, harmonic_profiles
 
@@ -32,7 +34,7 @@ def fleet(paper, parts):
 def agree(plan, road, feedback=None, tol=1e-12):
     """Compressed and dense kernels agree on every output history and statistic (relative to its peak)."""
     new = simulate.simulate(plan, road, feedback)
-    ref = simulate._simulate_general(plan, road, feedback, True, 256, 1, None, dense=True)
+    ref = simulate_dense(plan, road, feedback)
     assert new.names == ref.names
     for i, k in enumerate(ref.names):
         peak = max(float(np.max(np.abs(ref.histories[k]))), 1e-300)
@@ -107,7 +109,7 @@ def test_reduced_step_solves_equal_the_full_solve(paper):
     q, h = vehicle.QuarterCar(), vehicle.HalfCar()
     s3 = fleet(paper, [(q, 0.0, 22.0), (h, -20.0, 17.0), (vehicle.MovingForce(P=5e4), -35.0, 20.0)])
     plan = simulate.prepare(s3, DT, lift_off=True)
-    T, Gr, Fs, Wa, Wc0, Wc1 = plan._dense_steps()
+    T, Gr, Fs, Wa, Wc0, Wc1 = dense_steps(plan)
     steps = np.array([int(np.flatnonzero(plan.step_row == r)[0]) for r in range(T.shape[0])])
     ss = system.state_space(s3, plan.x_c, plan.X)
     full = simulate._step_rows_general(ss, steps, 0.5 * DT)

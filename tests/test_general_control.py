@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from dense_reference import dense_steps
 from vbikit import bridge, control, road, simulate, system, vehicle
 from vbikit.errors import ParameterError
 
@@ -325,7 +326,7 @@ def test_the_coupled_dampers_match_a_brute_force_reference(half):
     r = simulate.simulate(plan, prof, fb)
     g, sv = fb.g[0], fb.s
     E = simulate._road_inputs_general(plan, prof)[:, :, :1]
-    T, Gr, Fs, Wa, _, _ = plan._dense_steps()
+    T, Gr, Fs, Wa, _, _ = dense_steps(plan)
     h2 = 0.5 * plan.dt
     m, n = g.shape[0], g.shape[1] // 2
     z = plan.general.s0 @ E[0, 0::2, 0]

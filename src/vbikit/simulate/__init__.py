@@ -52,7 +52,7 @@ from ..system import PreviewFeedback
 from ..system import GeneralEstimatorFeedback
 from . import compressed
 from .compressed import CContact, COutputs, CSteps
-from .general import Contact, GAccumulators, GGains, GOutputs, GRecord, GSteps, run_general
+from .general import GAccumulators, GGains, GRecord
 from .lanes_feedback import run_lanes_feedback
 from .actuator import Act, run_actuated
 from .estimator import Estimator, run_estimator, run_estimator_actuated
@@ -160,7 +160,7 @@ class Plan:
         Output matrices at every step. A general plan (several contact points or actuators,
         lift-off) keeps its maps compressed (``general``, ``general_outputs``): its ``outputs``
         carries the names, units and ``D_a``, and :meth:`dense_outputs` the matrices; its
-        ``T_unique`` ... ``w_unique`` are empty (``_dense_steps`` expands the steps). A plan
+        ``T_unique`` ... ``w_unique`` are empty (``general`` holds the compressed steps). A plan
         prepared with ``lazy_outputs`` (one crossing: ``vbikit simulate``, ``vbikit.simulate``)
         keeps no rows either: its ``outputs`` has ``C``, ``D_r``, ``d_0``, ``D_c`` None, and
         :meth:`dense_outputs`, :meth:`output_arrays` and :meth:`output_blocks` make them.
@@ -291,19 +291,6 @@ class Plan:
         M = _expand(go.rows, (n0, ny, nz + ne + out.D_a.shape[1] + 1))[:nt]
         D_c = _expand(go.dc, (n0, ne // 2, ny)).transpose(0, 2, 1)[:nt]
         return replace(out, C=M[:, :, :nz], D_r=M[:, :, nz:nz + ne], d_0=M[:, :, -1], D_c=np.ascontiguousarray(D_c))
-
-    def _dense_steps(self):
-        """The distinct steps of a general plan, dense: ``T, Gr, Fs, Wa, Wc0, Wc1`` (R2 layout, velocity rows)."""
-        st = self.general
-        n, ma = st.n, st.m
-        nz, nw = st.s0.shape
-        ne = 2 * nw
-        ms = st.rows.start.size // n
-        M = _expand(st.rows, (ms, n, nz + 2 * ne + ma + 1))
-        o = nz + ne + ma
-        cols = lambda r, c: _expand(r, (ms, c, n)).transpose(0, 2, 1)  # noqa: E731
-        return (M[:, :, :nz], np.concatenate([M[:, :, nz:nz + ne], M[:, :, o + 1:]], axis=2), M[:, :, o].copy(),
-                cols(st.wa, ma), cols(st.wc0, nw), cols(st.wc1, nw))
 
     @property
     def steps(self) -> Steps:
@@ -898,8 +885,8 @@ def prepare(
     lift_off : bool
         Unilateral tires: a wheel whose contact force would turn tensile leaves
         the deck (docs/model.md §18). Plans of vehicles with several contact
-        points or actuators, or with lift-off, run the general kernel
-        (:mod:`vbikit.simulate.general`); the record then runs until the last
+        points or actuators, or with lift-off, run the general kernels
+        (:mod:`vbikit.simulate.loop`); the record then runs until the last
         contact point leaves the span, and ``x_start`` is the position of the
         front contact point (of the first vehicle) at ``t = 0``.
     position_quantities : sequence of str, optional
@@ -1881,27 +1868,11 @@ def _compressed_contact(plan: Plan) -> CContact:
                     tire=np.array([w is not None for w in vm.wheels], dtype=np.bool_))
 
 
-def _dense_general(plan: Plan, sel: list):
-    """The dense step, output and contact bundles of the reference kernel :func:`.general.run_general`."""
-    out, vm = plan.dense_outputs(), plan.system.vehicle
-    nt, nwh, nz = plan.nt, vm.n_wheels, plan.system.n_state
-    T, Gr, Fs, Wa, Wc0, Wc1 = plan._dense_steps()
-    st = GSteps(T=T, Gr=Gr, Fs=Fs, Wa=Wa, Wc0=Wc0, Wc1=Wc1, row=plan.step_row, h2=0.5 * plan.dt, s0=plan.general.s0)
-    idx = np.array(sel)
-    D_a = out.D_a if out.D_a is not None else out.d_a[:, None]
-    oy = GOutputs(C=np.ascontiguousarray(out.C[:, idx]), D_r=np.ascontiguousarray(out.D_r[:, idx]),
-                  D_a=np.ascontiguousarray(D_a[idx]), D_c=np.ascontiguousarray(out.D_c[:, idx]),
-                  d_0=np.ascontiguousarray(out.d_0[:, idx]))
-    cc = _compressed_contact(plan)
-    ct = Contact(on=cc.on, TFz=_expand(cc.tf, (nt, nwh, nz)), TFe=cc.TFe, W=cc.W, tire=cc.tire)
-    return st, oy, ct
-
-
 def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: int, outputs,
-                      dense: bool = False, trace: np.ndarray | None = None) -> Results:
+                      trace: np.ndarray | None = None) -> Results:
     """:func:`simulate` on a general plan (:func:`_prepare_general`): the one loop (:mod:`.loop`, any law as data)
-    or the lane kernels of batches of linear crossings (``dense``: the reference kernel of :mod:`.general` on
-    the dense maps, the same numbers to rounding)."""
+    or the lane kernels of batches of linear crossings (their dense reference kernel is the tests':
+    tests/dense_reference.py)."""
     if feedback is not None and callable(feedback) and not _is_law(feedback):
         raise ParameterError("a vehicle with several contact points or actuators (or lift-off) takes a controller's "
                              "feedback or none; callable controllers need a one-wheel linear crossing (or give the "
@@ -1917,37 +1888,14 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     plain = (type(feedback) is Feedback  # a linear state feedback, ideal actuator: the lane kernel serves its batches
              and (feedback.actuator is None or feedback.actuator.ideal))
     g = _general_gains(plan, feedback if plain else None, B)
-    if dense and not (feedback is None or plain):
-        raise ParameterError("the dense reference kernel runs linear state feedback only")
-    law = None if dense else laws.law_data(plan, feedback, B, _law_context(plan))
-    out = plan.outputs
-    sel, names, units, stored, store_idx, _, _ = _outputs_of_run(out, outputs, store)
-    ny = len(names)
-    vm = plan.system.vehicle
-    nwh, nt = vm.n_wheels, plan.nt
-    # power: actuator a with the suspension velocity of the same number
-    acts = [i for i, k in enumerate(names) if k.startswith("actuator_force")]
-    vels = [i for i, k in enumerate(names) if k.startswith("suspension_velocity")]
-    pairs = list(zip(acts, vels)) if len(acts) == len(vels) else []
-    tires = [j for j in range(nwh) if vm.wheels[j] is not None]
-    tf_names = [numbered("tire_force", j + 1, len(tires)) for j in range(nwh)]
-    cf_names = [numbered("contact_force", j + 1, nwh) for j in range(nwh)]
-    rec = GRecord(win=plan.on_bridge.astype(np.bool_), store=store_idx,
-                  p_act=np.array([a for a, _ in pairs], dtype=np.int64),
-                  p_vel=np.array([v for _, v in pairs], dtype=np.int64),
-                  n_row=np.array([names.index(k) if k in names else -1 for k in cf_names], dtype=np.int64),
-                  t_row=np.array([names.index(tf_names[j]) if j in tires and tf_names[j] in names else -1
-                                  for j in range(nwh)], dtype=np.int64))
-    if dense:
-        st, oy, ct = _dense_general(plan, sel)
-    else:
-        st, oy, ct = _compressed_steps(plan), _compressed_outputs(plan, sel), _compressed_contact(plan)
-    lanes = (not dense and feedback is None and not plan.lift_off)
-    fb_lanes = (not dense and plain and not plan.lift_off)  # linear feedback: the tuning swarm
-    accs = GAccumulators(hist=np.zeros((len(stored), B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
-                         s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
-                         s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
-                         sat=np.zeros(B, dtype=np.int64), air=np.zeros((2, nwh, B), dtype=np.int64))
+    law = laws.law_data(plan, feedback, B, _law_context(plan))
+    sel, names, units, stored, store_idx, _, _ = _outputs_of_run(plan.outputs, outputs, store)
+    nt = plan.nt
+    rec = _general_record(plan, names, store_idx)
+    st, oy, ct = _compressed_steps(plan), _compressed_outputs(plan, sel), _compressed_contact(plan)
+    lanes = (feedback is None and not plan.lift_off)
+    fb_lanes = (plain and not plan.lift_off)  # linear feedback: the tuning swarm
+    accs = _general_accumulators(len(stored), len(names), plan.system.vehicle.n_wheels, B, nt)
 
     def run(lo, hi):
         sl = slice(lo, hi)
@@ -1955,9 +1903,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
                                np.zeros((a.shape[0], hi - lo, nt)) for i, a in enumerate(accs)))
         gc = g._replace(table=np.ascontiguousarray(g.table[..., sl])) if g.active else g
         Ec = np.ascontiguousarray(E_all[:, :, sl])
-        if dense:
-            run_general(st, oy, ct, gc, rec, Ec, part)
-        elif lanes and hi - lo >= SMALL_BATCH:
+        if lanes and hi - lo >= SMALL_BATCH:
             compressed.run_lanes(st, oy, rec, Ec, part, (0.0,) * GENERAL_LANES)
         elif fb_lanes and hi - lo >= SMALL_BATCH:
             width = FEEDBACK_LANES[1] if hi - lo >= FEEDBACK_LANES[1] // 2 else FEEDBACK_LANES[0]
@@ -1972,7 +1918,43 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
             a[..., sl] = p
 
     _run_chunks(run, _chunks(B, chunk, workers), workers)
-    count = np.array([plan.on_bridge.sum(), nt], dtype=float)
+    return _general_results(plan, names, units, stored, accs)
+
+
+def _general_accumulators(ns: int, ny: int, nw: int, B: int, nt: int) -> GAccumulators:
+    """Zeroed accumulators of ``B`` cases: ``ns`` stored of ``ny`` outputs, ``nw`` contact points, ``nt`` steps."""
+    return GAccumulators(hist=np.zeros((ns, B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
+                         s_min=np.zeros((2, ny, B)), s_max=np.zeros((2, ny, B)),
+                         s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
+                         sat=np.zeros(B, dtype=np.int64), air=np.zeros((2, nw, B), dtype=np.int64))
+
+
+def _general_record(plan: Plan, names: tuple, store_idx: np.ndarray) -> GRecord:
+    """What a general crossing records of the outputs ``names``: the window, the stored rows, the actuator
+    power pairs (actuator a with the suspension velocity of the same number) and the contact and tire force
+    rows of each contact point."""
+    vm = plan.system.vehicle
+    nwh = vm.n_wheels
+    acts = [i for i, k in enumerate(names) if k.startswith("actuator_force")]
+    vels = [i for i, k in enumerate(names) if k.startswith("suspension_velocity")]
+    pairs = list(zip(acts, vels)) if len(acts) == len(vels) else []
+    tires = [j for j in range(nwh) if vm.wheels[j] is not None]
+    tf_names = [numbered("tire_force", j + 1, len(tires)) for j in range(nwh)]
+    cf_names = [numbered("contact_force", j + 1, nwh) for j in range(nwh)]
+    return GRecord(win=plan.on_bridge.astype(np.bool_), store=store_idx,
+                   p_act=np.array([a for a, _ in pairs], dtype=np.int64),
+                   p_vel=np.array([v for _, v in pairs], dtype=np.int64),
+                   n_row=np.array([names.index(k) if k in names else -1 for k in cf_names], dtype=np.int64),
+                   t_row=np.array([names.index(tf_names[j]) if j in tires and tf_names[j] in names else -1
+                                   for j in range(nwh)], dtype=np.int64))
+
+
+def _general_results(plan: Plan, names: tuple, units: tuple, stored: list, accs: GAccumulators) -> Results:
+    """The :class:`Results` of a general crossing from its accumulators (a warning if an output diverged)."""
+    vm = plan.system.vehicle
+    nwh = vm.n_wheels
+    tires = [j for j in range(nwh) if vm.wheels[j] is not None]
+    count = np.array([plan.on_bridge.sum(), plan.nt], dtype=float)
     stats = Statistics(sum=accs.s_sum, sumsq=accs.s_sq, min=accs.s_min, max=accs.s_max, neg=accs.s_neg, count=count,
                        power=accs.s_pow)
     _warn_if_diverging(names, accs.s_min, accs.s_max)

@@ -102,7 +102,7 @@ class COutputs(NamedTuple):
 
 
 class CContact(NamedTuple):
-    """The unilateral tire law, the linear tire force compressed (as :class:`~.general.Contact`).
+    """The unilateral tire law, the linear tire force compressed (the dense reference kernel's ``Contact``, tests).
 
     Attributes
     ----------
@@ -453,7 +453,7 @@ def _airborne_rows(k, ct, m, na, A, fP, Waf, Wcf, S, rhs):  # pragma: no cover -
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _update_active(k, b, E, ct, z, c, isair, A):  # pragma: no cover - compiled
-    """Active-set update (:func:`.general._update_active`) with the compressed tire force."""
+    """Active-set update (as the dense reference kernel's, tests/dense_reference.py) with the compressed tire force."""
     nw = ct.W.size
     changed = False
     for j in range(nw):
