@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from ..system import Actuator
-from .clipped import PassiveFeedback
+from .clipped import ClippedOptimal, PassiveFeedback
 
 __all__ = ["Actuated"]
 
@@ -60,4 +60,6 @@ class Actuated:
         parts += [f"rate <= {a.rate_limit:g} N/s"] if a.rate_limit else []
         parts += [f"sampled at {a.sample_rate:g} Hz"] if a.sample_rate else []
         parts += [f"{a.delay} sample delay"] if a.delay else []
-        return f"{self.controller.describe()} through an actuator ({', '.join(parts) or 'ideal'})"
+        semi = isinstance(self.controller, ClippedOptimal) or getattr(self.controller, "mode", None) == "semi-active"
+        what = "its dampers' valve" if semi else "an actuator"  # (a damper's valve acts on its force demand)
+        return f"{self.controller.describe()} through {what} ({', '.join(parts) or 'ideal'})"
