@@ -379,7 +379,7 @@ def optimize(scenario=None, *, controller: str | None = None, fitness: str = "H"
         if fitness != "H" or force_penalty:
             raise ConfigError(f"fitness = {fitness!r}, force_penalty = {force_penalty!r}: the multi-input LQR tuning "
                               "uses the generalised H")
-        tuning.check_multi_input(s, "vbikit.optimize")
+        tuning.check_multi_input(s, "vbikit.optimize", actuator=True)
         prob = tuning.multi_problem(s)
         res = tuning.tune_multi(prob, opts, seed=seed, callback=callback)
         params = dict(zip(prob.names, (float(x) for x in res.theta)))

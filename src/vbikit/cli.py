@@ -1254,7 +1254,7 @@ def _hook_scenario(s, tuned) -> None:
 def _multi_scenario(s, tuned) -> None:
     from .tuning import check_multi_input
 
-    check_multi_input(s, "vbikit optimize")
+    check_multi_input(s, "vbikit optimize", actuator=True)
 
 
 def _pso_memory(s, options, tuned) -> None:

@@ -604,6 +604,7 @@ class HookProblem:
     force_penalty: float = 0.0
     keys: tuple = RATIO_KEYS  # the outputs of the H fitness (control.cost_outputs on several axles)
     c_passive: float | None = None  # semi-active: the damper's setting on the passive reference car, N s/m
+    actuator: object = None  # system.Actuator of [controller]: the active law's actuator, a damper's valve
 
 
 def check_hook_scenario(s: Scenario, what: str, fitness: str = "H") -> bool:
@@ -625,12 +626,12 @@ def check_hook_scenario(s: Scenario, what: str, fitness: str = "H") -> bool:
         True for a vehicle with several axles.
     """
     if len(s.fleet) == 1 and vehicle_model(s)[1] != "quarter-car":
-        check_multi_input(s, what)
+        check_multi_input(s, what, actuator=True)
         if fitness != "H":
             raise ParameterError(f"fitness = {fitness!r}: {what} of a vehicle with several axles uses the "
                                  "generalised H (every cost output's RMS over passive); comfort is for one quarter car")
         return True
-    check_one_quarter_car(s, what)
+    check_one_quarter_car(s, what, actuator=True)
     return False
 
 
@@ -707,7 +708,7 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
     return HookProblem(plan=plan, passive=passive, passive_wk=passive_wk, road_inputs=E, law=law,
                        parameters=HOOK_PARAMETERS[kind], fitness=fitness, lower=lower, upper=upper,
                        force_penalty=force_penalty, keys=keys,
-                       c_passive=None if ref is None else c.passive_damping())
+                       c_passive=None if ref is None else c.passive_damping(), actuator=c.actuator())
 
 
 def _held_damper(fb, c: float, S: int):
@@ -726,10 +727,10 @@ def _hook_feedback(problem: HookProblem, params: np.ndarray, S: int):
     if isinstance(fbs[0], DamperFeedback):
         g = np.repeat(np.concatenate([f.g for f in fbs]), S, axis=0)
         return DamperFeedback(g=g, s=fbs[0].s, c_min=problem.law.c_min, c_max=problem.law.c_max,
-                              force_limit=problem.law.force_limit)
+                              force_limit=problem.law.force_limit, actuator=problem.actuator)
     K = np.repeat(np.concatenate([f.K for f in fbs]), S, axis=0)
     h = np.repeat(np.concatenate([f.h for f in fbs]), S, axis=0)
-    return Feedback(K=K, h=h, grid=fbs[0].grid, force_limit=problem.law.force_limit)
+    return Feedback(K=K, h=h, grid=fbs[0].grid, force_limit=problem.law.force_limit, actuator=problem.actuator)
 
 
 def evaluate_hook(problem: HookProblem, params) -> Evaluation:
@@ -870,6 +871,7 @@ class MultiTuningProblem:
     upper: float
     warm: bool = False
     starts: dict = None
+    actuator: object = None  # system.Actuator between the LQR and its forces ([controller] bandwidth, ...)
 
     @property
     def n_seeds(self) -> int:
@@ -880,7 +882,7 @@ class MultiTuningProblem:
         return len(self.names)
 
 
-def check_multi_input(s: Scenario, what: str) -> None:
+def check_multi_input(s: Scenario, what: str, actuator: bool = False) -> None:
     """Refuse a scenario that is not one vehicle with actuators on axles on the linear model.
 
     Parameters
@@ -888,6 +890,8 @@ def check_multi_input(s: Scenario, what: str) -> None:
     s : config.Scenario
     what : str
         What needs it, for the message.
+    actuator : bool
+        Whether a real actuator (``[controller]`` bandwidth, rate_limit, sample_rate, delay) is allowed.
 
     Returns
     -------
@@ -904,7 +908,7 @@ def check_multi_input(s: Scenario, what: str) -> None:
                              "(the paper's theta)")
     if fleet[0].vehicle.matrices().actuators.shape[1] == 0:
         raise ParameterError(f"{what} tunes suspension actuators; {key} = {model!r} has none")
-    check_linear_ideal(s, what)
+    check_linear_ideal(s, what, actuator)
 
 
 def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None, weighting: str = "kind",
@@ -951,7 +955,7 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
     from .control import KINDS, MultiLQR, cost_outputs
     from .control.controllers import _kind_weights
 
-    check_multi_input(s, "the multi-input PSO tuning")
+    check_multi_input(s, "the multi-input PSO tuning", actuator=True)
     if weighting not in MULTI_WEIGHTINGS:
         raise ParameterError(f"weighting = {weighting!r} must be one of {', '.join(MULTI_WEIGHTINGS)}")
     seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
@@ -982,7 +986,7 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
                    force_limit=c.force_limit, n_min=s.road.n_min, weighting=weighting)
     problem = MultiTuningProblem(plan=plan, keys=keys, passive=passive, road_inputs=E, lqr=lqr, weighting=weighting,
                                  names=names, start=np.asarray(start, dtype=float), seeds=seeds, lower=s.pso.lower,
-                                 upper=s.pso.upper, warm=warm, starts={})
+                                 upper=s.pso.upper, warm=warm, starts={}, actuator=s.controller.actuator())
     # weights the design cannot take (more actuators than weighted accelerations, r = 0) fail here, before the swarm
     replace(lqr, weights=problem.start[None, :]).gains(plan, on_failure="flag")
     return problem
@@ -998,6 +1002,8 @@ def _multi_feedback(problem: MultiTuningProblem, weights: np.ndarray, S: int):
         fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
                       force_limit=fb.force_limit, K_off=np.repeat(fb.K_off, S, axis=0),
                       h_off=np.repeat(fb.h_off, S, axis=0))
+    if problem.actuator is not None:  # the real actuator of [controller], as vbikit simulate runs it
+        fb = replace(fb, actuator=problem.actuator)
     return fb, info
 
 
