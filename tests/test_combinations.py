@@ -21,7 +21,6 @@ bench = load_benchmark("bench_combinations")
 SEMI_ACTIVE_ACTUATOR = "a semi-active damper has no actuator model here"
 CLIPPED_ACTUATOR = "controller.kind = 'clipped-optimal' is a semi-active damper, which has no actuator model here"
 PREVIEW_LONE_QUARTER_CAR = "controller.preview = 4 needs a vehicle with two or more axles"
-LQG_CONVOY = "controller.kind = 'lqg' needs one vehicle"
 
 
 def expected_refusal(ctrl: str, veh: str, act: str, fleet: int) -> str | None:
@@ -32,19 +31,19 @@ def expected_refusal(ctrl: str, veh: str, act: str, fleet: int) -> str | None:
         return CLIPPED_ACTUATOR
     if ctrl == "preview" and veh == "quarter-car" and fleet == 1:  # physically meaningless: no rear axle
         return PREVIEW_LONE_QUARTER_CAR
-    if ctrl == "lqg" and fleet > 1:  # the filters of several vehicles: not built
-        return LQG_CONVOY
     return None
 
 
 def test_the_refusals_are_the_documented_count():
-    """208 of the 800 combinations are refused (docs/model.md §22): 120 + 40 + 8 + 40."""
-    combos = itertools.product(bench.CONTROLLERS, bench.VEHICLES, bench.LIFT_OFF, bench.ACTUATORS, bench.BRIDGES,
-                               bench.FLEETS)
+    """168 of the 800 combinations are refused (docs/model.md §22): 120 + 40 + 8 (the 40 LQG convoys run since
+    each vehicle of a convoy carries its own LQG)."""
+    combos = list(itertools.product(bench.CONTROLLERS, bench.VEHICLES, bench.LIFT_OFF, bench.ACTUATORS,
+                                    bench.BRIDGES, bench.FLEETS))
     refused = [expected_refusal(c, v, a, f) for c, v, _, a, _, f in combos]
     assert len(refused) == 800
-    assert sum(r is not None for r in refused) == 208
-    assert refused.count(SEMI_ACTIVE_ACTUATOR) == 120 and refused.count(LQG_CONVOY) == 40
+    assert sum(r is not None for r in refused) == 168
+    assert refused.count(SEMI_ACTIVE_ACTUATOR) == 120 and refused.count(CLIPPED_ACTUATOR) == 40
+    assert not any(r is not None for k, r in zip(combos, refused) if k[0] == "lqg")  # an LQG convoy runs
 
 
 @pytest.mark.parametrize("veh", bench.VEHICLES)
@@ -70,9 +69,10 @@ def test_every_combination_runs_within_its_limits_or_is_a_documented_refusal(veh
             saturated += b["saturated_steps"] > 0
             airborne += lift and b["zero_contact_steps"] > 0
     assert not failures, "\n".join(failures)
-    # 160 per vehicle, less its documented refusals: 40 semi-active/clipped-optimal behind the actuator, 20 LQG
-    # convoys, and for the quarter car the 8 lone-car previews (exact counts: a change of either side fails)
-    assert ran == (112 if veh == "quarter-car" else 120)
+    # 160 per vehicle, less its documented refusals: 32 semi-active/clipped-optimal behind the actuator, and for
+    # the quarter car the 8 lone-car previews (exact counts: a change of either side fails; the 8 LQG convoys of
+    # each vehicle run since each vehicle carries its own LQG)
+    assert ran == (112 if veh == "quarter-car" else 120) + 8
     # the checks bite: of the 32-36 force-limited runs of a vehicle, 24-28 saturate on this class C case (2026-12-25;
     # at least 10 asked), and lift-off runs have a wheel off the deck (of 56-60 lift-off runs: 4 on the tractor-trailer, 16-56 on
     # the others; at least 2 asked) but for the half car, whose wheels stay down on this short case

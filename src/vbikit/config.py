@@ -1889,13 +1889,16 @@ def build_controller(s: Scenario, weights=None):
         return control.Passive()
     model = vehicle_model(s)[1]
     if s.controller.kind == "lqg" and weights is None:
-        if len(s.fleet) > 1:
-            raise ParameterError(f"controller.kind = 'lqg' needs one vehicle; the scenario has {len(s.fleet)}")
-        if model != "quarter-car":  # several axles: the multi-input vehicle design (docs/model.md §21)
+        # each vehicle its own LQG (a convoy: one per vehicle, docs/model.md §21); several axles: the
+        # multi-input vehicle design
+        models = [(f"vehicles.{i + 1}.model", e.vehicle.model) for i, e in enumerate(s.vehicles)] if s.vehicles \
+            else [("vehicle.model", model)]
+        several = [(k, md) for k, md in models if md != "quarter-car"]
+        if several:
             _check_hook_vehicles(s)
-            if s.controller.design != "vehicle":
-                key = "vehicles.1.model" if s.vehicles else "vehicle.model"
-                raise ParameterError(f"controller.kind = 'lqg' on {key} = {model!r} needs controller.design = "
+        for key, md in several:
+            if s.controller.design != "vehicle" and md not in ("moving-force", "moving-mass"):
+                raise ParameterError(f"controller.kind = 'lqg' on {key} = {md!r} needs controller.design = "
                                      f"'vehicle' (the vehicle-only design; got {s.controller.design!r})")
         lqg = s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
         act = s.controller.actuator()

@@ -11,21 +11,32 @@ numbered name one axle's; the body is sensed by its vertical and pitch accelerom
 (``body_acceleration``, ``pitch_acceleration``: the outputs of the body's centre). The filter is
 discretised by the plant's trapezoidal rule and runs in the general kernel
 (a law of the one loop, :mod:`vbikit.simulate.loop`).
+
+On several vehicles (a convoy, ``[[vehicles]]``) each vehicle with actuators carries its own LQG
+(:func:`fleet_parts`, :func:`feedback_fleet`): the design the LQG has on that vehicle alone (the bridge
+with that vehicle on it), its own filter over its own sensors and its own regulator; the fleet's law is
+the block-diagonal stack of the vehicles' laws, each vehicle's sensor noise its own seeded stream
+(:class:`FleetEstimatorFeedback`).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import ParameterError
 from ..road import ISO_CLASSES, N_0
-from ..system import CoupledSystem, GeneralEstimatorFeedback, OutputMap, output_map, state_space
+from ..system import CoupledSystem, GeneralEstimatorFeedback, OutputMap, output_map, quantity, state_space
+from ..vehicle import VehicleMatrices
 from .estimation import kalman, lqg
 from .multi import multi_design_gains, multi_design_model
 
-__all__ = ["general_sensor_rows", "design_general", "feedback_general"]
+__all__ = ["general_sensor_rows", "design_general", "feedback_general", "VehiclePart", "fleet_parts", "fleet_designs",
+           "feedback_fleet", "FleetEstimatorFeedback"]
 
 
 def _rows_of(om: OutputMap, i: int, m: int, nw: int):
@@ -134,6 +145,10 @@ def design_general(law, plan):
     from .lqg_feedback import LQGDesign, foh, trapezoidal
 
     system = plan.system
+    parts = fleet_parts(system, plan.cache.designs)
+    if parts is not None and len(parts) > 1:
+        raise ParameterError(f"an LQG on {len(parts)} vehicles is one design per vehicle: "
+                             "control.lqg_general.fleet_designs(law, plan)")
     vm = system.vehicle
     m, nw = vm.actuators.shape[1], vm.n_wheels
     if m == 0:
@@ -201,17 +216,341 @@ def feedback_general(law, plan) -> GeneralEstimatorFeedback:
     ----------
     law : control.LQG
     plan : simulate.Plan
-        A general plan (several contact points or actuators, or lift-off).
+        A general plan (several contact points or actuators, or lift-off); of several vehicles
+        (``system.coupled_system(fleet=...)``): one LQG per vehicle (:func:`feedback_fleet`).
 
     Returns
     -------
     system.GeneralEstimatorFeedback
     """
+    if fleet_parts(plan.system, plan.cache.designs) is not None:
+        return feedback_fleet(law, plan)
     d = law.design_on(plan)
+    rows = general_sensor_rows(plan.system, plan.dense_outputs(), law.sensors, _noise_of(law))
+    return _feedback_of(law, d, rows)
+
+
+def _feedback_of(law, d, rows) -> GeneralEstimatorFeedback:
+    """The feedback of a design ``d`` (:class:`LQGDesign`) and the sensor rows ``rows`` (:func:`general_sensor_rows`)."""
     one = d.B.shape[1] == 1 and d.K.ndim == 2  # the one-wheel design (a quarter car)
-    names, noise, C, D_r, D_a, D_c, d_0 = general_sensor_rows(plan.system, plan.dense_outputs(), law.sensors,
-                                                              _noise_of(law))
+    names, noise, C, D_r, D_a, D_c, d_0 = rows
     K = d.K[:, None, :] if one else d.K
     return GeneralEstimatorFeedback(Phi=d.Phi, Gamma0=d.Gamma0, Gamma1=d.Gamma1, K=K, C_f=d.C_y, d_f=d.D_y,
                                     index=d.index, sensors=names, C_y=C, D_y=D_r, d_y=D_a, d_0y=d_0, noise_std=noise,
                                     seed=int(law.seed), force_limit=law.force_limit, D_c=D_c)
+
+
+# --------------------------------------------------------------------------- several vehicles
+
+
+class VehiclePart(NamedTuple):
+    """One vehicle of a fleet's coupled system (:func:`fleet_parts`).
+
+    Attributes
+    ----------
+    number : int
+        Its number in the fleet (from 1, the order of ``system.fleet_matrices``).
+    system : system.CoupledSystem
+        The bridge with this vehicle alone on it (its own speed; contact offsets from its front one).
+    dofs : ndarray of int
+        Its degrees of freedom among the fleet's vehicle degrees of freedom.
+    wheels : ndarray of int
+        Its contact points among the fleet's.
+    actuators : ndarray of int
+        Its actuator columns among the fleet's.
+    """
+
+    number: int
+    system: CoupledSystem
+    dofs: np.ndarray
+    wheels: np.ndarray
+    actuators: np.ndarray
+
+    def z_columns(self, fleet: CoupledSystem) -> np.ndarray:
+        """The fleet's state column of each state of :attr:`system` (``z = [q, u, q', u']``).
+
+        Parameters
+        ----------
+        fleet : system.CoupledSystem
+            The fleet's coupled system.
+
+        Returns
+        -------
+        ndarray of int
+        """
+        N, n = fleet.n_modes, fleet.n_dof
+        return np.r_[np.arange(N), N + self.dofs, n + np.arange(N), n + N + self.dofs].astype(np.int64)
+
+
+def _block(mask: np.ndarray, what: str) -> np.ndarray:
+    """The indices of ``mask``, which must be one contiguous range."""
+    idx = np.flatnonzero(mask)
+    if idx.size and not np.array_equal(idx, np.arange(idx[0], idx[-1] + 1)):
+        raise ParameterError(f"a fleet's vehicle has non-contiguous {what}: not a system.fleet_matrices form")
+    return idx
+
+
+def fleet_parts(system: CoupledSystem, cache: dict | None = None):
+    """The vehicles of a fleet's coupled system (``system.coupled_system(fleet=...)``), or ``None`` for one vehicle.
+
+    A fleet's vehicle form is block-diagonal (``system.fleet_matrices``: degrees of freedom named
+    ``<dof>_<vehicle>``, contact points and actuators in vehicle order); each vehicle with a degree of
+    freedom is cut out of it with its contact points (those whose tire is on its degrees of freedom),
+    actuators, accelerations and suspensions, as the bridge with that vehicle alone on it. Moving
+    forces (no degree of freedom) are not parts.
+
+    Parameters
+    ----------
+    system : system.CoupledSystem
+    cache : dict, optional
+        Keeps the parts (a plan's design cache).
+
+    Returns
+    -------
+    tuple of VehiclePart, or None
+    """
+    if system.speeds is None:
+        return None
+    key = ("lqg_general", "fleet_parts")
+    if cache is not None and key in cache:
+        return cache[key]
+    vm = system.vehicle
+    nums = []
+    for name in vm.dof_names:
+        _, _, num = name.rpartition("_")
+        if not num.isdigit():
+            raise ParameterError(f"fleet degree of freedom {name!r} is not named <dof>_<vehicle> "
+                                 "(system.fleet_matrices)")
+        nums.append(int(num))
+    nums = np.asarray(nums, dtype=int)
+    wheel_dof = np.array([-1 if w is None else int(w) for w in vm.wheels], dtype=int)
+    sus = np.asarray(vm.suspensions, dtype=float)
+    parts = []
+    for v in dict.fromkeys(nums.tolist()):
+        own = nums == v
+        dofs = _block(own, "degrees of freedom")
+        wheels = _block((wheel_dof >= 0) & own[np.maximum(wheel_dof, 0)], "contact points")
+        acts = _block(np.any(vm.actuators[own] != 0.0, axis=0), "actuators")
+        mats = (vm.M, vm.C, vm.K)
+        if (any(np.any(A[own][:, ~own] != 0.0) or np.any(A[~own][:, own] != 0.0) for A in mats)
+                or np.any(vm.actuators[~own][:, acts] != 0.0) or wheels.size == 0):
+            raise ParameterError(f"vehicle {v} of the fleet is coupled to another or has no tire: not a "
+                                 "system.fleet_matrices form")
+        accs = []
+        for name, dof in vm.accelerations:
+            if isinstance(dof, (int, np.integer)):
+                if own[int(dof)]:
+                    accs.append((name, int(dof) - int(dofs[0])))
+            elif np.any(np.asarray(dof)[own] != 0.0):
+                accs.append((name, np.asarray(dof, dtype=float)[dofs]))
+        srows = [k for k in range(sus.shape[0]) if np.any(sus[k, own] != 0.0)]
+        o = vm.offsets[wheels]
+        vmi = VehicleMatrices(
+            M=vm.M[np.ix_(dofs, dofs)], C=vm.C[np.ix_(dofs, dofs)], K=vm.K[np.ix_(dofs, dofs)],
+            wheels=tuple(int(wheel_dof[w]) - int(dofs[0]) for w in wheels), offsets=o - o[0], k_u=vm.k_u[wheels],
+            c_u=vm.c_u[wheels], actuators=vm.actuators[np.ix_(dofs, acts)], loads=vm.loads[wheels],
+            accelerations=tuple(accs), suspensions=sus[srows][:, dofs].reshape(len(srows), dofs.size),
+            suspension_wheel=tuple(int(vm.suspension_wheel[k]) - int(wheels[0]) for k in srows),
+            dof_names=tuple(vm.dof_names[i].rpartition("_")[0] for i in dofs))
+        sub = CoupledSystem(modes=system.modes, vehicle=vmi, speed=float(system.wheel_speeds[wheels[0]]),
+                            C_b=system.C_b)
+        parts.append(VehiclePart(number=int(v), system=sub, dofs=dofs, wheels=wheels, actuators=acts))
+    parts = tuple(parts)
+    if cache is not None:
+        cache[key] = parts
+    return parts
+
+
+def _vehicle_plan(part: VehiclePart, plan):
+    """What an LQG design reads of a plan (system, step, design cache) for one vehicle of a fleet's plan; the
+    design cache kept in the fleet plan's, shared by identical vehicles (a convoy's copies)."""
+    vm = part.system.vehicle
+    key = ("lqg_general", "vehicle", part.system.speed, tuple(
+        np.asarray(a, dtype=float).tobytes() for a in (vm.M, vm.C, vm.K, vm.offsets, vm.k_u, vm.c_u, vm.actuators,
+                                                         vm.loads, vm.suspensions)),
+           vm.wheels, tuple((n, np.asarray(d, dtype=float).tobytes()) for n, d in vm.accelerations))
+    cache = plan.cache.designs
+    if key not in cache:
+        cache[key] = SimpleNamespace(system=part.system, dt=plan.dt, cache=SimpleNamespace(designs={}))
+    return cache[key]
+
+
+def fleet_designs(law, plan) -> tuple:
+    """Each vehicle's LQG design on a fleet's plan: the design the LQG has on that vehicle alone.
+
+    Parameters
+    ----------
+    law : control.LQG
+    plan : simulate.Plan
+        A plan of several vehicles (``system.coupled_system(fleet=...)``).
+
+    Returns
+    -------
+    tuple of (VehiclePart, LQGDesign)
+        The vehicles with actuators, in fleet order.
+    """
+    parts = fleet_parts(plan.system, plan.cache.designs)
+    if parts is None:
+        raise ParameterError("fleet_designs needs a plan of several vehicles (system.coupled_system(fleet=...))")
+    out = tuple((p, law.design_on(_vehicle_plan(p, plan))) for p in parts if p.actuators.size)
+    if not out:
+        raise ParameterError("LQG needs a vehicle with suspension actuators (no vehicle of this fleet has one)")
+    return out
+
+
+#: Time points of one block of a vehicle's sensor rows along a fleet's crossing.
+_ROWS_BLOCK = 2048
+
+
+def _sensor_rows_along(part: VehiclePart, X: np.ndarray, sensors, noise_std):
+    """:func:`general_sensor_rows` of one vehicle alone on the bridge at its contact positions ``X`` (nt, n_w of
+    the vehicle), block by block of time points; the steps with every contact point off the span share the rows
+    of one (the rigid road: no mode shape under the vehicle)."""
+    L = part.system.length
+    on = np.flatnonzero(np.any((X >= 0.0) & (X <= L), axis=1))
+    off = np.flatnonzero(~np.any((X >= 0.0) & (X <= L), axis=1))
+    at = np.r_[on, off[:1]]  # the steps whose rows are made
+    blocks = []
+    for a in range(0, at.size, _ROWS_BLOCK):
+        Xb = X[at[a:a + _ROWS_BLOCK]]
+        om = output_map(part.system, Xb[:, 0], X=Xb, quantities=())
+        blocks.append(general_sensor_rows(part.system, om, sensors, noise_std))
+    names, noise, _, _, D_a, _, _ = blocks[0]
+    src = np.full(X.shape[0], on.size, dtype=np.int64)  # each step's row among the made ones
+    src[on] = np.arange(on.size)
+    C, D_r, D_c, d_0 = (np.concatenate([b[k] for b in blocks])[src] for k in (2, 3, 5, 6))
+    return names, noise, C, D_r, D_a, D_c, d_0
+
+
+def _fleet_sensor_names(plan, part: VehiclePart, names) -> list:
+    """The fleet's names of a vehicle's sensor rows: its outputs' fleet names (``suspension_travel_3``), its states
+    the fleet's state names (``z_b_2'``), a derived sensor its name and the vehicle's number."""
+    fleet, sub = plan.system, part.system
+    off = output_map(fleet, [-1.0], X=np.full((1, fleet.vehicle.n_wheels), -1.0), quantities=())
+    zc = part.z_columns(fleet)
+    ecols = np.ravel(np.c_[2 * part.wheels, 2 * part.wheels + 1])
+    D_a = off.D_a if off.D_a is not None else np.zeros((len(off.names), 0))
+    mine = (np.any(off.C[0][:, zc[sub.n_modes:sub.n_dof]] != 0.0, axis=1)
+            | np.any(off.C[0][:, zc[sub.n_dof + sub.n_modes:]] != 0.0, axis=1)
+            | np.any(off.D_r[0][:, ecols] != 0.0, axis=1) | np.any(D_a[:, part.actuators] != 0.0, axis=1))
+    local = output_map(sub, [-1.0], X=np.full((1, sub.vehicle.n_wheels), -1.0), quantities=()).names
+    to_fleet = {}
+    for q in dict.fromkeys(quantity(n) for n in local):
+        ours = [n for n, k in zip(off.names, mine) if k and quantity(n) == q]
+        theirs = [n for n in local if quantity(n) == q]
+        to_fleet.update(zip(theirs, ours))
+    states = {}
+    for i, d in enumerate(sub.vehicle.dof_names):
+        states[d] = fleet.vehicle.dof_names[part.dofs[i]]
+        states[d + "'"] = states[d] + "'"
+    return [to_fleet.get(n) or states.get(n) or f"{n}_{part.number}" for n in names]
+
+
+@dataclass(frozen=True, eq=False)
+class FleetEstimatorFeedback(GeneralEstimatorFeedback):
+    """The LQG of several vehicles: each vehicle's own filter and regulator, stacked block-diagonally
+    (:func:`feedback_fleet`).
+
+    As :class:`system.GeneralEstimatorFeedback`; the sensor rows are the vehicles' in fleet order and each
+    vehicle's noise is its own stream: vehicle ``v``'s rows draw from ``(seed, b)`` for the fleet's first
+    vehicle (the numbers it draws alone), from ``(seed, b, v)`` for the others.
+
+    Attributes
+    ----------
+    vehicles : tuple of (int, int)
+        ``(vehicle number, sensor rows)`` of each vehicle's block of the sensor rows, in row order.
+    """
+
+    vehicles: tuple = ()
+
+    def __post_init__(self):
+        super().__post_init__()
+        v = tuple((int(a), int(b)) for a, b in self.vehicles)
+        if sum(b for _, b in v) != len(self.sensors) or any(a < 1 or b < 0 for a, b in v):
+            raise ParameterError(f"fleet estimator vehicles {self.vehicles!r} must give (vehicle number >= 1, sensor "
+                                 f"rows) whose rows add up to the {len(self.sensors)} sensors")
+        object.__setattr__(self, "vehicles", v)
+
+    def noise(self, cases, nt: int) -> np.ndarray:
+        """The sensor noise of the given cases, each vehicle's block from its own seeded stream.
+
+        Parameters
+        ----------
+        cases : sequence of int
+            Case numbers in the batch.
+        nt : int
+            Time steps.
+
+        Returns
+        -------
+        ndarray (len(cases), nt, p)
+        """
+        out = np.empty((len(cases), nt, self.noise_std.size))
+        for j, b in enumerate(cases):
+            c, o = self.noise_case(b), 0
+            for v, p in self.vehicles:
+                key = (int(self.seed), c) if v == 1 else (int(self.seed), c, v)  # v >= 2: no trailing zero
+                out[j, :, o:o + p] = np.random.default_rng(key).standard_normal((nt, p))
+                o += p
+        out *= self.noise_std
+        return out
+
+
+def feedback_fleet(law, plan) -> FleetEstimatorFeedback:
+    """The LQG of several vehicles: each vehicle with actuators its own (docs/model.md §21, "Several vehicles").
+
+    Each vehicle's filter and regulator are the design the LQG has on that vehicle alone
+    (:func:`fleet_designs`), over its own sensors (:func:`general_sensor_rows` of the vehicle alone on the
+    bridge, at its contact positions along the crossing); the fleet's law stacks them: block-diagonal
+    ``Phi``, ``C_f``, ``K``, the filters' input columns ``u = [F, y]`` placed on the fleet's actuators and the
+    vehicles' sensor blocks, the sensor rows on the fleet's state, road and actuator columns.
+
+    Parameters
+    ----------
+    law : control.LQG
+    plan : simulate.Plan
+        A general plan of several vehicles.
+
+    Returns
+    -------
+    FleetEstimatorFeedback
+    """
+    fleet = plan.system
+    nz, nw, m = fleet.n_state, fleet.vehicle.n_wheels, fleet.vehicle.actuators.shape[1]
+    nt = plan.nt
+    X = np.asarray(plan.X, dtype=float)
+    blocks = []
+    for part, d in fleet_designs(law, plan):
+        rows = _sensor_rows_along(part, X[:, part.wheels], law.sensors, _noise_of(law))
+        fb = _feedback_of(law, d, rows)
+        blocks.append((part, fb, _fleet_sensor_names(plan, part, fb.sensors)))
+    nf = sum(fb.Phi.shape[0] for _, fb, _ in blocks)
+    p = sum(len(fb.sensors) for _, fb, _ in blocks)
+    Bk = max(fb.K.shape[0] for _, fb, _ in blocks)
+    Phi, G0, G1 = np.zeros((nf, nf)), np.zeros((nf, m + p)), np.zeros((nf, m + p))
+    K, C_f, d_f = np.zeros((Bk, m, nf)), np.zeros((p, nf)), np.zeros((p, m))
+    C_y, D_y, d_y = np.zeros((nt, p, nz)), np.zeros((nt, p, 2 * nw)), np.zeros((p, m))
+    d_0y, D_c, noise = np.zeros((nt, p)), np.zeros((nt, p, nw)), np.zeros(p)
+    index = np.zeros(nf, dtype=np.int64)
+    names, vehicles = [], []
+    f0 = y0 = 0
+    for part, fb, fnames in blocks:
+        fi, yi = slice(f0, f0 + fb.Phi.shape[0]), slice(y0, y0 + len(fb.sensors))
+        a, mi = part.actuators, part.actuators.size
+        zc = part.z_columns(fleet)
+        ec = np.ravel(np.c_[2 * part.wheels, 2 * part.wheels + 1])
+        ucols = np.r_[a, m + np.arange(yi.start, yi.stop)]  # u = [F, y] of the vehicle in the fleet's
+        Phi[fi, fi] = fb.Phi
+        G0[fi, ucols], G1[fi, ucols] = fb.Gamma0, fb.Gamma1
+        K[:, a, fi] = fb.K if fb.K.shape[0] == Bk else np.broadcast_to(fb.K, (Bk,) + fb.K.shape[1:])
+        C_f[yi, fi], d_f[yi, a] = fb.C_f, fb.d_f.reshape(-1, mi)
+        C_y[:, yi, zc], D_y[:, yi, ec], d_y[yi, a] = fb.C_y, fb.D_y, fb.d_y.reshape(-1, mi)
+        d_0y[:, yi], D_c[:, yi, part.wheels], noise[yi] = fb.d_0y, fb.D_c, fb.noise_std
+        j = np.asarray(fb.index, dtype=np.int64)
+        index[fi] = np.where(j >= 0, zc[np.maximum(j, 0)], -(part.wheels[np.maximum(-j - 1, 0)] + 1))
+        names += fnames
+        vehicles.append((part.number, len(fb.sensors)))
+        f0, y0 = fi.stop, yi.stop
+    return FleetEstimatorFeedback(Phi=Phi, Gamma0=G0, Gamma1=G1, K=K, C_f=C_f, d_f=d_f, index=index,
+                                  sensors=tuple(names), C_y=C_y, D_y=D_y, d_y=d_y, d_0y=d_0y, noise_std=noise,
+                                  seed=int(law.seed), force_limit=law.force_limit, D_c=D_c, vehicles=tuple(vehicles))
