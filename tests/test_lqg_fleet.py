@@ -81,8 +81,8 @@ def test_each_vehicle_of_a_far_apart_convoy_is_that_vehicle_alone(paper):
     """Three half cars 60 m apart (one on the span at a time). The first until the second reaches the span, the
     second and third until they reach it (on the rigid approach road: the bridge's motion does not reach them),
     equal the vehicle alone, its noise drawn from the stream the convoy gives it ((seed, b) for the first,
-    (seed, b, v) for vehicle v). Measured: 7.9e-14 (the first, its whole crossing, and the bridge), 3.7e-14 and
-    4.8e-14 (the others, 3.5 s and 6.5 s of approach) of each output's peak."""
+    (seed, b, v) for vehicle v). Measured: 7.9e-14 (the first, its whole crossing, and the bridge) of each output's
+    peak; the others (3.5 s and 6.5 s of approach) bit-identical (the copies share one design)."""
     H, x0 = 60.0, -10.0
     prof = road.harmonic_profiles(road.RoadSpec("C"), seeds=[0])
     law = control.LQG(sensors=SENS, design="vehicle", seed=3)
@@ -142,7 +142,7 @@ def test_a_convoy_with_every_state_measured_tends_to_its_multi_lqr(paper, noise,
 def test_lift_off_convoy_forces_are_the_regulators_on_the_replayed_filter(paper):
     """Two half cars 10 m apart on class E with lift-off (both on the span together): replaying the stacked
     filter in numpy on the recorded outputs named by the sensors plus the cases' noise, with the recorded
-    forces, the recorded forces are ``-K x_hat``. Measured: 1.0e-13 of their peak (1,943 airborne wheel-steps);
+    forces, the recorded forces are ``-K x_hat``. Measured: 8.3e-14 of their peak (1,943 airborne wheel-steps);
     the contact forces never pull."""
     pf = simulate.prepare(convoy(paper, [-5.0, -15.0]), DT, lift_off=True)
     prof = road.harmonic_profiles(road.RoadSpec("E"), seeds=[0])

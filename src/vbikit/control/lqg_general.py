@@ -362,16 +362,17 @@ def fleet_parts(system: CoupledSystem, cache: dict | None = None):
 
 
 def _vehicle_plan(part: VehiclePart, plan):
-    """What an LQG design reads of a plan (system, step, design cache) for one vehicle of a fleet's plan; the
-    design cache kept in the fleet plan's, shared by identical vehicles (a convoy's copies)."""
+    """What an LQG design reads of a plan (system, step, design cache) for one vehicle of a fleet's plan; kept in
+    the fleet plan's design cache and shared by identical vehicles (a convoy's copies: their contact offsets,
+    made relative to their front one, agree to rounding, 1e-9 m here)."""
     vm = part.system.vehicle
-    key = ("lqg_general", "vehicle", part.system.speed, tuple(
-        np.asarray(a, dtype=float).tobytes() for a in (vm.M, vm.C, vm.K, vm.offsets, vm.k_u, vm.c_u, vm.actuators,
-                                                         vm.loads, vm.suspensions)),
-           vm.wheels, tuple((n, np.asarray(d, dtype=float).tobytes()) for n, d in vm.accelerations))
+    arrays = (vm.M, vm.C, vm.K, np.round(vm.offsets, 9), vm.k_u, vm.c_u, vm.actuators, vm.loads, vm.suspensions)
+    key = ("lqg_general", "vehicle", part.system.speed, tuple(np.asarray(a, dtype=float).tobytes() for a in arrays),
+           vm.wheels, vm.suspension_wheel, tuple((n, np.asarray(d, dtype=float).tobytes()) for n, d in vm.accelerations))
     cache = plan.cache.designs
     if key not in cache:
-        cache[key] = SimpleNamespace(system=part.system, dt=plan.dt, cache=SimpleNamespace(designs={}))
+        names = output_map(part.system, [-1.0], X=np.full((1, vm.n_wheels), -1.0), quantities=()).names
+        cache[key] = SimpleNamespace(system=part.system, dt=plan.dt, cache=SimpleNamespace(designs={}), names=names)
     return cache[key]
 
 
@@ -392,7 +393,15 @@ def fleet_designs(law, plan) -> tuple:
     parts = fleet_parts(plan.system, plan.cache.designs)
     if parts is None:
         raise ParameterError("fleet_designs needs a plan of several vehicles (system.coupled_system(fleet=...))")
-    out = tuple((p, law.design_on(_vehicle_plan(p, plan))) for p in parts if p.actuators.size)
+    done = {}  # identical vehicles (one shared plan of them): one design
+    out = []
+    for p in parts:
+        if p.actuators.size:
+            vp = _vehicle_plan(p, plan)
+            if id(vp) not in done:
+                done[id(vp)] = law.design_on(vp)
+            out.append((p, done[id(vp)]))
+    out = tuple(out)
     if not out:
         raise ParameterError("LQG needs a vehicle with suspension actuators (no vehicle of this fleet has one)")
     return out
@@ -426,14 +435,18 @@ def _fleet_sensor_names(plan, part: VehiclePart, names) -> list:
     """The fleet's names of a vehicle's sensor rows: its outputs' fleet names (``suspension_travel_3``), its states
     the fleet's state names (``z_b_2'``), a derived sensor its name and the vehicle's number."""
     fleet, sub = plan.system, part.system
-    off = output_map(fleet, [-1.0], X=np.full((1, fleet.vehicle.n_wheels), -1.0), quantities=())
+    key = ("lqg_general", "fleet outputs off the span")
+    if key not in plan.cache.designs:
+        plan.cache.designs[key] = output_map(fleet, [-1.0], X=np.full((1, fleet.vehicle.n_wheels), -1.0),
+                                             quantities=())
+    off = plan.cache.designs[key]
     zc = part.z_columns(fleet)
     ecols = np.ravel(np.c_[2 * part.wheels, 2 * part.wheels + 1])
     D_a = off.D_a if off.D_a is not None else np.zeros((len(off.names), 0))
     mine = (np.any(off.C[0][:, zc[sub.n_modes:sub.n_dof]] != 0.0, axis=1)
             | np.any(off.C[0][:, zc[sub.n_dof + sub.n_modes:]] != 0.0, axis=1)
             | np.any(off.D_r[0][:, ecols] != 0.0, axis=1) | np.any(D_a[:, part.actuators] != 0.0, axis=1))
-    local = output_map(sub, [-1.0], X=np.full((1, sub.vehicle.n_wheels), -1.0), quantities=()).names
+    local = _vehicle_plan(part, plan).names
     to_fleet = {}
     for q in dict.fromkeys(quantity(n) for n in local):
         ours = [n for n, k in zip(off.names, mine) if k and quantity(n) == q]
