@@ -139,27 +139,45 @@ def test_a_convoy_with_every_state_measured_tends_to_its_multi_lqr(paper, noise,
     assert worst > tol / 100  # the noise's effect, not a coincidence of the two laws
 
 
-def test_lift_off_convoy_forces_are_the_regulators_on_the_replayed_filter(paper):
-    """Two half cars 10 m apart on class E with lift-off (both on the span together): replaying the stacked
-    filter in numpy on the recorded outputs named by the sensors plus the cases' noise, with the recorded
-    forces, the recorded forces are ``-K x_hat``. Measured: 8.3e-14 of their peak (1,943 airborne wheel-steps);
-    the contact forces never pull."""
-    pf = simulate.prepare(convoy(paper, [-5.0, -15.0]), DT, lift_off=True)
+MIXED = [(HALF, -5.0, 20.0), (vehicle.MovingForce(P=2e4), -15.0, 22.0), (vehicle.QuarterCar(), -25.0, 18.0)]
+
+
+@pytest.mark.parametrize("mixed", [False, True], ids=["two half cars", "half car, moving force, quarter car"])
+def test_lift_off_convoy_forces_are_the_regulators_on_the_replayed_filter(paper, mixed):
+    """Class E with lift-off, the vehicles on the span together: two half cars 10 m apart, or a half car, a moving
+    force and a quarter car at 20, 22 and 18 m/s (the force carries no law; the cars' contact points are 1-2 and
+    4). Replaying the stacked filter in numpy on the recorded outputs named by the sensors plus the case's noise,
+    with the recorded forces, the recorded forces are ``-K x_hat``. Measured: 8.3e-14 and 1.9e-14 of their peak
+    (1,943 and 3,973 airborne wheel-steps); the contact forces never pull."""
+    beam, md = paper
+    if mixed:
+        sy = system.coupled_system(beam, modes=md, fleet=[system.Placed(*p) for p in MIXED])
+        sens = ("body_acceleration", "suspension_travel")
+    else:
+        sy, sens = convoy(paper, [-5.0, -15.0]), SENS
+    pf = simulate.prepare(sy, DT, lift_off=True)
     prof = road.harmonic_profiles(road.RoadSpec("E"), seeds=[0])
-    fb = control.LQG(sensors=SENS, design="vehicle").feedback(pf)
+    fb = control.LQG(sensors=sens, design="vehicle").feedback(pf)
+    m = pf.system.vehicle.actuators.shape[1]
+    if mixed:
+        assert fb.vehicles == ((1, 3), (3, 2)) and fb.sensors[3:] == ("body_acceleration_2", "suspension_travel_4")
+        assert sorted(int(-j - 1) for j in fb.index if j < 0) == [0, 1, 3]  # the road under the cars' wheels
     res = simulate.simulate(pf, prof, fb)
     assert res.airborne.sum() > 100
-    assert min(res.histories[f"contact_force_{j}"].min() for j in (1, 2, 3, 4)) >= -1e-9
+    assert min(res.histories[f"contact_force_{j + 1}"].min() for j in range(pf.system.vehicle.n_wheels)) >= -1e-9
     E = simulate.road_inputs(pf, prof)
     z0 = pf.general.s0 @ E[0, 0::2, 0]
     xh = np.array([z0[j] if j >= 0 else E[0, 2 * (-j - 1), 0] for j in fb.index])
     y = np.stack([res.histories[s][0] for s in fb.sensors], axis=1) + fb.noise([0], pf.nt)[0]
-    F = np.stack([res.histories[f"actuator_force_{a}"][0] for a in (1, 2, 3, 4)], axis=1)
+    F = np.stack([res.histories[f"actuator_force_{a + 1}"][0] for a in range(m)], axis=1)
     err = np.zeros(pf.nt)
     for k in range(pf.nt - 1):
         xh = fb.Phi @ xh + fb.Gamma0 @ np.r_[F[k], y[k]] + fb.Gamma1 @ np.r_[F[k + 1], y[k + 1]]
         err[k + 1] = np.abs(F[k + 1] + fb.K[0] @ xh).max()
     assert err.max() / np.abs(F).max() < 1e-9
+    if mixed:  # a sensor one of the vehicles does not have: one line naming it
+        with pytest.raises(ParameterError, match=r"^vehicle 3 of the fleet \(u_s, u_u\): state 'pitch_acceleration'"):
+            control.LQG(sensors=SENS, design="vehicle").feedback(pf)
 
 
 def test_the_vehicles_designs_and_noise_streams(paper):

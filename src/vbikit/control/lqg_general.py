@@ -22,6 +22,7 @@ the block-diagonal stack of the vehicles' laws, each vehicle's sensor noise its 
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import NamedTuple
@@ -399,12 +400,23 @@ def fleet_designs(law, plan) -> tuple:
         if p.actuators.size:
             vp = _vehicle_plan(p, plan)
             if id(vp) not in done:
-                done[id(vp)] = law.design_on(vp)
+                with _on_vehicle(p):
+                    done[id(vp)] = law.design_on(vp)
             out.append((p, done[id(vp)]))
     out = tuple(out)
     if not out:
         raise ParameterError("LQG needs a vehicle with suspension actuators (no vehicle of this fleet has one)")
     return out
+
+
+@contextmanager
+def _on_vehicle(part: VehiclePart):
+    """A refusal of one vehicle's LQG names the vehicle."""
+    try:
+        yield
+    except ParameterError as e:
+        raise ParameterError(f"vehicle {part.number} of the fleet ({', '.join(part.system.vehicle.dof_names)}): "
+                             f"{e}") from None
 
 
 #: Time points of one block of a vehicle's sensor rows along a fleet's crossing.
@@ -534,7 +546,8 @@ def feedback_fleet(law, plan) -> FleetEstimatorFeedback:
     X = np.asarray(plan.X, dtype=float)
     blocks = []
     for part, d in fleet_designs(law, plan):
-        rows = _sensor_rows_along(part, X[:, part.wheels], law.sensors, _noise_of(law))
+        with _on_vehicle(part):
+            rows = _sensor_rows_along(part, X[:, part.wheels], law.sensors, _noise_of(law))
         fb = _feedback_of(law, d, rows)
         blocks.append((part, fb, _fleet_sensor_names(plan, part, fb.sensors)))
     nf = sum(fb.Phi.shape[0] for _, fb, _ in blocks)
