@@ -345,6 +345,20 @@ def _state_space(plan, law: StateSpaceLaw, B: int, ctx: LawContext) -> LawData:
         **_constraints(m, B, lim)), law.actuator)
 
 
+#: Steps of one block of an estimator's dense measurement rows (:func:`_compressed_blocks`).
+ROWS_BLOCK = 1024
+
+
+def _compressed_blocks(make, nt: int) -> compressed.Rows:
+    """The compressed rows of the stack ``make(0, nt)`` (nt, R, Q), made block by block of steps: ``make(a, e)``
+    gives steps ``a .. e - 1`` dense; the same rows as compressing the whole stack at once."""
+    parts = [compressed.compress_parts([(make(a, min(a + ROWS_BLOCK, nt)), 0)]) for a in range(0, nt, ROWS_BLOCK)]
+    off = np.cumsum([0] + [r.idx.size for r in parts])
+    return compressed.Rows(start=np.concatenate([r.start + o for r, o in zip(parts, off)]),
+                           end=np.concatenate([r.end + o for r, o in zip(parts, off)]),
+                           idx=np.concatenate([r.idx for r in parts]), val=np.concatenate([r.val for r in parts]))
+
+
 @law_builder(GeneralEstimatorFeedback)
 def _estimator(plan, fb: GeneralEstimatorFeedback, B: int, ctx: LawContext) -> LawData:
     """The LQG: a Kalman filter on the sensors and the applied forces, ``x_hat' = Phi x_hat + Gamma_0 u_k +
@@ -361,18 +375,27 @@ def _estimator(plan, fb: GeneralEstimatorFeedback, B: int, ctx: LawContext) -> L
                              f"plan needs ({nt}, p, {nz}) and (B, {m}, n_f): build the feedback on the plan it runs on")
     ny = m + p
     cols = nz + ne + m + 1
-    # measurements: the applied forces, then the sensors y = C z + D_r e + D_a F + d_0 (+ D_c c, + noise)
-    R = np.zeros((nt, ny, cols))
-    R[:, np.arange(m), nz + ne + np.arange(m)] = 1.0
-    R[:, m:, :nz] = C_y
-    R[:, m:, nz:nz + ne] = D_y
-    R[:, m:, nz + ne:nz + ne + m] = np.asarray(fb.d_y, dtype=float).reshape(p, m)[None]
-    R[:, m:, nz + ne + m] = np.asarray(fb.d_0y, dtype=float)
-    meas = compressed.share_equal_rows(compressed.compress_parts([(R, 0)]))
-    Dc = np.zeros((nt, nw, ny))
-    if fb.D_c is not None:
-        Dc[:, :, m:] = np.asarray(fb.D_c, dtype=float).transpose(0, 2, 1)
-    mdc = compressed.compress_parts([(Dc, 0)])
+    d_y, d_0y = np.asarray(fb.d_y, dtype=float).reshape(p, m), np.asarray(fb.d_0y, dtype=float)
+    D_c = None if fb.D_c is None else np.asarray(fb.D_c, dtype=float)
+
+    def rows(a, e):  # measurements: the applied forces, then the sensors y = C z + D_r e + D_a F + d_0 (+ D_c c)
+        R = np.zeros((e - a, ny, cols))
+        R[:, np.arange(m), nz + ne + np.arange(m)] = 1.0
+        R[:, m:, :nz] = C_y[a:e]
+        R[:, m:, nz:nz + ne] = D_y[a:e]
+        R[:, m:, nz + ne:nz + ne + m] = d_y[None]
+        R[:, m:, nz + ne + m] = d_0y[a:e]
+        return R
+
+    def corrections(a, e):
+        Dc = np.zeros((e - a, nw, ny))
+        if D_c is not None:
+            Dc[:, :, m:] = D_c[a:e].transpose(0, 2, 1)
+        return Dc
+
+    # block by block of steps (the dense rows of a long crossing of a convoy would take gigabytes)
+    meas = compressed.share_equal_rows(_compressed_blocks(rows, nt))
+    mdc = _compressed_blocks(corrections, nt)
     Phi, G0, G1 = (np.asarray(a, dtype=float) for a in (fb.Phi, fb.Gamma0, fb.Gamma1))
     nf = Phi.shape[0]
     K = np.asarray(fb.K, dtype=float)
