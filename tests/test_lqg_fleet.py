@@ -15,7 +15,7 @@ stack (control/lqg_general.py ``feedback_fleet``, docs/model.md §21 "Several ve
 """
 
 import json
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -199,6 +199,9 @@ def test_the_vehicles_designs_and_noise_streams(paper):
     assert not np.allclose(v[0, :, 4:], v[0, :, :4])
     with pytest.raises(ParameterError, match="one design per vehicle"):
         law.design_on(pf)
+    # wheel speeds on a vehicle form built by hand (not system.fleet_matrices'): one vehicle
+    one = alone(paper)
+    assert fleet_parts(replace(one, speeds=np.full(2, 20.0))) is None
     with pytest.raises(ParameterError, match="add up to the 8 sensors"):
         FleetEstimatorFeedback(**{f.name: getattr(fb, f.name) for f in fields(fb) if f.name != "vehicles"},
                                vehicles=((1, 4),))

@@ -283,11 +283,15 @@ class VehiclePart(NamedTuple):
         return np.r_[np.arange(N), N + self.dofs, n + np.arange(N), n + N + self.dofs].astype(np.int64)
 
 
-def _block(mask: np.ndarray, what: str) -> np.ndarray:
+class _NotAFleet(Exception):
+    """The system's vehicle form is not ``system.fleet_matrices``'s (then it is one vehicle)."""
+
+
+def _block(mask: np.ndarray) -> np.ndarray:
     """The indices of ``mask``, which must be one contiguous range."""
     idx = np.flatnonzero(mask)
     if idx.size and not np.array_equal(idx, np.arange(idx[0], idx[-1] + 1)):
-        raise ParameterError(f"a fleet's vehicle has non-contiguous {what}: not a system.fleet_matrices form")
+        raise _NotAFleet
     return idx
 
 
@@ -298,7 +302,8 @@ def fleet_parts(system: CoupledSystem, cache: dict | None = None):
     ``<dof>_<vehicle>``, contact points and actuators in vehicle order); each vehicle with a degree of
     freedom is cut out of it with its contact points (those whose tire is on its degrees of freedom),
     actuators, accelerations and suspensions, as the bridge with that vehicle alone on it. Moving
-    forces (no degree of freedom) are not parts.
+    forces (no degree of freedom) are not parts. A system with wheel speeds whose vehicle form is not
+    that (built by hand) is one vehicle: ``None``.
 
     Parameters
     ----------
@@ -315,13 +320,23 @@ def fleet_parts(system: CoupledSystem, cache: dict | None = None):
     key = ("lqg_general", "fleet_parts")
     if cache is not None and key in cache:
         return cache[key]
+    try:
+        parts = _cut_fleet(system)
+    except _NotAFleet:
+        parts = None
+    if cache is not None:
+        cache[key] = parts
+    return parts
+
+
+def _cut_fleet(system: CoupledSystem) -> tuple:
+    """:func:`fleet_parts` (raises :class:`_NotAFleet`)."""
     vm = system.vehicle
     nums = []
     for name in vm.dof_names:
         _, _, num = name.rpartition("_")
         if not num.isdigit():
-            raise ParameterError(f"fleet degree of freedom {name!r} is not named <dof>_<vehicle> "
-                                 "(system.fleet_matrices)")
+            raise _NotAFleet
         nums.append(int(num))
     nums = np.asarray(nums, dtype=int)
     wheel_dof = np.array([-1 if w is None else int(w) for w in vm.wheels], dtype=int)
@@ -329,14 +344,13 @@ def fleet_parts(system: CoupledSystem, cache: dict | None = None):
     parts = []
     for v in dict.fromkeys(nums.tolist()):
         own = nums == v
-        dofs = _block(own, "degrees of freedom")
-        wheels = _block((wheel_dof >= 0) & own[np.maximum(wheel_dof, 0)], "contact points")
-        acts = _block(np.any(vm.actuators[own] != 0.0, axis=0), "actuators")
+        dofs = _block(own)
+        wheels = _block((wheel_dof >= 0) & own[np.maximum(wheel_dof, 0)])
+        acts = _block(np.any(vm.actuators[own] != 0.0, axis=0))
         mats = (vm.M, vm.C, vm.K)
         if (any(np.any(A[own][:, ~own] != 0.0) or np.any(A[~own][:, own] != 0.0) for A in mats)
                 or np.any(vm.actuators[~own][:, acts] != 0.0) or wheels.size == 0):
-            raise ParameterError(f"vehicle {v} of the fleet is coupled to another or has no tire: not a "
-                                 "system.fleet_matrices form")
+            raise _NotAFleet
         accs = []
         for name, dof in vm.accelerations:
             if isinstance(dof, (int, np.integer)):
@@ -356,10 +370,7 @@ def fleet_parts(system: CoupledSystem, cache: dict | None = None):
         sub = CoupledSystem(modes=system.modes, vehicle=vmi, speed=float(system.wheel_speeds[wheels[0]]),
                             C_b=system.C_b)
         parts.append(VehiclePart(number=int(v), system=sub, dofs=dofs, wheels=wheels, actuators=acts))
-    parts = tuple(parts)
-    if cache is not None:
-        cache[key] = parts
-    return parts
+    return tuple(parts)
 
 
 def _vehicle_plan(part: VehiclePart, plan):
