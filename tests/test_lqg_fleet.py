@@ -21,7 +21,6 @@ import numpy as np
 import pytest
 
 from vbikit import bridge, cli, config, control, road, simulate, system, vehicle
-from vbikit.control.controllers import _kind_weights
 from vbikit.control.lqg_general import FleetEstimatorFeedback, fleet_designs, fleet_parts
 from vbikit.errors import ParameterError
 
@@ -121,8 +120,8 @@ def test_a_convoy_with_every_state_measured_tends_to_its_multi_lqr(paper, noise,
     of body, pitch and the four forces of both vehicles; 4.3e-4 the best); 1e-8: 8.3e-6 (linear in the noise)."""
     pf = simulate.prepare(convoy(paper, [-40.0, -55.0]), DT, t_after=0.0)
     prof = road.harmonic_profiles(road.RoadSpec("C"), seeds=[0])
-    w = _kind_weights(control.LQR.weights, HALF.matrices())
-    lqr = simulate.simulate(pf, prof, control.MultiLQR(weights=w[0], design="vehicle", schedule="constant").feedback(pf))
+    w = control.LQR().multi(simulate.prepare(alone(paper), DT, -40.0)).weights  # one half car's weights per kind
+    lqr = simulate.simulate(pf, prof, control.MultiLQR(weights=w, design="vehicle", schedule="constant").feedback(pf))
     law = control.LQG(sensors=("vehicle_states", "tire_deflection"), noise=(noise, noise))
     fb = law.feedback(pf)
     assert fb.sensors[8:10] == ("tire_deflection_1", "tire_deflection_2") and len(fb.sensors) == 2 * 10
