@@ -972,7 +972,7 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
     c = s.controller
     given = np.asarray(c.weights, dtype=float)
     # the scenario's weights as per-kind weights: the paper's theta (LQR.multi), or four per kind
-    w4 = _kind_weights(given if given.size == 3 else BASELINE_WEIGHTS, plan.system.vehicle)[0]
+    w4 = _kind_weights(given if given.size == 3 else BASELINE_WEIGHTS, plan.system)[0][0]
     if given.size == 4:
         w4 = given
     has_pitch = bool(np.any(kinds == 1))

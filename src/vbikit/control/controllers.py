@@ -14,7 +14,7 @@ from ..errors import ParameterError
 from ..system import Feedback, PreviewFeedback
 from .lqr import DesignGains, _check_weights, design_gains
 from .model import DESIGNS, DEFAULT_N_MIN, READINGS
-from .multi import WEIGHTINGS, multi_design_gains
+from .multi import WEIGHTINGS, cost_outputs, multi_design_gains
 from .preview import PREVIEW_METHODS, preview_gains, preview_start
 
 __all__ = ["SCHEDULES", "DEFAULT_GRID", "ScheduledGains", "Passive", "LQR", "MultiLQR"]
@@ -201,8 +201,8 @@ class LQR:
         -------
         MultiLQR
         """
-        return MultiLQR(weights=_kind_weights(self.weights, plan.system.vehicle), reading=self.reading,
-                        design=self.design, schedule=self.schedule, r=self.r, force_limit=self.force_limit,
+        w, weighting = _kind_weights(self.weights, plan.system)
+        return MultiLQR(weights=w, weighting=weighting, reading=self.reading, design=self.design, schedule=self.schedule, r=self.r, force_limit=self.force_limit,
                         grid=self.grid, position=self.position, n_min=self.n_min, preview=self.preview,
                         preview_method=self.preview_method)
 
@@ -294,11 +294,44 @@ def _preview_text(c) -> str:
     return f"; wheelbase preview, {c.preview_method} of {c.preview}" if c.preview else ""
 
 
-def _kind_weights(theta, vm) -> np.ndarray:
-    """Per-kind weights (B, 4) of the paper's ``theta`` (B, 3) on a vehicle (see :meth:`LQR.multi`)."""
+def _half_wheelbases(system) -> np.ndarray:
+    """Half the wheelbase (front to rear contact point, m) of the vehicle of each pitch acceleration of
+    ``system``'s vehicle form, in its order: each vehicle of a fleet (``system.speeds``; degrees of freedom
+    named ``<dof>_<vehicle>``) its own, one vehicle the whole form's."""
+    vm = system.vehicle
+    pitch = [d for name, d in vm.accelerations if name == "pitch_acceleration"]
+    whole = 0.5 * float(vm.offsets.max() - vm.offsets.min())
+    if system.speeds is None:
+        return np.full(len(pitch), whole)
+
+    def number(dof):
+        _, _, n = vm.dof_names[int(dof)].rpartition("_")
+        return n if n.isdigit() else None
+
+    half = []
+    for d in pitch:
+        v = number(d)
+        offs = [vm.offsets[w] for w, wd in enumerate(vm.wheels) if v is not None and wd is not None and number(wd) == v]
+        half.append(0.5 * float(max(offs) - min(offs)) if offs else whole)
+    return np.array(half)
+
+
+def _kind_weights(theta, system) -> tuple[np.ndarray, str]:
+    """The weights of the paper's ``theta`` (B, 3) on a vehicle or fleet (see :meth:`LQR.multi`) and how they are
+    read: per kind (B, 4), or per output (B, ny) when a fleet's vehicles have different wheelbases."""
     W = _check_weights(theta)
-    wheelbase = float(vm.offsets.max() - vm.offsets.min())
-    return np.column_stack([W[:, 0], W[:, 0] * (0.5 * wheelbase) ** 2, W[:, 1], W[:, 2]])
+    half = _half_wheelbases(system)
+    if half.size == 0 or np.allclose(half, half[0], rtol=1e-9, atol=0.0):  # (offsets of copies: to rounding)
+        h = half[0] if half.size else 0.5 * float(system.vehicle.offsets.max() - system.vehicle.offsets.min())
+        return np.column_stack([W[:, 0], W[:, 0] * h ** 2, W[:, 1], W[:, 2]]), "kind"
+    cols, p = [], 0
+    for k in cost_outputs(system)[1]:  # body, pitch (its vehicle's wheelbase), travel, tire
+        if k == 1:
+            cols.append(W[:, 0] * half[p] ** 2)
+            p += 1
+        else:
+            cols.append(W[:, {0: 0, 2: 1, 3: 2}[int(k)]])
+    return np.column_stack(cols), "output"
 
 
 @dataclass(frozen=True, eq=False)
@@ -372,9 +405,10 @@ class MultiLQR:
         _check_options(self)
 
     def _weights(self, plan):
+        """The weights and how they are read (the default: :meth:`LQR.multi`'s of the default ``LQR``)."""
         if self.weights is None:
-            return _kind_weights(LQR.weights, plan.system.vehicle)
-        return self.weights
+            return _kind_weights(LQR.weights, plan.system)
+        return self.weights, self.weighting
 
     def positions(self, plan) -> np.ndarray:
         """Front-contact design positions on the span, m (as :meth:`LQR.positions`).
@@ -417,8 +451,9 @@ class MultiLQR:
             h[..., 0] = pg.h_front[:, None]
             return ScheduledGains(K=K, h=h, grid=x, design=pg)
         off = -1.0 - max(0.0, float(plan.system.vehicle.offsets.max()))
-        dg = multi_design_gains(plan.system, self._weights(plan), np.r_[x, off], self.reading, self.design, self.r,
-                                self.n_min, self.weighting, on_failure=on_failure, warm=self.warm,
+        w, weighting = self._weights(plan)
+        dg = multi_design_gains(plan.system, w, np.r_[x, off], self.reading, self.design, self.r,
+                                self.n_min, weighting, on_failure=on_failure, warm=self.warm,
                                 cache=plan.cache.designs, starts=starts)
         return ScheduledGains(K=dg.K, h=dg.h, grid=x, design=dg)
 
@@ -464,15 +499,16 @@ class MultiLQR:
 
     def _preview(self, plan):
         """The preview design (``control.preview_gains``) on the plan's system, kept in its design cache."""
-        W = np.asarray(self._weights(plan), dtype=float)
+        w, weighting = self._weights(plan)
+        W = np.asarray(w, dtype=float)
         key = ("preview", W.tobytes(), W.shape, np.asarray(self.r, dtype=float).tobytes(), self.preview,
-               self.preview_method, self.n_min, self.weighting)
+               self.preview_method, self.n_min, weighting)
         cache = plan.cache.designs
         if key not in cache:
             if plan.system.vehicle.n_wheels < 2:
                 raise ParameterError(f"controller.preview = {self.preview} needs a vehicle with two or more axles")
             cache[key] = preview_gains(plan.system, W, self.preview, self.preview_method, self.r, self.n_min,
-                                       self.weighting)
+                                       weighting)
         return cache[key]
 
     def describe(self) -> str:

@@ -189,7 +189,8 @@ def design_general(law, plan):
         W = np.diag(Ww / a**2)
         index = np.asarray(dm.index)
     theta = np.atleast_2d(np.asarray(law.weights, dtype=float))
-    g = multi_design_gains(system, _kind_weights(theta, vm), [-1.0], law.reading, "vehicle", law.r, law.n_min,
+    w, weighting = _kind_weights(theta, system)
+    g = multi_design_gains(system, w, [-1.0], law.reading, "vehicle", law.r, law.n_min, weighting,
                            cache=plan.cache.designs)
     K = np.concatenate([g.K[:, 0][:, :, dm.index], g.h[:, 0]], axis=2) if law.reading == "road-aware" else \
         g.K[:, 0][:, :, dm.index]
