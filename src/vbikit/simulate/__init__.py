@@ -2231,7 +2231,7 @@ def _sensor_noise(plan: Plan, fb: EstimatorFeedback, lo: int, hi: int) -> np.nda
     parts = []
     for b in range(lo, hi):
         c = fb.noise_case(b)
-        key = (int(fb.seed), c, std.tobytes())
+        key = (type(fb).__name__, int(fb.seed), c, std.tobytes())  # (a convoy's feedback draws per vehicle)
         v = plan.cache.noise.get(key)
         if v is None:
             v = fb.noise([b], plan.nt)[0]  # the feedback's own draw (one source of the noise)
