@@ -98,3 +98,16 @@ def test_the_memory_guard_estimates_the_whole_process_peak(tmp_path):
     # the crossing's arrays are a small part of it: no output rows per step (they alone would be 46 MiB)
     nt, ny, nz = simulate_memory(s21).steps, 14 + 4 * 21, 24
     assert 8 * nt * ny * (nz + 3) > 40 * 2**20 and est - PROCESS_BYTES < 40 * 2**20
+
+
+def test_the_simulation_modules_import_no_plotting_and_no_signal_processing():
+    """The modules a crossing runs through import neither matplotlib, pandas, xarray nor Dask, nor scipy.signal
+    (24 MiB of the process: imported by the ISO 2631 filter and the preview filter where they run) nor
+    scipy.interpolate (a measured road only)."""
+    heavy = ("matplotlib", "pandas", "xarray", "dask", "distributed", "scipy.signal", "scipy.stats",
+             "scipy.interpolate")
+    code = ("import sys, vbikit.cli, vbikit.config, vbikit.simulate, vbikit.metrics, vbikit.study, vbikit.road, "
+            f"vbikit.control; print([m for m in {heavy!r} if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "PYTHONPATH": SRC}).stdout.strip()
+    assert out == "[]"

@@ -33,7 +33,6 @@ from collections.abc import Sequence
 
 import numpy as np
 import scipy.fft
-from scipy.interpolate import CubicSpline
 
 from vbikit.errors import ParameterError, RoadFileError
 
@@ -540,7 +539,7 @@ class MeasuredProfile:
 
     x: np.ndarray
     elevation_m: np.ndarray
-    _spline: CubicSpline = field(init=False, repr=False)
+    _spline: object = field(init=False, repr=False)  # a scipy.interpolate.CubicSpline
     _dspline: object = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -557,6 +556,8 @@ class MeasuredProfile:
         if bad.size:
             i = int(bad[0]) + 1
             raise ParameterError(_not_increasing(x, i))
+        from scipy.interpolate import CubicSpline  # imported where used (a measured road only)
+
         spline = CubicSpline(x, r)
         object.__setattr__(self, "x", _readonly(x))
         object.__setattr__(self, "elevation_m", _readonly(r))

@@ -23,7 +23,6 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.signal as ssig
 
 from ..errors import ParameterError, RiccatiError
 from ..system import CoupledSystem, output_map, state_space
@@ -75,7 +74,9 @@ def delay_model(tau: float, order: int, method: str = "chain"):
                      for j in k]) * tau ** k
     num = (coef * (-1.0) ** k)[::-1]  # highest power first
     den = coef[::-1]
-    A, B, C, D = ssig.tf2ss(num, den)
+    from scipy.signal import tf2ss  # imported where used: scipy.signal takes 24 MiB and 0.5 s to import
+
+    A, B, C, D = tf2ss(num, den)
     return A, B[:, 0], C[0], float(D[0, 0])
 
 
