@@ -26,12 +26,15 @@ def _plan(s, lazy):
                        positions=s.simulation.positions, lazy_outputs=lazy)
 
 
-@pytest.mark.parametrize("kind", ["passive", "lqr"])
-def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind):
+@pytest.mark.parametrize("kind, x_start, limit", [("passive", 0.0, None), ("lqr", 0.0, None), ("lqr", -3.0, 300.0)])
+def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind, x_start, limit):
     """Outputs made from the recorded states after the loop equal the kernel's own outputs exactly
-    (histories and statistics), and the rows a plan without them makes when asked equal the stored ones."""
-    s = config.with_values(config.load(None), {"simulation.positions": [5.0, 22.5, 40.0], "simulation.dt": 1e-3,
-                                               "controller.kind": kind, "simulation.t_after": 0.2})
+    (histories and statistics), and the rows a plan without them makes when asked equal the stored ones;
+    its crossing runs span by span on the step rows of each span (kernels.run_span), the shared step of the
+    wheel off the span after the span or before it (x_start < 0), with a clipped force, the same numbers."""
+    over = {"simulation.positions": [5.0, 22.5, 40.0], "simulation.dt": 1e-3, "controller.kind": kind, "bridge.n_modes": 12,
+            "simulation.t_after": 0.2, "simulation.x_start": x_start}
+    s = config.with_values(config.load(None), over if limit is None else {**over, "controller.force_limit": limit})
     ctl = config.build_controller(s)
     runs = []
     for lazy in (False, True):
@@ -39,6 +42,13 @@ def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind):
         runs.append((plan, sim.simulate(plan, config.build_road(s, plan), ctl.feedback(plan))))
     (dense, a), (lean, b) = runs
     assert lean.lazy_outputs and lean.outputs.C is None and not dense.lazy_outputs
+    # no step rows kept either: the crossing ran in spans of at most one block of time points each
+    assert lean.T_unique is None and lean.cache.steps is None
+    spans = [(p, q) for p, q, _ in lean._step_spans()]
+    assert len(spans) == -(-dense.nt // sim._prepare_block(dense.system.n_state)) >= 4
+    assert spans[0][0] == 0 and spans[-1][1] == dense.nt and all(x[1] == y[0] for x, y in zip(spans, spans[1:]))
+    assert limit is None or 0 < int(a.saturated[0]) < dense.nt - 1  # the clipped case clips some steps
+    assert np.array_equal(a.saturated, b.saturated)
     assert a.names == b.names and len(a.names) == 9 + 3 * 4 + 5  # nine, four per position, five more at midspan
     for name in a.names:
         assert np.array_equal(a.histories[name], b.histories[name]), name
@@ -52,6 +62,10 @@ def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind):
     full = lean.dense_outputs()
     for f in ("C", "D_r", "d_0"):
         assert np.array_equal(getattr(full, f), getattr(dense.outputs, f)), f
+    # the step rows a plan without them solves when asked (a batch, a head) are the stored ones
+    for f in ("T", "Gr", "Fs", "w", "row", "s0"):
+        assert np.array_equal(getattr(lean.steps, f), getattr(dense.steps, f)), f
+    assert lean.cache.steps is not None and lean.head(500).T_unique is lean.cache.steps[0]
     # a batch of crossings on a plan without rows runs on the rows it makes: the same numbers
     two = [sim.simulate(p, config.build_road(s, p, seeds=[0, 3]), ctl.feedback(p), store=["body_acceleration"])
            for p in (dense, lean)]

@@ -487,8 +487,9 @@ def test_crossing_memory_estimate_matches_the_array_sizes():
     n, nz, ny, on = 7, 14, 9, 45 / 20 / 5e-4 + 1
     steps = 8 * on * n * (nz + 6)
     assert e1.bytes - fixed - 8 * 2 * 1000 == pytest.approx(steps + 8 * e1.steps * (ny * (nz + 3) + 4 + 4))
-    lazy = study.crossing_memory(s, 1, lazy=True)  # one crossing: its states, not the rows of every step
-    assert lazy.bytes - fixed - 8 * 2 * 1000 == pytest.approx(steps + 8 * e1.steps * ((nz + 1) + 4 + 4))
+    # one crossing: its states, neither the output rows of every step nor the step rows (span by span)
+    lazy = study.crossing_memory(s, 1, lazy=True)
+    assert lazy.bytes - fixed - 8 * 2 * 1000 == pytest.approx(8 * e1.steps * ((nz + 1) + 4 + 4))
 
 
 # ---------------------------------------------------------------- 8. durable writes, a run's files as one set

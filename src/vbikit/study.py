@@ -193,10 +193,11 @@ class MemoryEstimate(NamedTuple):
 
 
 #: Memory of a process that has run a crossing, before its arrays count, bytes: the interpreter, numpy,
-#: scipy and numba, and the compiled kernels loaded from numba's cache (measured: 213 MiB peak RSS of
-#: ``vbikit simulate`` of a 10 m bridge with 2 modes, 25 steps; 165 MiB of it by the imports).
+#: scipy and numba, and the compiled kernels loaded from numba's cache (measured: 211 MiB peak RSS of
+#: ``vbikit simulate`` of a 10 m bridge with 2 modes, 501 steps; 136 MiB of it by the imports of
+#: ``vbikit.simulate``, 24 MiB by scipy.signal, imported where the ISO 2631 filter runs).
 #: :func:`check_memory` adds it once per process to the estimate of what runs in that process.
-PROCESS_BYTES = 213 * 2**20
+PROCESS_BYTES = 211 * 2**20
 #: Bytes of the temporaries of a plan's construction and of a run that do not grow with the crossing
 #: (``simulate.prepare``'s blocks of state matrices and output rows, ``simulate.PREPARE_BYTES``, the output
 #: blocks of a crossing without rows): with it the arrays counted element by element match the peak RSS of
@@ -256,8 +257,9 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     ``(L - max(x_start, 0)) / v / dt`` on the span have their own step matrices
     (``n = n_modes + 2`` degrees of freedom, ``nz = 2 n`` states, ``ny`` outputs):
     ``8 n (nz + 6)`` bytes per step on the span, ``8 ny (nz + 3)`` per step of output
-    rows (``8 (nz + 1)`` for ``lazy``: one crossing of a plan without output rows, which
-    keeps its states), ``8 (4 + histories)`` per step and crossing, the static mesh of
+    rows (for ``lazy``, one crossing of a plan without output rows, ``8 (nz + 1)``: it
+    keeps its states, and its step matrices one block of time points at a time, in the
+    fixed temporaries), ``8 (4 + histories)`` per step and crossing, the static mesh of
     the outputs at ``simulation.positions`` (``64 nd^2``, ``nd = 2 (positions + 4)``) and
     fixed temporaries. The process itself (:data:`PROCESS_BYTES`) is not included:
     :func:`check_memory` adds it, once per process.
@@ -281,7 +283,8 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
         Which default time step applies (see ``config.resolve_dt``).
     lazy : bool
         One crossing prepared without output rows (``simulate.prepare(lazy_outputs=True)``, as
-        ``vbikit simulate`` runs it): its outputs are made from its states, block by block.
+        ``vbikit simulate`` runs it): its outputs are made from its states, block by block, and its
+        step matrices span by span of the time loop.
 
     Returns
     -------
@@ -341,11 +344,13 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     nz, ny = 2 * n, 9 + len(sim.positions) * len(sim.position_quantities) + 5 * (n_w - 1)
     k = int(s.road.n_harmonics) if s.road.harmonic else 0
     with np.errstate(all="ignore"):
-        rows = nt * (nz + 1) if lazy and n_w == 1 and not sim.lift_off else nt * ny * (nz + 3)
+        lean = lazy and n_w == 1 and not sim.lift_off  # no output rows, the step rows span by span
+        rows = nt * (nz + 1) if lean else nt * ny * (nz + 3)
+        steps = 0.0 if lean else min(on, nt) * n * (nz + 6)
         # the static mesh of the moment and shear outputs has a node at every position: its stiffness and
         # flexibility (nd x nd, kept by bridge._static_flexibility) and their factorisation's temporaries
         nd = 2.0 * (len(sim.positions) + 4)
-        plan = 8.0 * (min(on, nt) * n * (nz + 6) + rows + 4 * nt + 8.0 * nd * nd) + _PLAN_FIXED
+        plan = 8.0 * (steps + rows + 4 * nt + 8.0 * nd * nd) + _PLAN_FIXED
         cases = 8.0 * nt * batch * (4 + histories) + (nt * (ny + 3) * 32.0 * batch if text else 0.0)
         harm = 8.0 * k * (2 + 2 * batch)
         total = float(plan + cases + harm)

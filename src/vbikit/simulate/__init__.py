@@ -17,7 +17,8 @@ is A-stable, second order, and adds no numerical damping, which matters for
 bridge modes whose damping ratios are 1e-7..1e-6 (docs/model.md). Everything that
 does not depend on the case (``T_k = (I - h/2 A_{k+1})^{-1} (I + h/2 A_k)`` and
 the input columns) is computed once per time step in :func:`prepare`, in one
-batched solve; the per-case work is a matrix-vector product.
+batched solve (for one crossing without output rows, span by span of its time
+loop instead); the per-case work is a matrix-vector product.
 
 Feedback ``F = -(g(x_c) . z + h(x_c) r_c)`` is implicit: with
 ``P = T_k z_k + ... + w_k F_k`` and ``w_k = (I - h/2 A_{k+1})^{-1} h/2 b`` the
@@ -62,7 +63,7 @@ from . import laws
 from .loop import LawData, run_cases as run_law_cases
 from .semiactive import Damper, run_damper, run_damper_blocks
 from .kernels import (KERNELS, Accumulators, Gains, OutputRows, Record, Steps, batch_kernel, columns, run_blocks,
-                      run_cases, window_stats)
+                      run_cases, run_span, window_stats)
 
 __all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "KERNELS", "check_dt", "default_dt", "highest_frequency", "phase_error",
            "time_grid", "crossing_window", "road_inputs", "sample_instants", "Plan", "PlanCache", "prepare", "Feedback",
@@ -118,6 +119,9 @@ class PlanCache:
         Output selection (tuple of row indices) -> its contiguous ``kernels.OutputRows``.
     full_rows : tuple or None
         The full step matrices of the distinct steps (:meth:`Plan._full_rows`).
+    steps : tuple or None
+        ``(T, Gr, Fs, w)`` of the distinct steps of a plan prepared without them (``lazy_outputs``), solved
+        when first asked (:meth:`Plan._step_arrays`).
     per_step : dict
         Which full-row array (0..3) -> that array for every step.
     stencil : tuple or None
@@ -135,6 +139,7 @@ class PlanCache:
 
     outputs: dict = field(default_factory=dict)
     full_rows: tuple | None = None
+    steps: tuple | None = None
     per_step: dict = field(default_factory=dict)
     stencil: tuple | None = None
     designs: dict = field(default_factory=dict)
@@ -163,7 +168,9 @@ class Plan:
         ``T_unique`` ... ``w_unique`` are empty (``_dense_steps`` expands the steps). A plan
         prepared with ``lazy_outputs`` (one crossing: ``vbikit simulate``, ``vbikit.simulate``)
         keeps no rows either: its ``outputs`` has ``C``, ``D_r``, ``d_0``, ``D_c`` None, and
-        :meth:`dense_outputs`, :meth:`output_arrays` and :meth:`output_blocks` make them.
+        :meth:`dense_outputs`, :meth:`output_arrays` and :meth:`output_blocks` make them; nor does it keep
+        the step matrices (``T_unique`` ... ``w_unique`` are None): its crossing solves them span by span
+        (:meth:`_step_spans`), and :attr:`steps` solves them all when asked.
     z0_road : ndarray (nz,)
         Initial state per metre of road elevation under the wheel at ``x_start``:
         every crossing starts at ``z_0 = z0_road r(x_start)``, the static
@@ -178,11 +185,11 @@ class Plan:
     x_c: np.ndarray
     on_bridge: np.ndarray
     outputs: OutputMap
-    # velocity rows of the distinct step matrices (the position rows follow: see _full_rows)
-    T_unique: np.ndarray = field(repr=False)   # (m, n, nz)
-    Gr_unique: np.ndarray = field(repr=False)  # (m, n, 4)
-    Fs_unique: np.ndarray = field(repr=False)  # (m, n)
-    w_unique: np.ndarray = field(repr=False)   # (m, n)
+    # velocity rows of the distinct step matrices (the position rows follow: see _full_rows); None: lazy_outputs
+    T_unique: np.ndarray | None = field(repr=False)   # (m, n, nz)
+    Gr_unique: np.ndarray | None = field(repr=False)  # (m, n, 4)
+    Fs_unique: np.ndarray | None = field(repr=False)  # (m, n)
+    w_unique: np.ndarray | None = field(repr=False)   # (m, n)
     step_row: np.ndarray = field(repr=False)   # (nt - 1,) which distinct step serves step k
     z0_road: np.ndarray = field(repr=False)    # (nz,) initial state per metre of road elevation under the wheel
     x_start: float = 0.0
@@ -309,8 +316,63 @@ class Plan:
     def steps(self) -> Steps:
         """The kernels' :class:`~vbikit.simulate.kernels.Steps`: velocity rows of the distinct step
         matrices, the row serving each step, ``h/2`` and the initial state per metre of road."""
-        return Steps(T=self.T_unique, Gr=self.Gr_unique, Fs=self.Fs_unique, w=self.w_unique, row=self.step_row,
-                     h2=0.5 * self.dt, s0=self.z0_road)
+        T, Gr, Fs, w = self._step_arrays()
+        return Steps(T=T, Gr=Gr, Fs=Fs, w=w, row=self.step_row, h2=0.5 * self.dt, s0=self.z0_road)
+
+    def _step_arrays(self):
+        """``(T, Gr, Fs, w)`` of the distinct steps: the plan's own or, for a one-wheel plan prepared with
+        ``lazy_outputs`` (which keeps none), all of them solved once when first asked (``cache.steps``), the
+        numbers :func:`prepare` would have kept, bit for bit."""
+        if self.T_unique is not None:
+            return self.T_unique, self.Gr_unique, self.Fs_unique, self.w_unique
+        if self.cache.steps is None:
+            nz = self.system.n_state
+            n = nz // 2
+            steps, _, _ = _distinct_steps(self.on_bridge)
+            T, Gr, Fs, w = np.empty((steps.size, n, nz)), np.empty((steps.size, n, 4)), np.empty((steps.size, n)), \
+                np.empty((steps.size, n))
+            for _a, _e, _ss, sel, X2 in _step_blocks(self.system, self.x_c, steps, 0.5 * self.dt):
+                if X2 is not None:
+                    T[sel], Gr[sel], Fs[sel], w[sel] = X2[:, :, :nz], X2[:, :, nz:nz + 4], X2[:, :, nz + 4], \
+                        X2[:, :, nz + 5]
+                del _ss, X2
+            self.cache.steps = (T, Gr, Fs, w)
+        return self.cache.steps
+
+    def _step_spans(self):
+        """The crossing span by span for :func:`~vbikit.simulate.kernels.run_span`: ``(a, e, steps)``, the time
+        points ``a <= k < e`` and the :class:`~vbikit.simulate.kernels.Steps` of their steps alone (``row[k]``
+        into them), so that a plan without its step matrices (``lazy_outputs``) holds one block of them at a
+        time (the rows of every step of a 100 m crossing with 20 modes are 84 MiB); one span of
+        :attr:`steps` if the plan has them.
+
+        Yields
+        ------
+        a, e : int
+        steps : kernels.Steps
+        """
+        if self.T_unique is not None or self.cache.steps is not None:
+            yield 0, self.nt, self.steps
+            return
+        nt, nz, h2 = self.nt, self.system.n_state, 0.5 * self.dt
+        steps, rows, shared = _distinct_steps(self.on_bridge)
+        m = steps.size
+        loc = np.zeros(nt - 1, dtype=np.int64)  # the row serving step k, into its span's rows
+        kept = None  # the one step shared by the steps with both ends off the span, once solved (its block)
+        for a, e, ss, sel, X2 in _step_blocks(self.system, self.x_c, steps, h2):
+            del ss
+            ks = min(e, nt - 1)
+            need = rows[a:ks]
+            M = X2 if X2 is not None else np.zeros((0, nz // 2, nz + 6))
+            if shared and sel.size and sel[-1] == m - 1:
+                kept = X2[-1:].copy()
+            elif shared and kept is not None and np.any(need == m - 1):
+                M = np.concatenate([M, kept])  # after the block's own: where searchsorted puts it
+            loc[a:ks] = np.searchsorted(sel, need)
+            yield a, e, Steps(T=np.ascontiguousarray(M[:, :, :nz]), Gr=np.ascontiguousarray(M[:, :, nz:nz + 4]),
+                              Fs=np.ascontiguousarray(M[:, :, nz + 4]), w=np.ascontiguousarray(M[:, :, nz + 5]),
+                              row=loc, h2=h2, s0=self.z0_road)
+            del M, X2
 
     def _full_rows(self):
         """Full step matrices of the distinct steps: the position rows are the trapezoid of the velocities,
@@ -318,15 +380,15 @@ class Plan:
         if self.cache.full_rows is not None:
             return self.cache.full_rows
         h2 = 0.5 * self.dt
-        T2 = self.T_unique
+        T2, Gr, Fs, w = self._step_arrays()
         n = T2.shape[1]
         top = h2 * T2
         top[:, :, :n] += np.eye(n)
         top[:, :, n:] += h2 * np.eye(n)
         full = (np.concatenate([top, T2], axis=1),
-                np.concatenate([h2 * self.Gr_unique, self.Gr_unique], axis=1),
-                np.concatenate([h2 * self.Fs_unique, self.Fs_unique], axis=1),
-                np.concatenate([h2 * self.w_unique, self.w_unique], axis=1))
+                np.concatenate([h2 * Gr, Gr], axis=1),
+                np.concatenate([h2 * Fs, Fs], axis=1),
+                np.concatenate([h2 * w, w], axis=1))
         self.cache.full_rows = full
         return full
 
@@ -382,7 +444,9 @@ class Plan:
         outputs = out if out.C is None else replace(out, C=out.C[:nt], D_r=out.D_r[:nt], d_0=out.d_0[:nt],
                                                     D_c=None if out.D_c is None else out.D_c[:nt])
         t_on = _leave_time(self.system, self.x_start)
+        T, Gr, Fs, w = self._step_arrays()  # a plan without them: solved on the whole crossing's grid
         return replace(self, t=self.t[:nt], x_c=self.x_c[:nt], on_bridge=self.on_bridge[:nt], outputs=outputs,
+                       T_unique=T, Gr_unique=Gr, Fs_unique=Fs, w_unique=w,
                        step_row=self.step_row[:nt - 1], t_after=max(0.0, float(self.t[nt - 1]) - t_on), cache=PlanCache(),
                        X=None if self.X is None else self.X[:nt])
 
@@ -615,6 +679,38 @@ def _step_rows(ss: StateSpace, k, h2: float) -> np.ndarray:
     R2[:, :, nz + 4] = h2 * (ss.f[k, n:] + ss.f[k + 1, n:])
     R2[:, :, nz + 5] = h2 * ss.b[n:]
     return np.linalg.solve(Seff, R2)
+
+
+def _distinct_steps(on_bridge: np.ndarray):
+    """The distinct steps of a one-wheel crossing: ``steps`` (m,), the time point each is solved at, ``rows``
+    (nt - 1,) of int64, which of them serves step ``k``, and ``shared``, whether the last one serves every step
+    with both ends off the span (the wheel on the rigid road: one matrix, solved once, at the first of them)."""
+    off = ~on_bridge
+    same = off[:-1] & off[1:]
+    steps = np.flatnonzero(~same)
+    shared = bool(same.any())
+    if shared:
+        steps = np.r_[steps, np.flatnonzero(same)[0]]
+    m = steps.size
+    rows = np.where(same, m - 1, np.cumsum(~same) - 1) if shared else np.arange(on_bridge.size - 1)
+    return steps, rows.astype(np.int64), shared
+
+
+def _step_blocks(system: CoupledSystem, x_c: np.ndarray, steps: np.ndarray, h2: float):
+    """A one-wheel crossing's time points block by block (:func:`_prepare_block`): ``(a, e, ss, sel, X2)``, the
+    points ``a <= k < e``, the state space at points ``a .. e`` (step ``e - 1`` needs point ``e``) and the
+    velocity rows ``X2`` (:func:`_step_rows`; None if none) of the distinct steps ``steps[sel]`` solved at the
+    block's points. The same blocks whoever asks (:func:`prepare`, :meth:`Plan._step_arrays`,
+    :meth:`Plan._step_spans`): the same numbers, bit for bit."""
+    nt = x_c.size
+    block = _prepare_block(system.n_state)
+    for a in range(0, nt, block):
+        e = min(a + block, nt)
+        ss = state_space(system, x_c[a:min(e + 1, nt)])
+        sel = np.flatnonzero((steps >= a) & (steps < e))
+        X2 = _step_rows(ss, steps[sel] - a, h2) if sel.size else None
+        yield a, e, ss, sel, X2
+        del ss, X2
 
 
 def _step_rows_general(ss: StateSpace, k, h2: float) -> np.ndarray:  # the full solve: reference of the reduced one
@@ -909,8 +1005,11 @@ def prepare(
         Keep no output rows (``Plan.lazy_outputs``): a one-wheel plan then makes them block by block
         when they are read, and one crossing (:func:`simulate` with a batch of one) computes every
         output from the crossing's states after its time loop, with the same numbers; the rows of
-        every step of a crossing with many ``positions`` would take gigabytes. Plans of several
-        contact points or lift-off keep their rows compressed anyway (the flag is ignored).
+        every step of a crossing with many ``positions`` would take gigabytes. Nor does it keep the
+        step matrices: that crossing solves them span by span of its time loop (``Plan._step_spans``;
+        84 MiB for every step of a 100 m crossing with 20 modes), and :attr:`Plan.steps` solves them
+        all when another run asks. Plans of several contact points or lift-off keep their rows
+        compressed anyway (the flag is ignored).
 
     Returns
     -------
@@ -936,26 +1035,18 @@ def prepare(
     nz = system.n_state
     n = nz // 2
     h2 = 0.5 * dt
-    # steps with both ends off the span share one matrix (the wheel is on the rigid road): solve it once
-    off = ~on_bridge
-    same = off[:-1] & off[1:]
-    steps = np.flatnonzero(~same)
-    if same.any():
-        steps = np.r_[steps, np.flatnonzero(same)[0]]
+    steps, rows, _ = _distinct_steps(on_bridge)
     m = steps.size
-    T = np.empty((m, n, nz))
-    Gr = np.empty((m, n, 4))
-    Fs = np.empty((m, n))
-    w = np.empty((m, n))
-    out = None
-    # in blocks of time points: the state matrices of the whole crossing would be nt x nz x nz
-    # (gigabytes for 40 modes at a fine step); block by block the same numbers, bit for bit
-    block = _prepare_block(nz)
-    for a in range(0, nt, block):
-        e = min(a + block, nt)
-        ss = state_space(system, x_c[a:min(e + 1, nt)])  # step e - 1 needs point e
-        k = e - a
-        if not lazy_outputs:  # the output rows of every step, written into the whole crossing's arrays
+    T = Gr = Fs = w = out = None
+    if not lazy_outputs:
+        T = np.empty((m, n, nz))
+        Gr = np.empty((m, n, 4))
+        Fs = np.empty((m, n))
+        w = np.empty((m, n))
+        # in blocks of time points: the state matrices of the whole crossing would be nt x nz x nz
+        # (gigabytes for 40 modes at a fine step); block by block the same numbers, bit for bit
+        for a, e, ss, sel, X2 in _step_blocks(system, x_c, steps, h2):
+            k = e - a  # the output rows of every step, written into the whole crossing's arrays
             om = output_map(system, x_c[a:e], positions, quantities=position_quantities,
                             ss=StateSpace(A=ss.A[:k], B_r=ss.B_r[:k], f=ss.f[:k], b=ss.b))
             if out is None:
@@ -963,23 +1054,20 @@ def prepare(
                               d_0=np.empty((nt,) + om.d_0.shape[1:]))
             out.C[a:e], out.D_r[a:e], out.d_0[a:e] = om.C, om.D_r, om.d_0
             del om
-        sel = np.flatnonzero((steps >= a) & (steps < e))
-        if sel.size:
-            X2 = _step_rows(ss, steps[sel] - a, h2)
-            T[sel], Gr[sel], Fs[sel], w[sel] = X2[:, :, :nz], X2[:, :, nz:nz + 4], X2[:, :, nz + 4], X2[:, :, nz + 5]
-            del X2
-        del ss
-    if lazy_outputs:  # the names, units and actuator columns; the rows are made block by block when read
+            if X2 is not None:
+                T[sel], Gr[sel], Fs[sel], w[sel] = X2[:, :, :nz], X2[:, :, nz:nz + 4], X2[:, :, nz + 4], \
+                    X2[:, :, nz + 5]
+            del ss, X2
+    else:  # the names, units and actuator columns; the output rows are made block by block when read, and
+        # the step rows by the crossing, span by span (Plan._step_spans)
         out = replace(output_map(system, x_c[:1], positions, quantities=position_quantities), C=None, D_r=None,
                       d_0=None, D_c=None)
-    # which solved step serves each step (the off-span steps share the last one)
-    rows = np.where(same, m - 1, np.cumsum(~same) - 1) if same.any() else np.arange(nt - 1)
     z0_road = np.zeros(nz)
     nb = system.n_modes
     z0_road[nb:n] = system.vehicle.static_road_map()
     return Plan(
         system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out,
-        T_unique=T, Gr_unique=Gr, Fs_unique=Fs, w_unique=w, step_row=rows.astype(np.int64), z0_road=z0_road,
+        T_unique=T, Gr_unique=Gr, Fs_unique=Fs, w_unique=w, step_row=rows, z0_road=z0_road,
         x_start=x_start, t_after=t_after, positions=tuple(positions), position_quantities=pq,
         lazy_outputs=bool(lazy_outputs),
     )
@@ -1623,11 +1711,11 @@ def simulate(
     sat = np.zeros(B, dtype=np.int64)
     road_ok = np.zeros(B)
 
-    st = plan.steps
     g = _writable(Gains(table=Kg, idx=kidx, wts=kw, active=has_fb, limit=flim))
     rec = Record(win=win, store=store_idx, i_act=i_act, i_vel=i_vel)
     if plan.lazy_outputs and B == 1:  # one crossing of a plan without output rows: outputs from its states
         return _simulate_states(plan, E_all, g, sel, names, units, stored, rec)
+    st = plan.steps
     oy = plan.output_arrays(tuple(sel))
 
     every = stored == list(names)  # all outputs stored, in order: the case kernel writes the histories in place
@@ -1694,19 +1782,24 @@ def _state_rows(nt: int, nz: int) -> OutputRows:
 
 def _simulate_states(plan: Plan, E: np.ndarray, g: Gains, sel, names, units, stored, rec: Record) -> Results:
     """One crossing of a plan without output rows (``Plan.lazy_outputs``): the case kernel records the
-    states and the actuator force, then every output is made from them block by block of time points.
+    states and the actuator force, span by span of time points on the step rows of each span alone
+    (:func:`~vbikit.simulate.kernels.run_span`, bit for bit one run), then every output is made from
+    them block by block of time points.
 
     Each output is the kernel's own sum in the kernel's order,
     ``((d_0 + D_r,0 e_0) + D_r,1 e_1) + d_a F_a``, then ``+ C_j z_j`` for ``j = 0 .. nz - 1``, so the
     numbers are those of the plan with its rows, bit for bit; the memory is the states and the
-    histories (nz + 1 + ny values per step), not the rows of every step (ny nz values per step).
+    histories (nz + 1 + ny values per step), not the rows of every step (ny nz values per step) nor
+    the step rows of every step (n (nz + 6) values per step on the span).
     """
     nt, nz = plan.nt, plan.system.n_state
     _check_road(E)
     Ec = np.ascontiguousarray(E[:, :, :1])
     Z = np.empty((nz + 1, 1, nt))
     sat = np.zeros(1, dtype=np.int64)
-    run_cases(plan.steps, _state_rows(nt, nz), g, Ec, Z, sat)
+    oz, zF = _state_rows(nt, nz), np.zeros(nz + 1)
+    for a, e, st in plan._step_spans():  # the step rows of one span at a time (none kept: Plan.lazy_outputs)
+        run_span(st, oz, g, Ec, Z, sat, zF, a, e)
     ny = len(names)
     Y = np.empty((ny, 1, nt))
     for a, e, om in plan.output_blocks(sel):
