@@ -74,7 +74,7 @@ def test_self_check_exercises_feedback_saturation_and_padding():
     ref = kernels._accumulators(B, oy.C.shape[1], 2, E.shape[0])
     Y = np.zeros((oy.C.shape[1], B, E.shape[0]))
     kernels.run_cases(st, oy, g._replace(table=np.ascontiguousarray(g.table[:, :, 1:1 + B])),
-                      np.ascontiguousarray(E[:, :, 1:1 + B]), Y, ref.sat)
+                      np.ascontiguousarray(E[:, :, 1:1 + B]), Y, ref.sat, np.zeros(st.T.shape[2] + 1), 0, E.shape[0])
     kernels.window_stats(Y, rec, ref)
     for name in ("s_sum", "s_sq", "s_min", "s_max", "s_neg", "s_pow", "sat"):
         np.testing.assert_array_equal(getattr(acc, name), getattr(ref, name), err_msg=name)

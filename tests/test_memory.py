@@ -30,7 +30,7 @@ def _plan(s, lazy):
 def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind, x_start, limit):
     """Outputs made from the recorded states after the loop equal the kernel's own outputs exactly
     (histories and statistics), and the rows a plan without them makes when asked equal the stored ones;
-    its crossing runs span by span on the step rows of each span (kernels.run_span), the shared step of the
+    its crossing runs span by span on the step rows of each span (kernels.run_cases from k0 to k1), the shared step of the
     wheel off the span after the span or before it (x_start < 0), with a clipped force, the same numbers."""
     over = {"simulation.positions": [5.0, 22.5, 40.0], "simulation.dt": 1e-3, "controller.kind": kind, "bridge.n_modes": 12,
             "simulation.t_after": 0.2, "simulation.x_start": x_start}

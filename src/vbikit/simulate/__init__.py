@@ -63,7 +63,7 @@ from . import laws
 from .loop import LawData, run_cases as run_law_cases
 from .semiactive import Damper, run_damper, run_damper_blocks
 from .kernels import (KERNELS, Accumulators, Gains, OutputRows, Record, Steps, batch_kernel, columns, run_blocks,
-                      run_cases, run_span, window_stats)
+                      run_cases, window_stats)
 
 __all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "KERNELS", "check_dt", "default_dt", "highest_frequency", "phase_error",
            "time_grid", "crossing_window", "road_inputs", "sample_instants", "Plan", "PlanCache", "prepare", "Feedback",
@@ -340,7 +340,7 @@ class Plan:
         return self.cache.steps
 
     def _step_spans(self):
-        """The crossing span by span for :func:`~vbikit.simulate.kernels.run_span`: ``(a, e, steps)``, the time
+        """The crossing span by span for :func:`~vbikit.simulate.kernels.run_cases` from ``k0`` to ``k1``: ``(a, e, steps)``, the time
         points ``a <= k < e`` and the :class:`~vbikit.simulate.kernels.Steps` of their steps alone (``row[k]``
         into them), so that a plan without its step matrices (``lazy_outputs``) holds one block of them at a
         time (the rows of every step of a 100 m crossing with 20 modes are 84 MiB); one span of
@@ -1731,7 +1731,7 @@ def simulate(
             Ec = np.ascontiguousarray(E_all[:, :, sl])
             _check_road(Ec)
             Y = acc.hist if every else np.empty((ny, hi - lo, nt))
-            run_cases(st, oy, gc, Ec, Y, acc.sat)
+            run_cases(st, oy, gc, Ec, Y, acc.sat, np.zeros(st.T.shape[2] + 1), 0, nt)
             window_stats(Y, rec, acc)
             if not every:
                 for j, s_ in enumerate(stored):
@@ -1783,7 +1783,7 @@ def _state_rows(nt: int, nz: int) -> OutputRows:
 def _simulate_states(plan: Plan, E: np.ndarray, g: Gains, sel, names, units, stored, rec: Record) -> Results:
     """One crossing of a plan without output rows (``Plan.lazy_outputs``): the case kernel records the
     states and the actuator force, span by span of time points on the step rows of each span alone
-    (:func:`~vbikit.simulate.kernels.run_span`, bit for bit one run), then every output is made from
+    (:func:`~vbikit.simulate.kernels.run_cases` from ``k0`` to ``k1``, bit for bit one run), then every output is made from
     them block by block of time points.
 
     Each output is the kernel's own sum in the kernel's order,
@@ -1799,7 +1799,7 @@ def _simulate_states(plan: Plan, E: np.ndarray, g: Gains, sel, names, units, sto
     sat = np.zeros(1, dtype=np.int64)
     oz, zF = _state_rows(nt, nz), np.zeros(nz + 1)
     for a, e, st in plan._step_spans():  # the step rows of one span at a time (none kept: Plan.lazy_outputs)
-        run_span(st, oz, g, Ec, Z, sat, zF, a, e)
+        run_cases(st, oz, g, Ec, Z, sat, zF, a, e)
     ny = len(names)
     Y = np.empty((ny, 1, nt))
     for a, e, om in plan.output_blocks(sel):

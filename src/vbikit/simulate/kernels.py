@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 __all__ = ["KERNELS", "Steps", "OutputRows", "Columns", "columns", "Gains", "Record", "Accumulators", "KernelCheck",
-           "simd_status", "batch_kernel", "run_blocks", "run_cases", "run_span", "window_stats"]
+           "simd_status", "batch_kernel", "run_blocks", "run_cases", "window_stats"]
 
 #: The ``kernel`` choices of :func:`vbikit.simulate.simulate`: ``"auto"`` (the SIMD-lane kernel where it
 #: compiles and passes its self-check, else the portable one), ``"simd"`` (the same, but an error if it
@@ -437,21 +437,31 @@ def _case_start(st, g, E, b, z):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
-def run_cases(st, oy, g, E, hist, sat):  # pragma: no cover - compiled
-    """The same step as :func:`run_blocks`, one case after the other (faster for a single case).
+def run_cases(st, oy, g, E, hist, sat, zF, k0, k1):  # pragma: no cover - compiled
+    """The same step as :func:`run_blocks`, one case after the other (faster for a single case), over the time
+    points ``k0 <= k < k1``: a crossing run span by span (each span on the step rows of its own steps, one
+    case) has the numbers of one run over ``0 .. nt``, bit for bit (one crossing without rows,
+    ``Plan.lazy_outputs``).
 
     Parameters
     ----------
     st : Steps
+        ``row[k]`` for ``k0 <= k < min(k1, nt - 1)`` is the row of ``T``, ``Gr``, ``Fs``, ``w`` serving step
+        ``k`` (the other entries are not read).
     oy : OutputRows
     g : Gains
         Its ``table`` holds exactly the cases of ``E``.
     E : ndarray (nt, 2, B)
         Road elevation (m) and slope under the wheel.
     hist : ndarray (ny, B, nt)
-        Written: every output's history (:func:`window_stats` makes the statistics).
+        Written at ``k0 <= k < k1``: every output's history (:func:`window_stats` makes the statistics).
     sat : ndarray (B,) of int64
         Clipped steps, added to.
+    zF : ndarray (nz + 1,)
+        One case (``B = 1``) continued from ``k0 > 0``: its state ``z`` and force ``F`` (N) at ``k0``; written
+        with those at ``k1`` (``k1 < nt``). Not read for ``k0 = 0`` (each case starts in equilibrium).
+    k0, k1 : int
+        The time points (``0, nt``: the whole crossing).
 
     Returns
     -------
@@ -470,11 +480,15 @@ def run_cases(st, oy, g, E, hist, sat):  # pragma: no cover - compiled
     wf = np.zeros(nz)
     flim = g.limit
     for b in range(B):
-        F = _case_start(st, g, E, b, z)
-        if flim > 0.0 and abs(F) > flim:
-            F = flim if F > 0.0 else -flim
-            sat[b] += 1
-        for k in range(nt):
+        if k0 == 0:
+            F = _case_start(st, g, E, b, z)
+            if flim > 0.0 and abs(F) > flim:
+                F = flim if F > 0.0 else -flim
+                sat[b] += 1
+        else:  # one case, continued
+            z[:] = zF[:nz]
+            F = zF[nz]
+        for k in range(k0, k1):
             e0 = E[k, 0, b]
             e1 = E[k, 1, b]
             for i in range(ny):
@@ -518,70 +532,7 @@ def run_cases(st, oy, g, E, hist, sat):  # pragma: no cover - compiled
             F = Fn
             for i in range(nz):
                 z[i] = P[i] + wf[i] * F
-
-
-@numba.njit(cache=True, nogil=True, fastmath=False)
-def run_span(st, oy, g, E, hist, sat, zF, k0, k1):  # pragma: no cover - compiled
-    """The time points ``k0 <= k < k1`` of one case as :func:`run_cases` steps them, from the state and force
-    at ``k0`` to those at ``k1``: a crossing run span by span, each span on the step rows of its own steps,
-    has the numbers of one run, bit for bit (one crossing without rows, ``Plan.lazy_outputs``).
-
-    Parameters
-    ----------
-    st : Steps
-        The rows of the span's steps: ``row[k]`` for ``k0 <= k < min(k1, nt - 1)`` is the row of
-        ``T``, ``Gr``, ``Fs``, ``w`` serving step ``k`` (the other entries are not read).
-    oy : OutputRows
-        Of the whole crossing (indexed by ``k``).
-    g : Gains
-        Of the whole crossing; its ``table`` holds the case.
-    E : ndarray (nt, 2, 1)
-        Road elevation (m) and slope under the wheel, the whole crossing.
-    hist : ndarray (ny, 1, nt)
-        Written at ``k0 <= k < k1``.
-    sat : ndarray (1,) of int64
-        Clipped steps, added to.
-    zF : ndarray (nz + 1,)
-        The state ``z`` and the force ``F`` (N) at ``k0`` (not read for ``k0 = 0``: the case starts as
-        :func:`run_cases` starts it), overwritten with those at ``k1`` (``k1 < nt``).
-    k0, k1 : int
-        The span's time points.
-
-    Returns
-    -------
-    None
-    """
-    nt = E.shape[0]
-    nz = st.T.shape[2]
-    z = zF[:nz]
-    P = np.zeros(nz)
-    wf = np.zeros(nz)
-    flim = g.limit
-    if k0 == 0:
-        F = _case_start(st, g, E, 0, z)
-        if flim > 0.0 and abs(F) > flim:
-            F = flim if F > 0.0 else -flim
-            sat[0] += 1
-    else:
-        F = zF[nz]
-    for k in range(k0, k1):
-        e0 = E[k, 0, 0]
-        e1 = E[k, 1, 0]
-        case_outputs(oy, k, 0, e0, e1, F, z, hist)
-        if k == nt - 1:
-            break
-        n0 = E[k + 1, 0, 0]
-        n1 = E[k + 1, 1, 0]
-        case_predict(st, k, e0, e1, n0, n1, F, z, P, wf)
-        Fn = 0.0
-        if g.active:
-            Fn = case_feedback(g, k + 1, 0, n0, P, wf)
-            if flim > 0.0 and abs(Fn) > flim:
-                Fn = flim if Fn > 0.0 else -flim
-                sat[0] += 1
-        F = Fn
-        for i in range(nz):
-            z[i] = P[i] + wf[i] * F
+    zF[:nz] = z
     zF[nz] = F
 
 
@@ -663,27 +614,6 @@ def case_predict(st, k, e0, e1, n0, n1, F, z, P, wf):  # pragma: no cover - comp
         P[i] = z[i] + h2 * (z[n + i] + P[n + i])
         wf[i] = h2 * w[r, i]
         wf[n + i] = w[r, i]
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def case_feedback(g, k, b, n0, P, wf):  # pragma: no cover - compiled
-    """The unclipped force ``F_k = -(g_k . P + h_k r_k) / (1 + g_k . w)`` (N) of case ``b`` at point ``k`` from the
-    predicted state ``P`` and the full actuator column ``wf`` (Sherman-Morrison), as :func:`run_cases` computes it."""
-    table, idx, wts = g.table, g.idx, g.wts
-    nz = P.size
-    num = 0.0
-    den = 1.0
-    for m in range(4):
-        am = wts[k, m]
-        if am == 0.0:
-            continue
-        im = idx[k, m]
-        for j in range(nz):
-            gj = am * table[im, j, b]
-            num += gj * P[j]
-            den += gj * wf[j]
-        num += am * table[im, nz, b] * n0
-    return -num / den
 
 
 class Columns(NamedTuple):
@@ -901,7 +831,7 @@ def simd_status(width: int) -> KernelCheck:
     # portable batch kernel matches bit for bit: the check compiles nothing the run does not need
     Y = np.zeros((ny, B, nt))
     run_cases(st, oy, g._replace(table=np.ascontiguousarray(g.table[:, :, 1:1 + B])),
-              np.ascontiguousarray(E[:, :, 1:1 + B]), Y, ref.sat)
+              np.ascontiguousarray(E[:, :, 1:1 + B]), Y, ref.sat, np.zeros(st.T.shape[2] + 1), 0, nt)
     window_stats(Y, rec, ref)
     for i, j in enumerate(rec.store):
         if j >= 0:
