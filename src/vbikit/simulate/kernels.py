@@ -437,21 +437,31 @@ def _case_start(st, g, E, b, z):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, fastmath=False)
-def run_cases(st, oy, g, E, hist, sat):  # pragma: no cover - compiled
-    """The same step as :func:`run_blocks`, one case after the other (faster for a single case).
+def run_cases(st, oy, g, E, hist, sat, zF, k0, k1):  # pragma: no cover - compiled
+    """The same step as :func:`run_blocks`, one case after the other (faster for a single case), over the time
+    points ``k0 <= k < k1``: a crossing run span by span (each span on the step rows of its own steps, one
+    case) has the numbers of one run over ``0 .. nt``, bit for bit (one crossing without rows,
+    ``Plan.lazy_outputs``).
 
     Parameters
     ----------
     st : Steps
+        ``row[k]`` for ``k0 <= k < min(k1, nt - 1)`` is the row of ``T``, ``Gr``, ``Fs``, ``w`` serving step
+        ``k`` (the other entries are not read).
     oy : OutputRows
     g : Gains
         Its ``table`` holds exactly the cases of ``E``.
     E : ndarray (nt, 2, B)
         Road elevation (m) and slope under the wheel.
     hist : ndarray (ny, B, nt)
-        Written: every output's history (:func:`window_stats` makes the statistics).
+        Written at ``k0 <= k < k1``: every output's history (:func:`window_stats` makes the statistics).
     sat : ndarray (B,) of int64
         Clipped steps, added to.
+    zF : ndarray (nz + 1,)
+        One case (``B = 1``) continued from ``k0 > 0``: its state ``z`` and force ``F`` (N) at ``k0``; written
+        with those at ``k1`` (``k1 < nt``). Not read for ``k0 = 0`` (each case starts in equilibrium).
+    k0, k1 : int
+        The time points (``0, nt``: the whole crossing).
 
     Returns
     -------
@@ -470,11 +480,15 @@ def run_cases(st, oy, g, E, hist, sat):  # pragma: no cover - compiled
     wf = np.zeros(nz)
     flim = g.limit
     for b in range(B):
-        F = _case_start(st, g, E, b, z)
-        if flim > 0.0 and abs(F) > flim:
-            F = flim if F > 0.0 else -flim
-            sat[b] += 1
-        for k in range(nt):
+        if k0 == 0:
+            F = _case_start(st, g, E, b, z)
+            if flim > 0.0 and abs(F) > flim:
+                F = flim if F > 0.0 else -flim
+                sat[b] += 1
+        else:  # one case, continued
+            z[:] = zF[:nz]
+            F = zF[nz]
+        for k in range(k0, k1):
             e0 = E[k, 0, b]
             e1 = E[k, 1, b]
             for i in range(ny):
@@ -518,6 +532,8 @@ def run_cases(st, oy, g, E, hist, sat):  # pragma: no cover - compiled
             F = Fn
             for i in range(nz):
                 z[i] = P[i] + wf[i] * F
+    zF[:nz] = z
+    zF[nz] = F
 
 
 @numba.njit(cache=True, nogil=True)
@@ -815,7 +831,7 @@ def simd_status(width: int) -> KernelCheck:
     # portable batch kernel matches bit for bit: the check compiles nothing the run does not need
     Y = np.zeros((ny, B, nt))
     run_cases(st, oy, g._replace(table=np.ascontiguousarray(g.table[:, :, 1:1 + B])),
-              np.ascontiguousarray(E[:, :, 1:1 + B]), Y, ref.sat)
+              np.ascontiguousarray(E[:, :, 1:1 + B]), Y, ref.sat, np.zeros(st.T.shape[2] + 1), 0, nt)
     window_stats(Y, rec, ref)
     for i, j in enumerate(rec.store):
         if j >= 0:
