@@ -323,6 +323,12 @@ def test_first_run_notice_on_a_terminal(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # an empty cache: what the notice looks for
     assert not cli.kernels_cached()
+    (tmp_path / "loop.run_cases-1.py311.nbi").write_bytes(b"")  # the loop cached, the one-wheel kernel not:
+    assert not cli.kernels_cached()  # a quarter car's first crossing still compiles
+    (tmp_path / "kernels.run_cases-1.py311.nbi").write_bytes(b"")
+    assert cli.kernels_cached()
+    for p in tmp_path.glob("*.nbi"):
+        p.unlink()
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
     monkeypatch.setattr(cli, "NOTICE_AFTER", 0.0)
     import time

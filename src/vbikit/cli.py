@@ -1831,8 +1831,13 @@ _COMPILING = ("simulate", "study", "optimize", "paper")
 NOTICE_AFTER = 3.0
 
 
+#: The compiled time loops a single crossing starts in: the one loop (general plans) and the one-wheel case kernel.
+_ENTRY_KERNELS = ("loop.run_cases", "kernels.run_cases")
+
+
 def kernels_cached() -> bool:
-    """Whether numba's cache holds the compiled time loops (``NUMBA_CACHE_DIR``, else beside the sources).
+    """Whether numba's cache holds the compiled time loops a crossing starts in (:data:`_ENTRY_KERNELS`;
+    ``NUMBA_CACHE_DIR``, else beside the sources).
 
     Returns
     -------
@@ -1841,9 +1846,10 @@ def kernels_cached() -> bool:
     root = os.environ.get("NUMBA_CACHE_DIR")
     here = Path(root) if root else Path(__file__).parent / "simulate" / "__pycache__"
     try:
-        return any(p.name.startswith("loop.run_cases") for p in here.rglob("*.nbi"))
+        names = {p.name for p in here.rglob("*.nbi")}
     except OSError:
         return False
+    return all(any(n.startswith(k) for n in names) for k in _ENTRY_KERNELS)
 
 
 def _first_run_notice(args):
