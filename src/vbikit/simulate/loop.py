@@ -33,7 +33,11 @@ The nonlinear parts are a fixed set of constraints, applied in the new-level sol
   ``F_{k+1} = a F_k + (1 - a) u`` and rate and size limits (a force beyond them held there, the
   others re-solved). At a sample instant without delay the command of the new level is implicit:
   ``[I - (1 - a)(I - LS)] F + (1 - a) LSc c = a F_k + (1 - a) lr``; the held command is the law's at
-  the first solution of the level (before the limits), as the former actuator kernel did.
+  the first solution of the level (before the limits), as the former actuator kernel did;
+- ``actuator`` with ``passive``: the dampers' valve. The demand ``D_{k+1} = limit(a D_k + (1 - a) u_held)``
+  (rate and size limits, the command held since the last sample instant) is known before the level; the
+  dampers realise it as their desired force (the ``passive`` rows with ``F_d = D``), and at a sample instant
+  the law's desired force of the new level becomes the held (or, with ``delay = 1``, the pending) command.
 
 An LQR is a ``D`` only (the measured outputs the state and the road under each wheel); wheelbase
 preview adds the filter states driven by the front road elevation; a state-space law from the user
@@ -107,7 +111,8 @@ class LawData(NamedTuple):
     noise : ndarray (nt, ny, B)
         Additive noise of the measurements (an LQG's sensors), or empty (0, 0, 0): none.
     act_on : bool
-        A real actuator between the law and the force (constraint ``actuator``).
+        A real actuator between the law and the force (constraint ``actuator``); with ``passive`` the
+        dampers' valve: its lag, sampling and limits act on the force demand the dampers realise.
     act_a : float
         Its lag factor per step ``exp(-dt / tau)`` (0: no lag).
     act_rate : float
