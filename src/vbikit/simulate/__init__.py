@@ -2384,7 +2384,10 @@ def estimator_trace(plan: Plan, road, feedback: EstimatorFeedback, store=True, o
     Parameters
     ----------
     plan : Plan
-        A one-wheel plan.
+        Any plan: a one-wheel one (the estimator kernel) or a general one (the one loop: several axles,
+        vehicles, lift-off; ``feedback`` a ``system.GeneralEstimatorFeedback``, whose estimate is the law's
+        states and whose innovations are formed from the crossing's sensor outputs, their noise and the
+        applied forces).
     road : as for :func:`simulate`
     feedback : system.EstimatorFeedback
     store, outputs, workers : as for :func:`simulate`
@@ -2394,7 +2397,7 @@ def estimator_trace(plan: Plan, road, feedback: EstimatorFeedback, store=True, o
     EstimatorTrace
     """
     if plan.general is not None:
-        raise ParameterError("an estimator (LQG) runs on a one-wheel crossing without lift-off (for now)")
+        return _general_estimator_trace(plan, road, feedback, store, outputs, workers)
     if not isinstance(feedback, EstimatorFeedback):
         raise ParameterError("estimator_trace needs a system.EstimatorFeedback (control.LQG(...).feedback(plan))")
     nw = min(2, _CPUS) if workers is None else workers
@@ -2404,6 +2407,33 @@ def estimator_trace(plan: Plan, road, feedback: EstimatorFeedback, store=True, o
     tr = np.zeros((B, m + p, plan.nt))
     res = _simulate_estimator(plan, E, feedback, store, outputs, nw, trace=tr)
     return EstimatorTrace(x_hat=tr[:, :m], innovation=tr[:, m:], results=res)
+
+
+def _general_estimator_trace(plan: Plan, road, feedback, store, outputs, workers) -> EstimatorTrace:
+    """:func:`estimator_trace` on a general plan: the loop's trace of the law's states is the estimate
+    ``x_hat_k``; the innovation ``y_k - C_f x_hat_k - d_f F_k`` from the sensors' outputs plus their noise (the
+    law's measurements) and the actuator forces of the crossing."""
+    if not isinstance(feedback, GeneralEstimatorFeedback):
+        raise ParameterError("estimator_trace on this plan (several contact points, vehicles or lift-off) needs the "
+                             "LQG's feedback built on it: control.LQG(...).feedback(plan)")
+    nw = min(2, _CPUS) if workers is None else workers
+    E = _road_inputs_general(plan, road, nw)
+    B = max(E.shape[2], feedback.batch)
+    m = plan.system.vehicle.actuators.shape[1]
+    forces = [numbered("actuator_force", a + 1, m) for a in range(m)]
+    sensors = list(feedback.sensors)
+    asked = None if outputs is None else list(dict.fromkeys(list(outputs) + sensors + forces))
+    tr = np.zeros((B, np.asarray(feedback.Phi).shape[0], plan.nt))
+    res = _simulate_general(plan, E, feedback, True, 256, nw, asked, trace=tr)
+    y = np.stack([np.broadcast_to(res.histories[s], (B, plan.nt)) for s in sensors], axis=1)  # (B, p, nt)
+    y = y + np.asarray(_sensor_noise(plan, feedback, 0, B)).transpose(0, 2, 1)
+    F = np.stack([np.broadcast_to(res.histories[f], (B, plan.nt)) for f in forces], axis=1)  # (B, m, nt)
+    C_f, d_f = np.asarray(feedback.C_f, dtype=float), np.asarray(feedback.d_f, dtype=float).reshape(len(sensors), m)
+    innovation = y - np.einsum("pf,bft->bpt", C_f, tr) - np.einsum("pa,bat->bpt", d_f, F)
+    if store is not True:  # the histories the caller asked to keep (the innovations needed the sensors' and forces')
+        keep = set() if store is False else set(store)
+        res = replace(res, histories={k: v for k, v in res.histories.items() if k in keep})
+    return EstimatorTrace(x_hat=tr, innovation=innovation, results=res)
 
 
 # ``vbikit.simulate(scenario, **overrides)`` is the front door (vbikit.api.simulate); the module stays a module
