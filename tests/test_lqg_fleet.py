@@ -221,9 +221,8 @@ headway = 12.0
 
 
 def test_lqg_on_a_convoy_through_the_config_and_cli(tmp_path, capsys):
-    """``[controller] kind = "lqg"`` on ``[[vehicles]] count = 2`` runs (was refused); the coupled design on a half
-    car stays refused in one line with exit code 2, and a quarter-car convoy runs it (each car's coupled design,
-    the bridge with that car on it)."""
+    """``[controller] kind = "lqg"`` on ``[[vehicles]] count = 2`` runs (was refused), with the vehicle-only and
+    with the coupled design (each car's own, the bridge with that car on it), half cars and quarter cars."""
     s = config.loads(TOML)
     assert isinstance(config.build_controller(s), control.LQG)
     f = tmp_path / "lqg.toml"
@@ -231,10 +230,11 @@ def test_lqg_on_a_convoy_through_the_config_and_cli(tmp_path, capsys):
     assert cli.main(["simulate", "--config", str(f), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert all(d["rms"][f"actuator_force_{a}"] > 0.0 for a in (1, 2, 3, 4))
-    f.write_text(TOML.replace('design = "vehicle"', 'design = "coupled"'))
-    assert cli.main(["simulate", "--config", str(f)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "vehicles.1.model = 'half-car' needs controller.design = 'vehicle'" in err
+    f.write_text(TOML.replace('design = "vehicle"', 'design = "coupled"'))  # each car's coupled design (2026-12-25)
+    assert cli.main(["simulate", "--config", str(f), "--json"]) == 0
+    dc = json.loads(capsys.readouterr().out)
+    assert all(dc["rms"][f"actuator_force_{a}"] > 0.0 for a in (1, 2, 3, 4))
+    assert dc["rms"]["actuator_force_1"] != d["rms"]["actuator_force_1"]
     q = (TOML.replace('design = "vehicle"', 'design = "coupled"').replace('"half-car"', '"quarter-car"')
          .replace('"pitch_acceleration", ', ""))
     f.write_text(q)

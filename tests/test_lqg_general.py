@@ -147,8 +147,6 @@ def test_noise_is_seeded_and_reproducible(half):
 
 def test_bad_input_on_a_half_car(half):
     plan = simulate.prepare(half, DT)
-    with pytest.raises(ParameterError, match="design = 'vehicle'"):
-        control.LQG(design="coupled").design_on(plan)
     with pytest.raises(ParameterError, match="not available on this vehicle"):
         control.LQG(sensors=("wheel_acceleration",), design="vehicle").feedback(plan)
     with pytest.raises(ParameterError, match="not available"):
@@ -176,8 +174,8 @@ def test_lqg_behind_a_real_actuator_on_a_half_car(half):
 
 
 def test_lqg_on_a_half_car_through_the_config_and_cli(tmp_path, capsys):
-    """``[controller] kind = "lqg"`` on a half car (design "vehicle") runs through ``vbikit simulate``; the
-    coupled design is refused with one line (exit code 2)."""
+    """``[controller] kind = "lqg"`` on a half car runs through ``vbikit simulate``, the vehicle-only and (since
+    2026-12-25) the coupled design, whose forces differ."""
     text = ('[vehicle]\nmodel = "half-car"\n[controller]\nkind = "lqg"\ndesign = "vehicle"\n'
             'sensors = ["body_acceleration", "pitch_acceleration", "suspension_travel"]\n')
     s = config.loads(text)
@@ -189,4 +187,6 @@ def test_lqg_on_a_half_car_through_the_config_and_cli(tmp_path, capsys):
     assert d["rms"]["actuator_force_1"] > 0.0 and d["rms"]["actuator_force_2"] > 0.0
     assert d["controller"].startswith("LQG")
     f.write_text(text.replace('design = "vehicle"', 'design = "coupled"'))
-    assert cli.main(["simulate", "--config", str(f)]) == 2
+    assert cli.main(["simulate", "--config", str(f), "--json"]) == 0
+    dc = json.loads(capsys.readouterr().out)
+    assert dc["rms"]["actuator_force_1"] > 0.0 and dc["rms"]["actuator_force_1"] != d["rms"]["actuator_force_1"]

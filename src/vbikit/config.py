@@ -1888,16 +1888,11 @@ def build_controller(s: Scenario, weights=None):
     model = vehicle_model(s)[1]
     if s.controller.kind == "lqg" and weights is None:
         # each vehicle its own LQG (a convoy: one per vehicle, docs/model.md §21); several axles: the
-        # multi-input vehicle design
+        # multi-input design (vehicle-only, or coupled at midspan)
         models = [(f"vehicles.{i + 1}.model", e.vehicle.model) for i, e in enumerate(s.vehicles)] if s.vehicles \
             else [("vehicle.model", model)]
-        several = [(k, md) for k, md in models if md != "quarter-car"]
-        if several:
+        if any(md != "quarter-car" for _, md in models):
             _check_hook_vehicles(s)
-        for key, md in several:
-            if s.controller.design != "vehicle" and md not in ("moving-force", "moving-mass"):
-                raise ParameterError(f"controller.kind = 'lqg' on {key} = {md!r} needs controller.design = "
-                                     f"'vehicle' (the vehicle-only design; got {s.controller.design!r})")
         lqg = s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
         act = s.controller.actuator()
         return lqg if act is None else control.Actuated(lqg, act)

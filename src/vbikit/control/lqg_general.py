@@ -129,7 +129,9 @@ def general_sensor_rows(system: CoupledSystem, om: OutputMap, sensors, noise_std
 
 
 def design_general(law, plan):
-    """The LQG's design on a vehicle with several actuators (:meth:`LQG.design_on`), vehicle-only.
+    """The LQG's design on a vehicle with several actuators (:meth:`LQG.design_on`): vehicle-only, or coupled
+    (the bridge modes in the filter and the regulator, frozen with the front contact point at midspan, as
+    the quarter car's coupled LQG; the modes no contact point moves and nothing damps left out).
 
     Parameters
     ----------
@@ -154,10 +156,17 @@ def design_general(law, plan):
     m, nw = vm.actuators.shape[1], vm.n_wheels
     if m == 0:
         raise ParameterError("LQG needs a vehicle with suspension actuators (this vehicle has none)")
-    if law.design != "vehicle":
-        raise ParameterError("an LQG on a vehicle with several actuators has the vehicle-only design (for now): "
-                             "controller.design = 'vehicle'")
-    dm = multi_design_model(system, [-1.0], law.reading, "vehicle", law.n_min)
+    coupled = law.design == "coupled"
+    x_d = 0.5 * system.length if coupled else -1.0  # the front contact point's design position, m
+    keep = None
+    if coupled:
+        if system.speeds is not None and np.any(system.speeds != system.speed):
+            raise ParameterError("controller.design = 'coupled' places every vehicle on the bridge at once, which "
+                                 "vehicles at different speeds are not: use controller.design = 'vehicle'")
+        from .model import decoupled_modes
+
+        keep = ~np.all(decoupled_modes(system, x_d + vm.offsets), axis=0)  # moved by no contact point, undamped
+    dm = multi_design_model(system, [x_d], law.reading, law.design, law.n_min, keep=keep)
     n = dm.A.shape[1]
     om = output_map(system, dm.x_c)
     names, noise, Cs, Ds, Da, _, _ = general_sensor_rows(system, om, law.sensors, _noise_of(law))
@@ -190,14 +199,14 @@ def design_general(law, plan):
         index = np.asarray(dm.index)
     theta = np.atleast_2d(np.asarray(law.weights, dtype=float))
     w, weighting = _kind_weights(theta, system)
-    g = multi_design_gains(system, w, [-1.0], law.reading, "vehicle", law.r, law.n_min, weighting,
+    g = multi_design_gains(system, w, [x_d], law.reading, law.design, law.r, law.n_min, weighting,
                            cache=plan.cache.designs)
     K = np.concatenate([g.K[:, 0][:, :, dm.index], g.h[:, 0]], axis=2) if law.reading == "road-aware" else \
         g.K[:, 0][:, :, dm.index]
     V = np.diag(noise**2 * plan.dt) + D_w @ W @ D_w.T
     S = W @ D_w.T
     kf = kalman(A, C_f, G_w, W, V, S=S,
-                labels=lambda k: f"LQG filter ({', '.join(names)}; {law.reading}, vehicle)")
+                labels=lambda k: f"LQG filter ({', '.join(names)}; {law.reading}, {law.design})")
     L = kf.L[0]
     comp = lqg(A, B, C_f, K, L, D_y=Da)
     rule = trapezoidal if law.discretisation == "trapezoidal" else foh
