@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from vbikit import cli, config, control, simulate, tuning
-from vbikit.errors import ParameterError
 
 HALF = ('[vehicle]\nmodel = "half-car"\nc_s = 300.0\n[bridge]\nn_modes = 3\n[road]\nn_harmonics = 200\n'
         '[controller]\nkind = "skyhook"\nc_min = 200.0\nc_max = 6000.0\nforce_limit = 3000.0\n'
@@ -50,8 +49,8 @@ def test_half_car_hook_fitness_equals_its_crossings(scenario, mode):
 
 def test_half_car_skyhook_through_the_cli(tmp_path, capsys, scenario):
     """vbikit optimize on a half-car skyhook scenario: best.json names the numbered outputs, its
-    fitness is at most the best of the first iteration's, best.toml runs the tuned law; comfort is
-    refused in one line before any work."""
+    fitness is at most the best of the first iteration's, best.toml runs the tuned law; the comfort fitness
+    runs too (since 2026-12-25), its body ratio the W_k-weighted one."""
     cfg = tmp_path / "h.toml"
     cfg.write_text(HALF)
     out = tmp_path / "o"
@@ -64,8 +63,7 @@ def test_half_car_skyhook_through_the_cli(tmp_path, capsys, scenario):
     law = config.build_controller(config.load(out / "best.toml"))
     assert law.c_sky == pytest.approx(best["parameters"]["c_sky"])
     capsys.readouterr()
-    assert cli.main(["optimize", "--config", str(cfg), "--fitness", "comfort", "--out", str(tmp_path / "o2")]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "several axles" in err and not (tmp_path / "o2").exists()
-    with pytest.raises(ParameterError, match="several axles"):
-        tuning.hook_problem(scenario, "skyhook", fitness="comfort")
+    assert cli.main(["optimize", "--config", str(cfg), "--fitness", "comfort", "--particles", "4", "--iterations",
+                     "2", "--quiet", "--out", str(tmp_path / "o2")]) == 0
+    best = json.loads((tmp_path / "o2" / "best.json").read_text())
+    assert best["fitness_kind"] == "comfort" and "weighted_body_acceleration" in best["ratios"]

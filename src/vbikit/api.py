@@ -373,17 +373,14 @@ def optimize(scenario=None, *, controller: str | None = None, fitness: str = "H"
         prob = tuning.hook_problem(s, kind, fitness=fitness, force_penalty=force_penalty)
         res = tuning.tune_hook(prob, opts, seed=seed, callback=callback)
         params = {k: float(v) for k, v in zip(prob.parameters, res.theta)}
-        keys = (("weighted_body_acceleration",) + tuning.RATIO_KEYS[1:]) if fitness == "comfort" else prob.keys
+        keys = tuning.ratio_names(fitness, prob.keys)
         best = _config.with_values(s, {"controller.kind": kind, **{f"controller.{k}": v for k, v in params.items()}})
     elif kind == "lqr" and len(s.fleet) == 1 and _config.vehicle_model(s)[1] != "quarter-car":
-        if fitness != "H" or force_penalty:
-            raise ConfigError(f"fitness = {fitness!r}, force_penalty = {force_penalty!r}: the multi-input LQR tuning "
-                              "uses the generalised H")
         tuning.check_multi_input(s, "vbikit.optimize", actuator=True)
-        prob = tuning.multi_problem(s)
+        prob = tuning.multi_problem(s, fitness=fitness, force_penalty=force_penalty)
         res = tuning.tune_multi(prob, opts, seed=seed, callback=callback)
         params = dict(zip(prob.names, (float(x) for x in res.theta)))
-        keys = prob.keys
+        keys = tuning.ratio_names(fitness, prob.keys)
         c = prob.lqr
         best = _config.with_values(s, {"controller.kind": "lqr", "controller.weights": [float(x) for x in res.theta],
                                        "controller.reading": c.reading, "controller.design": c.design,

@@ -1148,12 +1148,12 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
     if res.pso.stopped == "interrupted":
         return res, None
     params = {k: float(v) for k, v in zip(prob.parameters, res.theta)}
-    ratio_names = (("weighted_body_acceleration",) + tuning.RATIO_KEYS[1:]) if fitness == "comfort" else prob.keys
+    ratio_names = tuning.ratio_names(fitness, prob.keys)
     best = {"controller": kind, "mode": prob.law.mode, "fitness_kind": fitness, "force_penalty": float(force_penalty),
             "parameters": params,
             "fitness": float(res.H), "feasible": bool(res.feasible),
             "ratios": {k: float(v) for k, v in zip(ratio_names, res.ratios)},
-            "improves_on_passive": _improves(fitness, res.ratios),
+            "improves_on_passive": _improves(fitness, res.ratios, ratio_names),
             "particles": opts.particles, "iterations": int(res.pso.iterations), "pso_seed": seed,
             "elapsed_s": float(res.elapsed), "vbikit": __version__}
     if prob.c_passive is not None:
@@ -1168,11 +1168,16 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
     return res, best
 
 
-def _improves(fitness: str, ratios) -> bool:
+def _improves(fitness: str, ratios, names=None) -> bool:
     """Whether a tuned controller beats the passive car in what its fitness optimises: the ``W_k``-weighted
-    body acceleration (comfort, the first ratio) or the sum of the RMS ratios (H, below their count)."""
+    body acceleration (comfort: the first ratio, or the mean of the bodies' among ``names``) or the sum of the
+    RMS ratios (H, below their count)."""
     r = [float(x) for x in ratios]
-    return bool(r[0] < 1.0) if fitness == "comfort" else bool(sum(r) < len(r))
+    if fitness != "comfort":
+        return bool(sum(r) < len(r))
+    body = [v for k, v in zip(names or (), r) if k.startswith("weighted_body_acceleration")] or r[:1]
+    return bool(sum(body) / len(body) < 1.0)
+
 
 
 def _verdict(best: dict) -> str:
@@ -1226,15 +1231,10 @@ def _hook_flags(args, controller: str) -> None:
 
 
 def _multi_flags(args, controller: str) -> None:
-    if args.fitness not in (None, "H"):
-        raise VbikitError(f"--fitness {args.fitness}: the multi-input LQR tuning uses the generalised H")
     if controller == "lqg":
         raise VbikitError("--controller lqg: the LQG's weights are tuned on a quarter car (on a vehicle with several "
                           "actuators the LQG simulates, with design = 'vehicle', but is not tuned); a vehicle with "
                           "several actuators tunes the multi-input LQR (--controller lqr)")
-    if getattr(args, "force_penalty", None) is not None:
-        raise VbikitError("--force-penalty: a term of the comfort fitness, which the multi-input LQR tuning does not "
-                          "have; bound the force with [controller] force_limit")
     if getattr(args, "landscape", None):
         raise VbikitError("--landscape: the multi-input LQR tuning has no weight-ratio map; leave it out")
 
@@ -1281,7 +1281,8 @@ def _hook_run(s, out, options, tuned, resume, run_info, tag, quiet):
 
 def _multi_run(s, out, options, tuned, resume, run_info, tag, quiet):
     return run_optimize_multi(s, out, options["particles"], options["iterations"], options["pso_seed"], quiet=quiet,
-                              run_info=run_info, resume=resume, tag=tag)
+                              run_info=run_info, resume=resume, tag=tag, fitness=tuned["fitness"],
+                              force_penalty=tuned["force_penalty"])
 
 
 def _weights_report(best, out, options) -> None:
@@ -1313,7 +1314,7 @@ def _multi_report(best, out, options) -> None:
           f"{best['schedule']}): {best['particles']} particles x {best['iterations']} iterations in "
           f"{best['elapsed_s']:.1f} s")
     print("  weights " + ", ".join(f"{k} {v:.4g}" for k, v in best["weights"].items())
-          + f"; fitness H = {best['fitness']:.5f} ({_verdict(best)}; "
+          + f"; fitness {best['fitness_kind']} = {best['fitness']:.5f} ({_verdict(best)}; "
           f"scenario's weights: {best['start']['fitness']:.5f})")
     print("  " + ", ".join(f"{k} {100 * v:.1f}% of passive" for k, v in best["ratios"].items()))
     print(f"results written to {out} (best.json, best.toml, history.csv)")
@@ -1391,7 +1392,7 @@ def cmd_optimize(args) -> int:
 
 
 def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None, quiet=False, run_info=None,
-                       resume: bool = False, tag: str = ""):
+                       resume: bool = False, tag: str = "", fitness: str = "H", force_penalty: float = 0.0):
     """``vbikit optimize`` on a vehicle with one actuator per axle: the PSO of the multi-input LQR
     weights (``tuning.tune_multi``, one weight per kind); ``best.json``, ``best.toml`` and
     ``history.csv`` written as one set.
@@ -1408,6 +1409,9 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
         Written to ``out/run.json`` once the problem is built; ``tag`` identifies the run in the checkpoint.
     resume : bool
         Continue from ``out/checkpoint.npz``.
+    fitness : {"H", "comfort"}
+    force_penalty : float
+        Comfort fitness: cost per kN of RMS actuator force, 1/kN.
 
     Returns
     -------
@@ -1417,7 +1421,7 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
     from . import config, report, tuning
     from .files import FileSet
 
-    prob = tuning.multi_problem(s)
+    prob = tuning.multi_problem(s, fitness=fitness, force_penalty=force_penalty)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
     res = _run_swarm(tuning.tune_multi, prob, opts, seed, out, run_info, quiet, resume, tag)
@@ -1427,9 +1431,10 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
     weights = [float(x) for x in res.theta]
     best = {"controller": "lqr", "inputs": int(prob.plan.system.vehicle.actuators.shape[1]),
             "reading": c.reading, "design": c.design, "schedule": c.schedule, "weighting": prob.weighting,
-            "weights": dict(zip(prob.names, weights)), "fitness": float(res.H), "feasible": bool(res.feasible),
-            "ratios": {k: float(v) for k, v in zip(prob.keys, res.ratios)},
-            "improves_on_passive": _improves("H", res.ratios),
+            "weights": dict(zip(prob.names, weights)), "fitness_kind": fitness, "force_penalty": float(force_penalty),
+            "fitness": float(res.H), "feasible": bool(res.feasible),
+            "ratios": {k: float(v) for k, v in zip(tuning.ratio_names(fitness, prob.keys), res.ratios)},
+            "improves_on_passive": _improves(fitness, res.ratios, tuning.ratio_names(fitness, prob.keys)),
             "passive_rms": {k: float(v) for k, v in zip(prob.keys, prob.passive.mean(axis=0))},
             "start": {"weights": dict(zip(prob.names, map(float, prob.start))),
                       "fitness": float(tuning.evaluate_multi(prob, prob.start).H[0])},

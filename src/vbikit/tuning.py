@@ -37,12 +37,13 @@ from .control import LQR
 from .errors import ParameterError, VbikitError
 from .files import NonFiniteError
 from .simulate import Plan, road_inputs, simulate
-from .system import EstimatorFeedback, Feedback
+from .system import EstimatorFeedback, Feedback, numbered
 
 __all__ = ["TuningProblem", "tuning_problem", "Evaluation", "evaluate", "fitness", "tune", "TuningResult", "RATIO_KEYS",
            "Landscape", "landscape", "TuningError", "HOOK_FITNESS", "HOOK_PARAMETERS", "HookProblem", "hook_problem",
            "evaluate_hook", "tune_hook", "check_hook_scenario", "FITNESSES", "TUNED_CONTROLLERS", "MULTI_WEIGHTINGS",
-           "MultiTuningProblem", "check_multi_input", "multi_problem", "evaluate_multi", "fitness_multi", "tune_multi"]
+           "MultiTuningProblem", "check_multi_input", "multi_problem", "evaluate_multi", "fitness_multi", "tune_multi",
+           "ratio_names"]
 
 
 class TuningError(VbikitError):
@@ -577,8 +578,8 @@ class HookProblem:
         The crossing, up to the end of the on-bridge window.
     passive : ndarray (S, 3)
         Passive RMS of ``RATIO_KEYS`` per road.
-    passive_wk : ndarray (S,)
-        Passive ``W_k``-weighted body acceleration RMS, m/s^2.
+    passive_wk : ndarray (S,), or (S, n_b) on several axles (each body's), or None
+        Passive ``W_k``-weighted body acceleration RMS, m/s^2 (comfort fitness).
     road_inputs : ndarray (nt, 2, S)
     law : control.Hook
         The template (mode, damper range, force limit); the tuned parameters are replaced.
@@ -627,9 +628,6 @@ def check_hook_scenario(s: Scenario, what: str, fitness: str = "H") -> bool:
     """
     if len(s.fleet) == 1 and vehicle_model(s)[1] != "quarter-car":
         check_multi_input(s, what, actuator=True)
-        if fitness != "H":
-            raise ParameterError(f"fitness = {fitness!r}: {what} of a vehicle with several axles uses the "
-                                 "generalised H (every cost output's RMS over passive); comfort is for one quarter car")
         return True
     check_one_quarter_car(s, what, actuator=True)
     return False
@@ -699,9 +697,9 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
             raise ParameterError(f"the damping search box [{lower!r}, {upper!r}] N s/m (within the damper's range "
                                  f"[c_min, c_max] = [{c.c_min!r}, {c.c_max!r}]) is empty")
     keys = RATIO_KEYS
-    if several:
+    if several:  # the generalised H or comfort of every cost output (multi_problem's)
         keys, passive = _passive_rms(plan, E, seeds, ref)
-        passive_wk = None
+        passive_wk = _passive_wk(plan, E, keys, ref) if fitness == "comfort" else None
     else:
         passive, passive_wk = _passive_of(plan, E, ref)
         _check_passive(passive, seeds, s)
@@ -752,6 +750,11 @@ def evaluate_hook(problem: HookProblem, params) -> Evaluation:
     P, S = params.shape[0], problem.road_inputs.shape[2]
     E = np.tile(problem.road_inputs, (1, 1, P))
     fb = _hook_feedback(problem, params, S)
+    if problem.keys != RATIO_KEYS and problem.fitness == "comfort":  # several axles: the comfort of multi_problem
+        res = simulate(problem.plan, E, fb, store=_bodies(problem.keys),
+                       outputs=_with_forces(problem.plan, problem.keys))
+        return _comfort_ratios(res, P, S, problem.keys, problem.passive, problem.passive_wk, problem.force_penalty,
+                               np.ones(P, dtype=bool))
     if problem.keys != RATIO_KEYS:  # several axles: the generalised H
         res = simulate(problem.plan, E, fb, store=False, outputs=problem.keys)
         return _ratio_fitness(res, P, S, problem.keys, problem.passive, np.ones(P, dtype=bool))
@@ -872,6 +875,9 @@ class MultiTuningProblem:
     warm: bool = False
     starts: dict = None
     actuator: object = None  # system.Actuator between the LQR and its forces ([controller] bandwidth, ...)
+    fitness: str = "H"  # or "comfort" (:func:`_comfort_ratios`)
+    force_penalty: float = 0.0  # comfort: cost per kN of RMS actuator force, 1/kN
+    passive_wk: np.ndarray | None = None  # comfort: (S, n_b) passive W_k RMS of each body acceleration, m/s^2
 
     @property
     def n_seeds(self) -> int:
@@ -912,13 +918,17 @@ def check_multi_input(s: Scenario, what: str, actuator: bool = False) -> None:
 
 
 def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None, weighting: str = "kind",
-                  warm: bool = False, plan: Plan | None = None) -> MultiTuningProblem:
+                  warm: bool = False, plan: Plan | None = None, fitness: str = "H",
+                  force_penalty: float = 0.0) -> MultiTuningProblem:
     """Build the multi-input LQR tuning problem of a scenario (half car, truck: one actuator per axle).
 
-    The fitness generalises the paper's ``H``: the sum over every output of
+    The fitness ``"H"`` generalises the paper's: the sum over every output of
     ``control.cost_outputs`` (body and pitch accelerations, each suspension travel, each tire
     deflection) of the active over the passive RMS, averaged over the road seeds; feasible when
-    every ratio is below 1 (docs/model.md §10).
+    every ratio is below 1 (docs/model.md §10). ``"comfort"``: the ``W_k``-weighted RMS of each body's
+    vertical acceleration over the passive one (averaged over the bodies) plus ``force_penalty`` per kN of
+    RMS actuator force (averaged over the actuators); feasible when every other cost output is at most
+    passive (:func:`_comfort_ratios`).
 
     Parameters
     ----------
@@ -939,6 +949,9 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
         which needs one step; benchmarks/bench_tune_multi.py).
     plan : simulate.Plan, optional
         A discretised crossing of ``s`` to reuse.
+    fitness : {"H", "comfort"}
+    force_penalty : float
+        Comfort fitness: cost per kN of RMS actuator force, 1/kN (>= 0).
 
     Returns
     -------
@@ -956,6 +969,7 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
     from .control.controllers import _kind_weights
 
     check_multi_input(s, "the multi-input PSO tuning", actuator=True)
+    _check_fitness(fitness, force_penalty)
     if weighting not in MULTI_WEIGHTINGS:
         raise ParameterError(f"weighting = {weighting!r} must be one of {', '.join(MULTI_WEIGHTINGS)}")
     seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
@@ -968,6 +982,7 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
         prof = build_road(s, plan, seeds=list(seeds))
     E = road_inputs(plan, prof)
     keys, passive = _passive_rms(plan, E, seeds)
+    passive_wk = _passive_wk(plan, E, keys) if fitness == "comfort" else None
     kinds = cost_outputs(plan.system)[1]
     c = s.controller
     given = np.asarray(c.weights, dtype=float)
@@ -986,7 +1001,8 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
                    force_limit=c.force_limit, n_min=s.road.n_min, weighting=weighting)
     problem = MultiTuningProblem(plan=plan, keys=keys, passive=passive, road_inputs=E, lqr=lqr, weighting=weighting,
                                  names=names, start=np.asarray(start, dtype=float), seeds=seeds, lower=s.pso.lower,
-                                 upper=s.pso.upper, warm=warm, starts={}, actuator=s.controller.actuator())
+                                 upper=s.pso.upper, warm=warm, starts={}, actuator=s.controller.actuator(),
+                                 fitness=fitness, force_penalty=float(force_penalty), passive_wk=passive_wk)
     # weights the design cannot take (more actuators than weighted accelerations, r = 0) fail here, before the swarm
     replace(lqr, weights=problem.start[None, :]).gains(plan, on_failure="flag")
     return problem
@@ -1033,8 +1049,81 @@ def evaluate_multi(problem: MultiTuningProblem, weights) -> Evaluation:
     P, S = W.shape[0], problem.n_seeds
     fb, info = _multi_feedback(problem, W, S)
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: weight vector p on road s
+    if problem.fitness == "comfort":
+        res = simulate(problem.plan, E, fb, store=_bodies(problem.keys),
+                       outputs=_with_forces(problem.plan, problem.keys))
+        return _comfort_ratios(res, P, S, problem.keys, problem.passive, problem.passive_wk, problem.force_penalty,
+                               info.ok)
     res = simulate(problem.plan, E, fb, store=False, outputs=problem.keys)
     return _ratio_fitness(res, P, S, problem.keys, problem.passive, info.ok)
+
+
+def ratio_names(fitness: str, keys) -> tuple:
+    """The names of a tuning's ratios (``best.json``): its outputs ``keys``, each body acceleration named
+    ``weighted_...`` for the comfort fitness (its ratio is the ``W_k``-weighted RMS's).
+
+    Parameters
+    ----------
+    fitness : {"H", "comfort"}
+    keys : sequence of str
+        The problem's outputs (``RATIO_KEYS``, or ``control.cost_outputs`` on several axles).
+
+    Returns
+    -------
+    tuple of str
+    """
+    if fitness != "comfort":
+        return tuple(keys)
+    return tuple(f"weighted_{k}" if k.startswith("body_acceleration") else k for k in keys)
+
+
+def _bodies(keys) -> list:
+    """The body accelerations among the cost outputs ``keys`` (one per body)."""
+    return [k for k in keys if k.startswith("body_acceleration")]
+
+
+def _with_forces(plan: Plan, keys) -> tuple:
+    """``keys`` and every actuator force of ``plan`` (the comfort fitness's force penalty)."""
+    m = plan.system.vehicle.actuators.shape[1]
+    return tuple(keys) + tuple(numbered("actuator_force", a + 1, m) for a in range(m))
+
+
+def _comfort_ratios(res, P: int, S: int, keys, passive: np.ndarray, passive_wk: np.ndarray, force_penalty: float,
+                    designed) -> Evaluation:
+    """The comfort fitness of ``P`` controllers on ``S`` roads on a vehicle with several axles (case ``p * S + s``):
+    the ratio of each body acceleration is its ``W_k``-weighted RMS over the passive one's; ``H`` their mean plus
+    ``force_penalty`` per kN of RMS actuator force (the mean over the actuators); feasible when every other ratio
+    (pitch, each travel, each tire deflection) is at most 1. Ratios are averaged over the roads."""
+    from .metrics import weighted_body_rms
+
+    rms = res.rms()
+    M = np.stack([rms[k] for k in keys], axis=1).reshape(P, S, len(keys))
+    per_seed = M / passive[None, :, :]
+    body = [i for i, k in enumerate(keys) if k.startswith("body_acceleration")]
+    for j, i in enumerate(body):
+        per_seed[:, :, i] = weighted_body_rms(res, name=keys[i]).reshape(P, S) / passive_wk[None, :, j]
+    ratios = per_seed.mean(axis=1)
+    ok = designed & np.all(np.isfinite(ratios), axis=1)
+    forces = [k for k in res.names if k.startswith("actuator_force")]
+    force = np.mean([rms[k].reshape(P, S).mean(axis=1) for k in forces], axis=0) / 1e3
+    others = [i for i in range(len(keys)) if i not in body]
+    H = ratios[:, body].mean(axis=1) + force_penalty * force
+    feasible = ok & np.all(ratios[:, others] <= 1.0, axis=1)
+    return Evaluation(ratios=ratios, per_seed=per_seed, H=H, feasible=feasible, ok=ok, M=M)
+
+
+def _passive_wk(plan: Plan, E: np.ndarray, keys, fb=None) -> np.ndarray:
+    """The passive ``W_k``-weighted RMS (S, n_b) of each body acceleration among ``keys`` (``fb`` as
+    :func:`_passive_of`), finite and > 0 (the comfort fitness divides by them)."""
+    from .metrics import weighted_body_rms
+
+    bodies = _bodies(keys)
+    res = simulate(plan, E, fb, store=bodies, outputs=tuple(keys))
+    wk = np.stack([weighted_body_rms(res, name=k) for k in bodies], axis=1)
+    if not np.all(np.isfinite(wk) & (wk > 0.0)):
+        raise TuningError("the passive W_k-weighted body acceleration is zero or not finite on a road: the comfort "
+                          "fitness is undefined (a smooth road, or a diverging passive crossing?)")
+    return wk
 
 
 def _ratio_fitness(res, P: int, S: int, keys, passive: np.ndarray, designed) -> Evaluation:
