@@ -1,6 +1,6 @@
 """Every ``vbikit optimize`` tuning resumes (issue 21, item 5): the LQR and the LQG weights of a quarter car,
 the skyhook, groundhook and hybrid damping (quarter car and half car), the multi-input LQR weights of a half
-car, with the fitness H or comfort. One mechanism: run.json records the scenario, the swarm options and what is
+car (H and comfort) and of a truck, the LQG's regulator weights of a half car. One mechanism: run.json records the scenario, the swarm options and what is
 tuned (``--controller``, ``--fitness``, ``--force-penalty``), the PSO checkpoint is ``checkpoint.npz``, and
 ``--resume DIR`` dispatches on the stored tuning.
 
@@ -43,6 +43,10 @@ CASES = {
     "skyhook-half-car-H": (HALF_HOOK, [], "evaluate_hook", "skyhook", "lqr"),
     "multi-lqr-half-car-H": (HALF_LQR, [], "evaluate_multi", "lqr", "groundhook"),
     "multi-lqr-3-axle-truck-H": (TRUCK3_LQR, [], "evaluate_multi", "lqr", "skyhook"),
+    "multi-lqr-half-car-comfort": (HALF_LQR, ["--fitness", "comfort", "--force-penalty", "0.01"], "evaluate_multi",
+                                   "lqr", "hybrid"),
+    "multi-lqg-half-car-H": (HALF_LQR.replace('kind = "lqr"\nschedule = "constant"', 'kind = "lqg"\ndesign = "vehicle"'),
+                             ["--controller", "lqg"], "evaluate_multi", "lqg", "lqr"),
 }
 
 

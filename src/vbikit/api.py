@@ -375,16 +375,18 @@ def optimize(scenario=None, *, controller: str | None = None, fitness: str = "H"
         params = {k: float(v) for k, v in zip(prob.parameters, res.theta)}
         keys = tuning.ratio_names(fitness, prob.keys)
         best = _config.with_values(s, {"controller.kind": kind, **{f"controller.{k}": v for k, v in params.items()}})
-    elif kind == "lqr" and len(s.fleet) == 1 and _config.vehicle_model(s)[1] != "quarter-car":
+    elif kind in ("lqr", "lqg") and len(s.fleet) == 1 and _config.vehicle_model(s)[1] != "quarter-car":
         tuning.check_multi_input(s, "vbikit.optimize", actuator=True)
-        prob = tuning.multi_problem(s, fitness=fitness, force_penalty=force_penalty)
+        prob = tuning.multi_problem(s, fitness=fitness, force_penalty=force_penalty, controller=kind)
         res = tuning.tune_multi(prob, opts, seed=seed, callback=callback)
         params = dict(zip(prob.names, (float(x) for x in res.theta)))
         keys = tuning.ratio_names(fitness, prob.keys)
-        c = prob.lqr
-        best = _config.with_values(s, {"controller.kind": "lqr", "controller.weights": [float(x) for x in res.theta],
-                                       "controller.reading": c.reading, "controller.design": c.design,
-                                       "controller.schedule": c.schedule})
+        c = prob.lqr if prob.lqg is None else prob.lqg
+        design = {"controller.reading": c.reading, "controller.design": c.design}
+        if prob.lqg is None:
+            design["controller.schedule"] = c.schedule
+        best = _config.with_values(s, {"controller.kind": kind, "controller.weights": [float(x) for x in res.theta],
+                                       **design})
     else:
         _config.check_one_quarter_car(s, "vbikit.optimize", actuator=True)
         prob = tuning.tuning_problem(s, fitness=fitness, controller=kind, force_penalty=force_penalty)

@@ -1231,10 +1231,6 @@ def _hook_flags(args, controller: str) -> None:
 
 
 def _multi_flags(args, controller: str) -> None:
-    if controller == "lqg":
-        raise VbikitError("--controller lqg: the LQG's weights are tuned on a quarter car (on a vehicle with several "
-                          "actuators the LQG simulates, with design = 'vehicle', but is not tuned); a vehicle with "
-                          "several actuators tunes the multi-input LQR (--controller lqr)")
     if getattr(args, "landscape", None):
         raise VbikitError("--landscape: the multi-input LQR tuning has no weight-ratio map; leave it out")
 
@@ -1282,7 +1278,7 @@ def _hook_run(s, out, options, tuned, resume, run_info, tag, quiet):
 def _multi_run(s, out, options, tuned, resume, run_info, tag, quiet):
     return run_optimize_multi(s, out, options["particles"], options["iterations"], options["pso_seed"], quiet=quiet,
                               run_info=run_info, resume=resume, tag=tag, fitness=tuned["fitness"],
-                              force_penalty=tuned["force_penalty"])
+                              force_penalty=tuned["force_penalty"], controller=tuned["controller"])
 
 
 def _weights_report(best, out, options) -> None:
@@ -1310,7 +1306,8 @@ def _hook_report(best, out, options) -> None:
 
 
 def _multi_report(best, out, options) -> None:
-    print(f"PSO of the multi-input LQR ({best['inputs']} actuators; {best['reading']}, {best['design']}, "
+    what = "LQG's regulator" if best["controller"] == "lqg" else "LQR"
+    print(f"PSO of the multi-input {what} ({best['inputs']} actuators; {best['reading']}, {best['design']}, "
           f"{best['schedule']}): {best['particles']} particles x {best['iterations']} iterations in "
           f"{best['elapsed_s']:.1f} s")
     print("  weights " + ", ".join(f"{k} {v:.4g}" for k, v in best["weights"].items())
@@ -1392,7 +1389,8 @@ def cmd_optimize(args) -> int:
 
 
 def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None, quiet=False, run_info=None,
-                       resume: bool = False, tag: str = "", fitness: str = "H", force_penalty: float = 0.0):
+                       resume: bool = False, tag: str = "", fitness: str = "H", force_penalty: float = 0.0,
+                       controller: str = "lqr"):
     """``vbikit optimize`` on a vehicle with one actuator per axle: the PSO of the multi-input LQR
     weights (``tuning.tune_multi``, one weight per kind); ``best.json``, ``best.toml`` and
     ``history.csv`` written as one set.
@@ -1412,6 +1410,8 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
     fitness : {"H", "comfort"}
     force_penalty : float
         Comfort fitness: cost per kN of RMS actuator force, 1/kN.
+    controller : {"lqr", "lqg"}
+        The multi-input LQR's weights, or the LQG's regulator weights ``theta`` (its filter as the scenario gives).
 
     Returns
     -------
@@ -1421,7 +1421,7 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
     from . import config, report, tuning
     from .files import FileSet
 
-    prob = tuning.multi_problem(s, fitness=fitness, force_penalty=force_penalty)
+    prob = tuning.multi_problem(s, fitness=fitness, force_penalty=force_penalty, controller=controller)
     opts = tuning.pso_options(s, particles, iterations)
     seed = s.pso.seed if seed is None else seed
     res = _run_swarm(tuning.tune_multi, prob, opts, seed, out, run_info, quiet, resume, tag)
@@ -1429,8 +1429,9 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
         return res, None
     c = prob.lqr
     weights = [float(x) for x in res.theta]
-    best = {"controller": "lqr", "inputs": int(prob.plan.system.vehicle.actuators.shape[1]),
-            "reading": c.reading, "design": c.design, "schedule": c.schedule, "weighting": prob.weighting,
+    best = {"controller": controller, "inputs": int(prob.plan.system.vehicle.actuators.shape[1]),
+            "reading": (prob.lqg or c).reading, "design": (prob.lqg or c).design,
+            "schedule": c.schedule if prob.lqg is None else "constant", "weighting": prob.weighting,
             "weights": dict(zip(prob.names, weights)), "fitness_kind": fitness, "force_penalty": float(force_penalty),
             "fitness": float(res.H), "feasible": bool(res.feasible),
             "ratios": {k: float(v) for k, v in zip(tuning.ratio_names(fitness, prob.keys), res.ratios)},
@@ -1441,9 +1442,12 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
             "particles": opts.particles, "iterations": int(res.pso.iterations), "pso_seed": seed,
             "road_seeds": list(prob.seeds), "elapsed_s": float(res.elapsed), "vbikit": __version__}
     # three per-kind weights (no pitch output) are the paper's theta, which LQR.multi reads the same way
-    best_s = config.with_values(s, {"controller.kind": "lqr", "controller.weights": weights,
-                                    "controller.reading": c.reading, "controller.design": c.design,
-                                    "controller.schedule": c.schedule})
+    design = {"controller.reading": c.reading, "controller.design": c.design}
+    if controller == "lqr":
+        design["controller.schedule"] = c.schedule
+    else:  # the LQG's own reading and design (its regulator at one position)
+        design = {"controller.reading": prob.lqg.reading, "controller.design": prob.lqg.design}
+    best_s = config.with_values(s, {"controller.kind": controller, "controller.weights": weights, **design})
     rows = report.history_rows(res.pso)
     with FileSet(out) as fs:
         fs.write_json("best.json", best)

@@ -37,7 +37,7 @@ from .control import LQR
 from .errors import ParameterError, VbikitError
 from .files import NonFiniteError
 from .simulate import Plan, road_inputs, simulate
-from .system import EstimatorFeedback, Feedback, numbered
+from .system import EstimatorFeedback, Feedback, GeneralEstimatorFeedback, numbered
 
 __all__ = ["TuningProblem", "tuning_problem", "Evaluation", "evaluate", "fitness", "tune", "TuningResult", "RATIO_KEYS",
            "Landscape", "landscape", "TuningError", "HOOK_FITNESS", "HOOK_PARAMETERS", "HookProblem", "hook_problem",
@@ -333,6 +333,18 @@ class _CommonNoise(EstimatorFeedback):
     compared on the same noise (common random numbers), and the first road's numbers are what
     ``vbikit simulate`` gives for that road.
     """
+
+    roads: int = 1
+
+    def noise_case(self, b: int) -> int:
+        """Case ``b`` draws the noise of case ``b % roads``."""
+        return int(b) % self.roads
+
+
+@dataclass(frozen=True, eq=False)
+class _CommonNoiseGeneral(GeneralEstimatorFeedback):
+    """:class:`_CommonNoise` of a general plan's LQG (a vehicle with several actuators): case ``p * roads + s``
+    draws the sensor noise of case ``s``."""
 
     roads: int = 1
 
@@ -877,6 +889,7 @@ class MultiTuningProblem:
     actuator: object = None  # system.Actuator between the LQR and its forces ([controller] bandwidth, ...)
     fitness: str = "H"  # or "comfort" (:func:`_comfort_ratios`)
     force_penalty: float = 0.0  # comfort: cost per kN of RMS actuator force, 1/kN
+    lqg: object = None  # control.LQG template: the tuned weights are its regulator's theta (names theta_1..3)
     passive_wk: np.ndarray | None = None  # comfort: (S, n_b) passive W_k RMS of each body acceleration, m/s^2
 
     @property
@@ -919,7 +932,7 @@ def check_multi_input(s: Scenario, what: str, actuator: bool = False) -> None:
 
 def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, schedule=None, weighting: str = "kind",
                   warm: bool = False, plan: Plan | None = None, fitness: str = "H",
-                  force_penalty: float = 0.0) -> MultiTuningProblem:
+                  force_penalty: float = 0.0, controller: str = "lqr") -> MultiTuningProblem:
     """Build the multi-input LQR tuning problem of a scenario (half car, truck: one actuator per axle).
 
     The fitness ``"H"`` generalises the paper's: the sum over every output of
@@ -952,6 +965,10 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
     fitness : {"H", "comfort"}
     force_penalty : float
         Comfort fitness: cost per kN of RMS actuator force, 1/kN (>= 0).
+    controller : {"lqr", "lqg"}
+        ``"lqg"``: the scenario's LQG (its sensors, noise, filter; vehicle-only or coupled design) with the
+        paper's three weights ``theta`` of its regulator tuned (read per kind as ``LQR.multi`` does); every
+        particle on road ``s`` sees the sensor noise of case ``s`` (common random numbers).
 
     Returns
     -------
@@ -972,6 +989,10 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
     _check_fitness(fitness, force_penalty)
     if weighting not in MULTI_WEIGHTINGS:
         raise ParameterError(f"weighting = {weighting!r} must be one of {', '.join(MULTI_WEIGHTINGS)}")
+    if controller not in TUNED_CONTROLLERS:
+        raise ParameterError(f"controller = {controller!r} must be one of {', '.join(TUNED_CONTROLLERS)}")
+    if controller == "lqg" and weighting != "kind":
+        raise ParameterError("the LQG's regulator takes the paper's three weights theta: weighting = 'kind'")
     seeds = tuple(road_seeds) if road_seeds else (tuple(s.pso.road_seeds) or (s.road.seed,))
     plan = build_plan(s, build_system(s), controlled=True) if plan is None else plan
     plan = plan.head(int(np.flatnonzero(plan.on_bridge)[-1]) + 1)
@@ -999,12 +1020,21 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
         start = given if given.size not in (3, 4) else w4[kinds]
     lqr = MultiLQR(reading=reading or c.reading, design=design or c.design, schedule=schedule or c.schedule, r=c.r,
                    force_limit=c.force_limit, n_min=s.road.n_min, weighting=weighting)
+    lqg = None
+    if controller == "lqg":  # the LQG's regulator weights: the paper's theta
+        lqg = replace(c.lqg(road_class=s.road.road_class, n_min=s.road.n_min), reading=reading or c.reading,
+                      design=design or c.design)
+        names = ("theta_1", "theta_2", "theta_3")
+        start = given if given.size == 3 else np.asarray(BASELINE_WEIGHTS, dtype=float)
     problem = MultiTuningProblem(plan=plan, keys=keys, passive=passive, road_inputs=E, lqr=lqr, weighting=weighting,
                                  names=names, start=np.asarray(start, dtype=float), seeds=seeds, lower=s.pso.lower,
                                  upper=s.pso.upper, warm=warm, starts={}, actuator=s.controller.actuator(),
-                                 fitness=fitness, force_penalty=float(force_penalty), passive_wk=passive_wk)
+                                 fitness=fitness, force_penalty=float(force_penalty), passive_wk=passive_wk, lqg=lqg)
     # weights the design cannot take (more actuators than weighted accelerations, r = 0) fail here, before the swarm
-    replace(lqr, weights=problem.start[None, :]).gains(plan, on_failure="flag")
+    if lqg is None:
+        replace(lqr, weights=problem.start[None, :]).gains(plan, on_failure="flag")
+    else:
+        lqg.design_on(plan)
     return problem
 
 
@@ -1012,6 +1042,8 @@ def _multi_feedback(problem: MultiTuningProblem, weights: np.ndarray, S: int):
     """The batched feedback of weight vectors ``weights`` (P, d), each repeated over the ``S`` roads,
     and the designs' checks (warm-started from the problem's stored solutions)."""
     P = weights.shape[0]
+    if problem.lqg is not None:
+        return _multi_lqg_feedback(problem, weights, S)
     starts = problem.starts.setdefault(P, {}) if problem.warm else None
     fb, info = replace(problem.lqr, weights=weights).feedback_with_info(problem.plan, on_failure="flag", starts=starts)
     if S > 1:
@@ -1021,6 +1053,28 @@ def _multi_feedback(problem: MultiTuningProblem, weights: np.ndarray, S: int):
     if problem.actuator is not None:  # the real actuator of [controller], as vbikit simulate runs it
         fb = replace(fb, actuator=problem.actuator)
     return fb, info
+
+
+def _multi_lqg_feedback(problem: MultiTuningProblem, theta: np.ndarray, S: int):
+    """The batched LQG feedback of the regulator weights ``theta`` (P, 3) (one filter, ``P`` regulators), each
+    repeated over the ``S`` roads on common noise, and the regulators' design checks (a failing vector runs with
+    a designed one's gains; its cost is then ``inf``); ``(None, info)`` when none is designed."""
+    from .control import multi_design_gains
+    from .control.controllers import _kind_weights
+
+    lqg, plan = problem.lqg, problem.plan
+    x_d = 0.5 * plan.system.length if lqg.design == "coupled" else -1.0  # as lqg_general.design_general
+    w, how = _kind_weights(theta, plan.system)
+    info = multi_design_gains(plan.system, w, [x_d], lqg.reading, lqg.design, lqg.r, lqg.n_min, how,
+                              on_failure="flag", cache=plan.cache.designs)
+    if not np.any(info.ok):
+        return None, info
+    th = np.where(info.ok[:, None], theta, theta[int(np.argmax(info.ok))][None, :])
+    fb = replace(lqg, weights=th).feedback(plan)
+    parts = {f.name: getattr(fb, f.name) for f in fields(GeneralEstimatorFeedback)}
+    parts["K"] = np.repeat(fb.K, S, axis=0)
+    parts["actuator"] = problem.actuator
+    return _CommonNoiseGeneral(**parts, roads=S), info
 
 
 def evaluate_multi(problem: MultiTuningProblem, weights) -> Evaluation:
@@ -1048,6 +1102,10 @@ def evaluate_multi(problem: MultiTuningProblem, weights) -> Evaluation:
                              f"got {np.shape(weights)}")
     P, S = W.shape[0], problem.n_seeds
     fb, info = _multi_feedback(problem, W, S)
+    if fb is None:  # no weight vector has a design
+        bad = np.full((P, S, len(problem.keys)), np.inf)
+        return Evaluation(ratios=bad.mean(axis=1), per_seed=bad, H=np.full(P, np.inf), feasible=np.zeros(P, bool),
+                          ok=np.zeros(P, bool), M=bad)
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: weight vector p on road s
     if problem.fitness == "comfort":
         res = simulate(problem.plan, E, fb, store=_bodies(problem.keys),
