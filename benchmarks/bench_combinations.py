@@ -2,7 +2,7 @@
 
 Every combination of
 
-    controller  passive, LQR (coupled design), LQR (vehicle-only design), LQG, preview (LQR with wheelbase
+    controller  passive, LQR (coupled design at one position), LQR (vehicle-only design), LQG, preview (LQR with wheelbase
                 preview), skyhook, groundhook, hybrid (semi-active), clipped-optimal, state-space from TOML
     vehicle     quarter car, half car, 3-axle truck, tractor-trailer, generic (a two-wheel GenericVehicle)
     lift-off    off, on
@@ -113,8 +113,11 @@ def controller_table(name: str, actuator: str, n_act: int) -> dict:
     real = {"bandwidth": BANDWIDTH, "rate_limit": RATE_LIMIT, "force_limit": FORCE_LIMIT} if actuator == "real" else {}
     if name == "passive":
         return {"kind": "passive", **real}
-    if name in ("lqr-coupled", "lqr-vehicle"):
-        return {"kind": "lqr", "design": name.split("-")[1], "r": R_FORCE, **real}
+    if name == "lqr-coupled":  # the coupled design at one position (the frozen schedule's grid of designs is the
+        # same design at 17 positions, 80 % of the map's time on the tractor-trailer; tests/test_control.py has it)
+        return {"kind": "lqr", "design": "coupled", "schedule": "constant", "r": R_FORCE, **real}
+    if name == "lqr-vehicle":
+        return {"kind": "lqr", "design": "vehicle", "r": R_FORCE, **real}
     if name == "lqg":
         return {"kind": "lqg", "design": "vehicle", "r": R_FORCE, **real}
     if name == "preview":
@@ -122,7 +125,8 @@ def controller_table(name: str, actuator: str, n_act: int) -> dict:
     if name in ("skyhook", "groundhook", "hybrid"):
         return {"kind": name, "mode": "semi-active", "c_min": 100.0, "c_max": 5000.0, **real}
     if name == "clipped-optimal":
-        return {"kind": "clipped-optimal", "c_min": 100.0, "c_max": 5000.0, "r": R_FORCE, **real}
+        return {"kind": "clipped-optimal", "c_min": 100.0, "c_max": 5000.0, "r": R_FORCE, "schedule": "constant",
+                **real}
     if name == "state-space":  # a 20 ms first-order filter of each suspension velocity, 2000 N s/m against it
         eye = np.eye(n_act)
         return {"kind": "state-space", "A": (-50.0 * eye).tolist(), "B": (50.0 * eye).tolist(),
