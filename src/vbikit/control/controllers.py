@@ -79,9 +79,10 @@ def _check_preview(c) -> None:
     if p and c.reading != "road-aware":
         raise ParameterError(f"controller.preview = {p} needs reading = 'road-aware' (the preview models the "
                              f"road the rear axles will read); got reading = {c.reading!r}")
-    if p and c.design != "vehicle":
-        raise ParameterError(f"controller.preview = {p} is a design on the vehicle alone: set design = 'vehicle' "
-                             f"(got design = {c.design!r})")
+    if p and c.design != "vehicle" and getattr(c, "schedule", "constant") != "constant":
+        raise ParameterError(f"controller.preview = {p} with design = {c.design!r} is one design at one position "
+                             "(the preview filter's gains are not scheduled): set schedule = 'constant' (or design = "
+                             "'vehicle')")
 
 
 def _positions(c, plan) -> np.ndarray:
@@ -502,13 +503,13 @@ class MultiLQR:
         w, weighting = self._weights(plan)
         W = np.asarray(w, dtype=float)
         key = ("preview", W.tobytes(), W.shape, np.asarray(self.r, dtype=float).tobytes(), self.preview,
-               self.preview_method, self.n_min, weighting)
+               self.preview_method, self.n_min, weighting, self.design, self.position)
         cache = plan.cache.designs
         if key not in cache:
             if plan.system.vehicle.n_wheels < 2:
                 raise ParameterError(f"controller.preview = {self.preview} needs a vehicle with two or more axles")
             cache[key] = preview_gains(plan.system, W, self.preview, self.preview_method, self.r, self.n_min,
-                                       weighting)
+                                       weighting, self.design, self.position)
         return cache[key]
 
     def describe(self) -> str:

@@ -110,8 +110,9 @@ class PreviewGains(NamedTuple):
 
 
 def preview_gains(system: CoupledSystem, weights, order: int = 4, method: str = "chain", r=0.0,
-                  n_min: float = DEFAULT_N_MIN, weighting: str = "kind") -> PreviewGains:
-    """Road-aware vehicle-only multi-input LQR with wheelbase preview.
+                  n_min: float = DEFAULT_N_MIN, weighting: str = "kind", design: str = "vehicle",
+                  position: float | None = None) -> PreviewGains:
+    """Road-aware multi-input LQR with wheelbase preview: vehicle-only, or coupled at one position.
 
     The exogenous state is ``e = [r_1, xi_2, .., xi_nw]``: the front road (``r_1' = -a r_1 + noise``,
     ``a = 2 pi n_min v``) and, per rear contact point ``w``, a delay model (:func:`delay_model`) of
@@ -132,6 +133,10 @@ def preview_gains(system: CoupledSystem, weights, order: int = 4, method: str = 
     n_min : float
         Lowest road spatial frequency, cycle/m.
     weighting : {"kind", "output"}
+    design : {"vehicle", "coupled"}
+        ``"coupled"``: the design model with the bridge modes, frozen with the front contact point at
+        ``position`` (m; default midspan), the modes no contact point moves there and nothing damps left out.
+    position : float, optional
 
     Returns
     -------
@@ -147,8 +152,15 @@ def preview_gains(system: CoupledSystem, weights, order: int = 4, method: str = 
     Rn = _check_actuator_weight(r, m)[None] / Wy[:, 0, None, None]
     v = system.speed
     a = 2 * math.pi * n_min * v
-    dm = multi_design_model(system, [-1.0], "road-blind", "vehicle")
-    xr = -1.0 - max(0.0, float(vm.offsets.max()))
+    if design == "coupled":
+        from .model import decoupled_modes
+
+        xr = 0.5 * system.length if position is None else float(position)
+        keep = ~np.all(decoupled_modes(system, xr + vm.offsets), axis=0)  # moved by no contact point, undamped
+        dm = multi_design_model(system, [xr], "road-blind", "coupled", keep=keep)
+    else:
+        dm = multi_design_model(system, [-1.0], "road-blind", "vehicle")
+        xr = -1.0 - max(0.0, float(vm.offsets.max()))
     ss = state_space(system, [xr])
     om = output_map(system, [xr], ss=ss)
     names, _ = cost_outputs(system)
