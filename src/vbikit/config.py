@@ -1816,7 +1816,7 @@ def _check_hook_vehicles(s: Scenario) -> None:
 
 
 #: ``[controller]`` keys of a force actuator (its limit and its dynamics), which a passive car does not have.
-ACTUATOR_KEYS = ("force_limit", "bandwidth", "rate_limit", "sample_rate", "delay")
+ACTUATOR_KEYS = ("force_limit", *_ACTUATOR_KEYS)
 
 
 def check_passive_keys(s: Scenario) -> None:

@@ -14,7 +14,7 @@ The whole swarm is one batched Riccati design (``control.design_gains``) and
 one batched simulation (``simulate.simulate``) per iteration.
 
 Selectable fitness (``fitness="comfort"``, the same definition for the LQR, the LQG and the hook
-laws, :func:`_constrained_fitness`): the ISO 2631-1 ``W_k``-weighted body acceleration RMS over the
+laws, on one or several axles, :func:`_keys_fitness`): the ISO 2631-1 ``W_k``-weighted body acceleration RMS over the
 passive one, plus ``force_penalty`` per kN of RMS actuator force, feasible when the suspension
 travel and the tire deflection RMS do not exceed the passive car's. ``controller="lqg"`` tunes
 the LQR weights of an LQG (``control.LQG``: the gains act on the Kalman estimate from the
@@ -190,42 +190,6 @@ def _passive_of(plan: Plan, E: np.ndarray, fb=None):
     return np.stack([rms[k] for k in RATIO_KEYS], axis=1), weighted_body_rms(res)
 
 
-def _fitness_run(fitness: str):
-    """``(outputs, store)`` of the simulations a fitness needs."""
-    if fitness == "comfort":
-        return RATIO_KEYS + ("actuator_force",), ["body_acceleration"]
-    return RATIO_KEYS, False
-
-
-def _constrained_fitness(res, P: int, S: int, passive, passive_wk, fitness: str, force_penalty: float,
-                         designed=True) -> Evaluation:
-    """The fitness of ``P`` controllers on ``S`` roads (case ``p * S + s``), one source for every tuning.
-
-    ``"H"``: ``sum_i M_i / P_i`` of ``RATIO_KEYS``, feasible when every ratio is below 1.
-    ``"comfort"``: ``W_k / W_k,passive + force_penalty * RMS(F) / 1 kN``, feasible when the travel
-    and tire-deflection ratios are at most 1. Ratios are averaged over the roads.
-    """
-    from .metrics import weighted_body_rms
-
-    rms = res.rms()
-    M = np.stack([rms[k] for k in RATIO_KEYS], axis=1).reshape(P, S, 3)
-    per_seed = M / passive[None, :, :]
-    comfort = fitness == "comfort"
-    if comfort:
-        wk = weighted_body_rms(res).reshape(P, S) / passive_wk[None, :]
-        per_seed = np.concatenate([wk[:, :, None], per_seed[:, :, 1:]], axis=2)
-    ratios = per_seed.mean(axis=1)
-    ok = designed & np.all(np.isfinite(ratios), axis=1)
-    if comfort:
-        force = rms["actuator_force"].reshape(P, S).mean(axis=1) / 1e3
-        H = ratios[:, 0] + force_penalty * force
-        feasible = ok & np.all(ratios[:, 1:] <= 1.0, axis=1)
-    else:
-        H = ratios.sum(axis=1)
-        feasible = ok & np.all(ratios < 1.0, axis=1)
-    return Evaluation(ratios=ratios, per_seed=per_seed, H=H, feasible=feasible, ok=ok, M=M)
-
-
 def _check_passive(passive: np.ndarray, seeds, s: Scenario) -> None:
     """The fitness divides by the passive RMS: it must be finite and > 0 for every output and seed."""
     bad = np.argwhere(~(np.isfinite(passive) & (passive > 0.0)))
@@ -305,9 +269,7 @@ def evaluate(problem: TuningProblem, theta) -> Evaluation:
     if problem.lqg is not None:
         fb, designed = _lqg_feedback(problem, theta)
         if fb is None:  # no weight vector of the batch has a design
-            nan = np.full((P, S, 3), np.nan)
-            return Evaluation(ratios=nan[:, 0], per_seed=nan, H=np.full(P, np.nan), feasible=designed,
-                              ok=designed, M=nan)
+            return _undesigned(P, S, len(RATIO_KEYS))
     else:
         ctl = replace(problem.lqr, weights=theta)
         fb, info = ctl.feedback_with_info(problem.plan, on_failure="flag")
@@ -318,10 +280,28 @@ def evaluate(problem: TuningProblem, theta) -> Evaluation:
         if problem.actuator is not None:  # the real actuator of [controller], as vbikit simulate runs it
             fb = replace(fb, actuator=problem.actuator)
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: particle p on road s
-    outputs, store = _fitness_run(problem.fitness)
-    res = simulate(problem.plan, E, fb, store=store, outputs=outputs)
-    return _constrained_fitness(res, P, S, problem.passive, problem.passive_wk, problem.fitness,
-                                problem.force_penalty, designed)
+    return _keys_fitness(problem.plan, E, fb, P, S, RATIO_KEYS, problem.passive, problem.passive_wk, problem.fitness,
+                         problem.force_penalty, designed)
+
+
+def _undesigned(P: int, S: int, n: int) -> Evaluation:
+    """The evaluation of ``P`` controllers none of which has a design (``n`` ratios): undefined, not ok."""
+    nan = np.full((P, S, n), np.nan)
+    none = np.zeros(P, dtype=bool)
+    return Evaluation(ratios=nan[:, 0], per_seed=nan, H=np.full(P, np.nan), feasible=none, ok=none, M=nan)
+
+
+def _keys_fitness(plan: Plan, E: np.ndarray, fb, P: int, S: int, keys, passive: np.ndarray, passive_wk,
+                  fitness: str, force_penalty: float, designed) -> Evaluation:
+    """One batched crossing of ``P`` controllers on ``S`` roads (case ``p * S + s``) and its fitness over the
+    outputs ``keys`` (``RATIO_KEYS`` on a quarter car, ``control.cost_outputs`` on several axles), the one source
+    of every tuning's: ``"H"`` (:func:`_ratio_fitness`) or ``"comfort"`` (:func:`_comfort_ratios`; ``passive_wk``
+    (S,) or (S, n_b))."""
+    if fitness == "comfort":
+        res = simulate(plan, E, fb, store=_bodies(keys), outputs=_with_forces(plan, keys))
+        return _comfort_ratios(res, P, S, keys, passive, np.reshape(passive_wk, (S, -1)), force_penalty, designed)
+    res = simulate(plan, E, fb, store=False, outputs=keys)
+    return _ratio_fitness(res, P, S, keys, passive, designed)
 
 
 @dataclass(frozen=True, eq=False)
@@ -342,15 +322,20 @@ class _CommonNoise(EstimatorFeedback):
 
 
 @dataclass(frozen=True, eq=False)
-class _CommonNoiseGeneral(GeneralEstimatorFeedback):
-    """:class:`_CommonNoise` of a general plan's LQG (a vehicle with several actuators): case ``p * roads + s``
-    draws the sensor noise of case ``s``."""
+class _CommonNoiseGeneral(GeneralEstimatorFeedback, _CommonNoise):
+    """:class:`_CommonNoise` of a general plan's LQG (a vehicle with several actuators)."""
 
-    roads: int = 1
 
-    def noise_case(self, b: int) -> int:
-        """Case ``b`` draws the noise of case ``b % roads``."""
-        return int(b) % self.roads
+def _common_noise(lqg, plan: Plan, theta: np.ndarray, designed: np.ndarray, roads: int, actuator):
+    """The batched feedback of ``lqg`` with the weights ``theta`` (P, 3), the undesigned ones replaced by a
+    designed one's, each repeated over the ``roads`` on common noise (:class:`_CommonNoise`), through
+    ``actuator`` (the real actuator of ``[controller]``, as vbikit simulate runs it)."""
+    th = np.where(designed[:, None], theta, theta[int(np.argmax(designed))][None, :])
+    fb = replace(lqg, weights=th).feedback(plan)
+    parts = {f.name: getattr(fb, f.name) for f in fields(fb)}
+    parts["K"] = np.repeat(fb.K, roads, axis=0)
+    parts["actuator"] = actuator
+    return (_CommonNoiseGeneral if isinstance(fb, GeneralEstimatorFeedback) else _CommonNoise)(**parts, roads=roads)
 
 
 def _lqg_feedback(problem: TuningProblem, theta: np.ndarray):
@@ -372,12 +357,7 @@ def _lqg_feedback(problem: TuningProblem, theta: np.ndarray):
                             on_failure="flag", cache=plan.cache.designs).ok
     if not designed.any():
         return None, designed
-    th = np.where(designed[:, None], theta, theta[int(np.argmax(designed))][None, :])
-    fb = replace(lqg, weights=th).feedback(plan)
-    parts = {f.name: getattr(fb, f.name) for f in fields(EstimatorFeedback)}
-    parts["K"] = np.repeat(fb.K, problem.n_seeds, axis=0)
-    parts["actuator"] = problem.actuator  # the real actuator of [controller], as vbikit simulate runs it
-    return _CommonNoise(**parts, roads=problem.n_seeds), designed
+    return _common_noise(lqg, plan, theta, designed, problem.n_seeds, problem.actuator), designed
 
 
 def _cost(ev: Evaluation) -> np.ndarray:
@@ -710,8 +690,7 @@ def hook_problem(s: Scenario, kind: str = "skyhook", fitness: str = "H", road_se
                                  f"[c_min, c_max] = [{c.c_min!r}, {c.c_max!r}]) is empty")
     keys = RATIO_KEYS
     if several:  # the generalised H or comfort of every cost output (multi_problem's)
-        keys, passive = _passive_rms(plan, E, seeds, ref)
-        passive_wk = _passive_wk(plan, E, keys, ref) if fitness == "comfort" else None
+        keys, passive, passive_wk = _passive_rms(plan, E, seeds, ref, comfort=fitness == "comfort")
     else:
         passive, passive_wk = _passive_of(plan, E, ref)
         _check_passive(passive, seeds, s)
@@ -762,18 +741,8 @@ def evaluate_hook(problem: HookProblem, params) -> Evaluation:
     P, S = params.shape[0], problem.road_inputs.shape[2]
     E = np.tile(problem.road_inputs, (1, 1, P))
     fb = _hook_feedback(problem, params, S)
-    if problem.keys != RATIO_KEYS and problem.fitness == "comfort":  # several axles: the comfort of multi_problem
-        res = simulate(problem.plan, E, fb, store=_bodies(problem.keys),
-                       outputs=_with_forces(problem.plan, problem.keys))
-        return _comfort_ratios(res, P, S, problem.keys, problem.passive, problem.passive_wk, problem.force_penalty,
-                               np.ones(P, dtype=bool))
-    if problem.keys != RATIO_KEYS:  # several axles: the generalised H
-        res = simulate(problem.plan, E, fb, store=False, outputs=problem.keys)
-        return _ratio_fitness(res, P, S, problem.keys, problem.passive, np.ones(P, dtype=bool))
-    outputs, store = _fitness_run(problem.fitness)
-    res = simulate(problem.plan, E, fb, store=store, outputs=outputs)
-    return _constrained_fitness(res, P, S, problem.passive, problem.passive_wk, problem.fitness,
-                                problem.force_penalty)
+    return _keys_fitness(problem.plan, E, fb, P, S, problem.keys, problem.passive, problem.passive_wk,
+                         problem.fitness, problem.force_penalty, np.ones(P, dtype=bool))
 
 
 def tune_hook(problem: HookProblem, options: _pso.PSOOptions, seed: int = 0, callback=None, checkpoint=None,
@@ -1002,8 +971,7 @@ def multi_problem(s: Scenario, road_seeds=None, reading=None, design=None, sched
     else:
         prof = build_road(s, plan, seeds=list(seeds))
     E = road_inputs(plan, prof)
-    keys, passive = _passive_rms(plan, E, seeds)
-    passive_wk = _passive_wk(plan, E, keys) if fitness == "comfort" else None
+    keys, passive, passive_wk = _passive_rms(plan, E, seeds, comfort=fitness == "comfort")
     kinds = cost_outputs(plan.system)[1]
     c = s.controller
     given = np.asarray(c.weights, dtype=float)
@@ -1069,12 +1037,7 @@ def _multi_lqg_feedback(problem: MultiTuningProblem, theta: np.ndarray, S: int):
                               on_failure="flag", cache=plan.cache.designs)
     if not np.any(info.ok):
         return None, info
-    th = np.where(info.ok[:, None], theta, theta[int(np.argmax(info.ok))][None, :])
-    fb = replace(lqg, weights=th).feedback(plan)
-    parts = {f.name: getattr(fb, f.name) for f in fields(GeneralEstimatorFeedback)}
-    parts["K"] = np.repeat(fb.K, S, axis=0)
-    parts["actuator"] = problem.actuator
-    return _CommonNoiseGeneral(**parts, roads=S), info
+    return _common_noise(lqg, plan, theta, info.ok, S, problem.actuator), info
 
 
 def evaluate_multi(problem: MultiTuningProblem, weights) -> Evaluation:
@@ -1103,17 +1066,10 @@ def evaluate_multi(problem: MultiTuningProblem, weights) -> Evaluation:
     P, S = W.shape[0], problem.n_seeds
     fb, info = _multi_feedback(problem, W, S)
     if fb is None:  # no weight vector has a design
-        bad = np.full((P, S, len(problem.keys)), np.inf)
-        return Evaluation(ratios=bad.mean(axis=1), per_seed=bad, H=np.full(P, np.inf), feasible=np.zeros(P, bool),
-                          ok=np.zeros(P, bool), M=bad)
+        return _undesigned(P, S, len(problem.keys))
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: weight vector p on road s
-    if problem.fitness == "comfort":
-        res = simulate(problem.plan, E, fb, store=_bodies(problem.keys),
-                       outputs=_with_forces(problem.plan, problem.keys))
-        return _comfort_ratios(res, P, S, problem.keys, problem.passive, problem.passive_wk, problem.force_penalty,
-                               info.ok)
-    res = simulate(problem.plan, E, fb, store=False, outputs=problem.keys)
-    return _ratio_fitness(res, P, S, problem.keys, problem.passive, info.ok)
+    return _keys_fitness(problem.plan, E, fb, P, S, problem.keys, problem.passive, problem.passive_wk,
+                         problem.fitness, problem.force_penalty, info.ok)
 
 
 def ratio_names(fitness: str, keys) -> tuple:
@@ -1170,20 +1126,6 @@ def _comfort_ratios(res, P: int, S: int, keys, passive: np.ndarray, passive_wk: 
     return Evaluation(ratios=ratios, per_seed=per_seed, H=H, feasible=feasible, ok=ok, M=M)
 
 
-def _passive_wk(plan: Plan, E: np.ndarray, keys, fb=None) -> np.ndarray:
-    """The passive ``W_k``-weighted RMS (S, n_b) of each body acceleration among ``keys`` (``fb`` as
-    :func:`_passive_of`), finite and > 0 (the comfort fitness divides by them)."""
-    from .metrics import weighted_body_rms
-
-    bodies = _bodies(keys)
-    res = simulate(plan, E, fb, store=bodies, outputs=tuple(keys))
-    wk = np.stack([weighted_body_rms(res, name=k) for k in bodies], axis=1)
-    if not np.all(np.isfinite(wk) & (wk > 0.0)):
-        raise TuningError("the passive W_k-weighted body acceleration is zero or not finite on a road: the comfort "
-                          "fitness is undefined (a smooth road, or a diverging passive crossing?)")
-    return wk
-
-
 def _ratio_fitness(res, P: int, S: int, keys, passive: np.ndarray, designed) -> Evaluation:
     """The generalised H of ``P`` controllers on ``S`` roads (case ``p * S + s``): ``sum_i M_i / P_i``
     over ``keys`` (ratios averaged over the roads), feasible when every ratio is below 1."""
@@ -1196,20 +1138,28 @@ def _ratio_fitness(res, P: int, S: int, keys, passive: np.ndarray, designed) -> 
     return Evaluation(ratios=ratios, per_seed=per_seed, H=ratios.sum(axis=1), feasible=feasible, ok=ok, M=M)
 
 
-def _passive_rms(plan: Plan, E: np.ndarray, seeds, fb=None):
-    """``(keys, passive)``: the cost outputs of the plan's vehicle (``control.cost_outputs``) and their
-    passive RMS (S, ny), finite and > 0 (the generalised H divides by them; ``fb`` as :func:`_passive_of`)."""
+def _passive_rms(plan: Plan, E: np.ndarray, seeds, fb=None, comfort: bool = False):
+    """``(keys, passive, passive_wk)``: the cost outputs of the plan's vehicle (``control.cost_outputs``), their
+    passive RMS (S, ny) and, for the comfort fitness, the ``W_k``-weighted RMS (S, n_b) of each body
+    acceleration among them (else None), from one passive crossing; finite and > 0 (the fitness divides by
+    them; ``fb`` as :func:`_passive_of`)."""
     from .control import cost_outputs
+    from .metrics import weighted_body_rms
 
     keys = cost_outputs(plan.system)[0]
-    rms = simulate(plan, E, fb, store=False, outputs=keys).rms()
+    res = simulate(plan, E, fb, store=_bodies(keys) if comfort else False, outputs=keys)
+    rms = res.rms()
     passive = np.stack([rms[k] for k in keys], axis=1)
+    wk = np.stack([weighted_body_rms(res, name=k) for k in _bodies(keys)], axis=1) if comfort else None
     bad = np.argwhere(~(np.isfinite(passive) & (passive > 0.0)))
     if bad.size:
         j, i = int(bad[0][0]), int(bad[0][1])
         raise TuningError(f"the passive RMS {keys[i]} is {float(passive[j, i])!r} on road seed {seeds[j]}: the "
                           "fitness M/P is undefined (a smooth road, or a diverging passive crossing?)")
-    return keys, passive
+    if wk is not None and not np.all(np.isfinite(wk) & (wk > 0.0)):
+        raise TuningError("the passive W_k-weighted body acceleration is zero or not finite on a road: the comfort "
+                          "fitness is undefined (a smooth road, or a diverging passive crossing?)")
+    return keys, passive, wk
 
 
 def fitness_multi(problem: MultiTuningProblem, log_weights) -> np.ndarray:

@@ -34,7 +34,7 @@ from ..road import ISO_CLASSES, N_0
 from ..system import CoupledSystem, GeneralEstimatorFeedback, OutputMap, output_map, quantity, state_space
 from ..vehicle import VehicleMatrices
 from .estimation import kalman, lqg
-from .multi import multi_design_gains, multi_design_model
+from .multi import _decoupled, multi_design_gains, multi_design_model
 
 __all__ = ["general_sensor_rows", "design_general", "feedback_general", "VehiclePart", "fleet_parts", "fleet_designs",
            "feedback_fleet", "FleetEstimatorFeedback"]
@@ -158,14 +158,7 @@ def design_general(law, plan):
         raise ParameterError("LQG needs a vehicle with suspension actuators (this vehicle has none)")
     coupled = law.design == "coupled"
     x_d = 0.5 * system.length if coupled else -1.0  # the front contact point's design position, m
-    keep = None
-    if coupled:
-        if system.speeds is not None and np.any(system.speeds != system.speed):
-            raise ParameterError("controller.design = 'coupled' places every vehicle on the bridge at once, which "
-                                 "vehicles at different speeds are not: use controller.design = 'vehicle'")
-        from .model import decoupled_modes
-
-        keep = ~np.all(decoupled_modes(system, x_d + vm.offsets), axis=0)  # moved by no contact point, undamped
+    keep = ~_decoupled(system, np.array([x_d]))[0] if coupled else None  # the modes the regulator's design keeps
     dm = multi_design_model(system, [x_d], law.reading, law.design, law.n_min, keep=keep)
     n = dm.A.shape[1]
     om = output_map(system, dm.x_c)

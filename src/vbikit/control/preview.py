@@ -27,7 +27,7 @@ import scipy.linalg as sla
 from ..errors import ParameterError, RiccatiError
 from ..system import CoupledSystem, output_map, state_space
 from .model import DEFAULT_N_MIN
-from .multi import _check_actuator_weight, _check_multi_weights, cost_outputs, multi_design_model
+from .multi import _check_actuator_weight, _check_multi_weights, _decoupled, cost_outputs, multi_design_model
 from .riccati import RESIDUAL_TOL, _multi_residual, care_batch
 
 __all__ = ["PREVIEW_METHODS", "delay_model", "PreviewGains", "preview_gains", "preview_crossing", "preview_start"]
@@ -153,10 +153,8 @@ def preview_gains(system: CoupledSystem, weights, order: int = 4, method: str = 
     v = system.speed
     a = 2 * math.pi * n_min * v
     if design == "coupled":
-        from .model import decoupled_modes
-
         xr = 0.5 * system.length if position is None else float(position)
-        keep = ~np.all(decoupled_modes(system, xr + vm.offsets), axis=0)  # moved by no contact point, undamped
+        keep = ~_decoupled(system, np.array([xr]))[0]  # the modes no contact point moves and nothing damps: out
         dm = multi_design_model(system, [xr], "road-blind", "coupled", keep=keep)
     else:
         dm = multi_design_model(system, [-1.0], "road-blind", "vehicle")
