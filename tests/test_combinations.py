@@ -28,21 +28,10 @@ def expected_refusal(ctrl: str, veh: str, act: str, fleet: int) -> str | None:
     return None
 
 
-def test_the_refusals_are_the_documented_count():
-    """8 of the 800 combinations are refused (docs/model.md §22): the lone quarter car's preview, physically
-    meaningless (since 2026-12-25 a semi-active damper and clipped-optimal run behind a real actuator as a valve,
-    and each vehicle of a convoy carries its own LQG)."""
-    combos = list(itertools.product(bench.CONTROLLERS, bench.VEHICLES, bench.LIFT_OFF, bench.ACTUATORS,
-                                    bench.BRIDGES, bench.FLEETS))
-    refused = [expected_refusal(c, v, a, f) for c, v, _, a, _, f in combos]
-    assert len(refused) == 800
-    assert sum(r is not None for r in refused) == 8
-    assert refused.count(PREVIEW_LONE_QUARTER_CAR) == 8
-    assert not any(r is not None for k, r in zip(combos, refused) if k[0] == "lqg")  # an LQG convoy runs
-
-
 @pytest.mark.parametrize("veh", bench.VEHICLES)
 def test_every_combination_runs_within_its_limits_or_is_a_documented_refusal(veh):
+    """Of the 800 combinations (160 per vehicle) 8 are refused (docs/model.md §22): the lone quarter car's
+    preview, physically meaningless; the others run within their limits."""
     ran, failures, saturated, airborne = 0, [], 0, 0
     for br, fleet, lift in itertools.product(bench.BRIDGES, bench.FLEETS, bench.LIFT_OFF):
         for ctrl, act in itertools.product(bench.CONTROLLERS, bench.ACTUATORS):

@@ -47,6 +47,7 @@ def test_generic_accelerations_and_dof_names_from_toml(tmp_path):
     np.testing.assert_allclose(r["wheel_acc"], wheel["body_acceleration"], rtol=1e-12)
     again = config.loads(config.to_toml(s, full=True))
     assert again.fleet[0].vehicle.matrices().accelerations[:2] == vm.accelerations[:2]
+    np.testing.assert_array_equal(again.fleet[0].vehicle.matrices().accelerations[2][1], vm.accelerations[2][1])
     assert config.to_dict(config.from_dict(json.loads(json.dumps(config.to_dict(s))))) == config.to_dict(s)
 
 
@@ -93,8 +94,8 @@ def test_multi_input_lqr_of_a_three_axle_truck_names_r(tmp_path, capsys):
     assert "3 actuator forces are more than the 2 accelerations" in err
     passive = _rms(str(cfg), controller="passive")
     active = _rms(str(cfg), values={"controller.r": 1e-4})
-    for k in ("body_acceleration", "pitch_acceleration"):
-        assert active[k][0] < 0.9 * passive[k][0], k
+    for k in ("body_acceleration", "pitch_acceleration"):  # measured 0.75 / 0.81 of passive (r = 1e-4): the LQR
+        assert active[k][0] < 0.9 * passive[k][0], k  # works; 0.9 leaves a 10 % margin on the pitch
     # the 2-axle example truck (2 forces, body and pitch) needs no r
     ex = config.load(Path(__file__).resolve().parents[1] / "examples" / "truck.toml")
     config.check_force_weight(config.with_values(ex, {"controller.kind": "lqr"}))

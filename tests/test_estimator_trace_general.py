@@ -38,6 +38,8 @@ def test_a_convoy_s_trace_gives_its_forces_and_noisy_innovations():
     r = simulate.simulate(plan, prof, fb)
     F = np.stack([r.histories[f"actuator_force_{i}"][0] for i in range(1, 5)])
     Fk = -np.einsum("af,ft->at", np.asarray(fb.K)[0], tr.x_hat[0])
+    # from step 1 on (the start's forces are the law's equilibrium solve, with the forces' own feedthrough)
     assert np.max(np.abs(Fk[:, 1:] - F[:, 1:])) <= 1e-12 * np.max(np.abs(F))
     rms = np.sqrt(np.mean(tr.innovation[0] ** 2, axis=1))
+    # the sample RMS of nt ~ 2,500 noise samples is within a few % of the noise's std; 0.8 is far below that
     assert np.all(rms >= 0.8 * np.asarray(fb.noise_std))

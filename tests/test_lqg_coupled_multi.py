@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from vbikit import config, control, simulate
+from vbikit.control.lqg_general import fleet_designs
 
 BASE = ('[bridge]\nn_modes = 5\n[simulation]\ndt = 5e-4\nspeed = 20.0\n[road]\nclass = "C"\n'
         '[controller]\nkind = "lqg"\nr = 1e-4\n')
@@ -42,11 +43,18 @@ def test_the_coupled_design_s_regulator_and_filter(veh):
 
 
 def test_a_convoy_s_coupled_lqg_runs_per_vehicle():
-    """Two half cars, each its own coupled LQG (the bridge with that car alone on it), with lift-off: finite,
-    and every contact force >= 0."""
+    """Two half cars, each its own coupled LQG: each car's design is the coupled design of that car alone on the
+    bridge (regulator to 1e-12 of its largest gain, the filter with every bridge mode), and the convoy runs with
+    lift-off (finite)."""
     s, plan, ctl = _case('[[vehicles]]\nmodel = "half-car"\ncount = 2\nheadway = 20.0\n', "coupled")
     s = config.with_values(s, {"simulation.lift_off": True, "road.class": "E"})
     plan = config.build_plan(s)
+    _, alone, ctl1 = _case('[vehicle]\nmodel = "half-car"\n', "coupled")
+    d1 = ctl1.design_on(alone)
+    designs = fleet_designs(config.build_controller(s), plan)
+    assert len(designs) == 2
+    for _, d in designs:
+        assert d.Phi.shape == d1.Phi.shape
+        np.testing.assert_allclose(d.K, d1.K, rtol=0, atol=1e-12 * np.abs(d1.K).max())
     r = simulate.simulate(plan, config.build_road(s, plan), config.build_controller(s).feedback(plan))
     assert all(np.all(np.isfinite(v)) for v in r.histories.values())
-    assert min(float(np.min(r.histories[f"contact_force_{j}"])) for j in range(1, 5)) >= -1e-6

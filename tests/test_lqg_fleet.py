@@ -234,7 +234,8 @@ def test_lqg_on_a_convoy_through_the_config_and_cli(tmp_path, capsys):
     assert cli.main(["simulate", "--config", str(f), "--json"]) == 0
     dc = json.loads(capsys.readouterr().out)
     assert all(dc["rms"][f"actuator_force_{a}"] > 0.0 for a in (1, 2, 3, 4))
-    assert dc["rms"]["actuator_force_1"] != d["rms"]["actuator_force_1"]
+    # the designs differ (the bridge modes in the filter and regulator): by far more than rounding, 1e-9
+    assert abs(dc["rms"]["actuator_force_1"] / d["rms"]["actuator_force_1"] - 1.0) > 1e-9
     q = (TOML.replace('design = "vehicle"', 'design = "coupled"').replace('"half-car"', '"quarter-car"')
          .replace('"pitch_acceleration", ', ""))
     f.write_text(q)

@@ -189,4 +189,6 @@ def test_lqg_on_a_half_car_through_the_config_and_cli(tmp_path, capsys):
     f.write_text(text.replace('design = "vehicle"', 'design = "coupled"'))
     assert cli.main(["simulate", "--config", str(f), "--json"]) == 0
     dc = json.loads(capsys.readouterr().out)
-    assert dc["rms"]["actuator_force_1"] > 0.0 and dc["rms"]["actuator_force_1"] != d["rms"]["actuator_force_1"]
+    # the designs differ (the bridge modes in the filter and regulator): by far more than rounding, 1e-9
+    assert dc["rms"]["actuator_force_1"] > 0.0
+    assert abs(dc["rms"]["actuator_force_1"] / d["rms"]["actuator_force_1"] - 1.0) > 1e-9

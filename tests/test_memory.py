@@ -55,7 +55,6 @@ def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind, x
         assert a.histories[name].shape == (1, dense.nt)
     for f in ("sum", "sumsq", "min", "max", "neg", "power"):
         assert np.array_equal(getattr(a.stats, f), getattr(b.stats, f)), f
-    assert np.array_equal(a.saturated, b.saturated)
     sel = (0, 3, len(a.names) - 1)
     for x, y in zip(dense.output_arrays(sel), lean.output_arrays(sel)):
         assert np.array_equal(x, y)

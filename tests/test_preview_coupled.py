@@ -31,10 +31,11 @@ def _gap(plan):
 
 
 def test_the_coupled_preview_tends_to_the_vehicle_only_one_on_a_stiff_bridge():
-    """On the paper's bridge the coupled preview differs from the vehicle-only one by 1e-4 (a light half car on
-    a heavy deck); on a bridge 1e4 times stiffer the deck hardly moves and the difference shrinks tenfold and more."""
+    """On the paper's bridge the coupled preview differs from the vehicle-only one by 9.1e-5 of the largest gain
+    (measured 2026-12-25: a light half car on a heavy deck; asserted within a factor 3); on a bridge 1e4 times
+    stiffer the deck hardly moves and the difference shrinks (measured 4.1e-6, 22x less; at least 10x asked)."""
     g1, g2 = _gap(_plan()[1]), _gap(_plan(1e4)[1])
-    assert 1e-6 < g1 < 1e-2
+    assert 9.1e-5 / 3 < g1 < 9.1e-5 * 3
     assert g2 < 0.1 * g1
 
 

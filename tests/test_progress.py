@@ -184,7 +184,7 @@ def test_simulate_json_stays_strict_with_the_line_on_and_quiet_turns_it_off(tmp_
     assert any(s.startswith("simulate: running the crossing  elapsed") for s in seg)
     screen = _screen(cap.err)  # the warnings whole (this road lifts the wheel off), the line last, ended
     assert screen[-1].startswith("simulate: done  elapsed") and cap.err.endswith("\n")
-    assert all(s.startswith("vbikit: warning: ") for s in screen[:-1])
+    assert len(screen) > 1 and all(s.startswith("vbikit: warning: ") for s in screen[:-1])
     assert cli.main(["simulate", "--config", str(cfg), "--json", "--quiet"]) == 0
     cap2 = capsys.readouterr()  # the warnings stay (whole lines), the progress line goes
     assert "\r" not in cap2.err and "simulate:" not in cap2.err and _strict(cap2.out) == d

@@ -74,6 +74,8 @@ def test_multi_input_comfort_through_the_cli(tmp_path, capsys):
     assert list(best["ratios"])[0] == "weighted_body_acceleration"
     prob = tuning.multi_problem(config.loads(HALF + LQR), fitness="comfort", force_penalty=0.02)
     ev = tuning.evaluate_multi(prob, np.array([list(best["weights"].values())]))
+    # best.json's fitness is the swarm's (a batch of 4 particles): each case's numbers do not depend on the batch
+    # around it, and JSON keeps 17 digits; 1e-9 leaves room for the last digits of the RMS sums
     assert ev.H[0] == pytest.approx(best["fitness"], rel=1e-9)
     again = config.load(out / "best.toml")
     np.testing.assert_allclose(again.controller.weights, list(best["weights"].values()), rtol=1e-12)

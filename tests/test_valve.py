@@ -44,6 +44,9 @@ def test_a_valve_that_cannot_move_keeps_the_softest_damper(veh):
 
 
 def test_with_one_damping_the_valve_does_not_matter():
+    """With c_min = c_max = c every regime's row is F + c v = 0 whatever the demand, so the valve (lag, rate
+    limit, sampling, delay) cannot change the force; 1e-10 of the peak: the crossings differ only in the
+    rounding of the regime iteration's solves (the same rows, reached in another order)."""
     _, valve = _run("half-car", {"c_min": 800.0, "c_max": 800.0, "bandwidth": 5.0, "rate_limit": 1e3,
                                  "sample_rate": 50.0, "delay": 1})
     _, ideal = _run("half-car", {"c_min": 800.0, "c_max": 800.0})
@@ -60,8 +63,8 @@ def test_a_fast_valve_converges_to_the_ideal_damper_at_first_order():
         _, ideal = _run("quarter-car", {}, dt=dt)
         a, b = _series(fast, "body_acceleration")[0], _series(ideal, "body_acceleration")[0]
         diffs.append(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
-    assert 0.0 < diffs[0] < 0.2
-    assert 0.35 <= diffs[1] / diffs[0] <= 0.65, diffs
+    assert 0.0 < diffs[0] < 0.2  # measured 2.0e-3 (one 2 ms step of hold against the body's 1-10 Hz motion)
+    assert 0.35 <= diffs[1] / diffs[0] <= 0.65, diffs  # first order: measured 0.49
 
 
 def test_sampling_holds_the_demand_between_sample_instants():
@@ -73,7 +76,7 @@ def test_sampling_holds_the_demand_between_sample_instants():
     k = np.flatnonzero(inside[1:] & inside[:-1]) + 1  # consecutive demand steps k-1, k
     same = np.isclose(F[k], F[k - 1], rtol=0, atol=1e-9 * np.max(np.abs(F)))
     new_sample = (k - 1) % 10 == 0  # the demand changes one step after a sample instant
-    assert inside.sum() > 50
+    assert inside.sum() > 50  # enough steps inside the band for the check to bite (measured 106 of 361)
     assert np.all(same[~new_sample]) and not np.all(same[new_sample])
 
 

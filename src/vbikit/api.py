@@ -392,7 +392,7 @@ def optimize(scenario=None, *, controller: str | None = None, fitness: str = "H"
         prob = tuning.tuning_problem(s, fitness=fitness, controller=kind, force_penalty=force_penalty)
         res = tuning.tune(prob, opts, seed=seed, callback=callback)
         params = {f"theta_{i + 1}": float(x) for i, x in enumerate(res.theta)}
-        keys = (("weighted_body_acceleration",) + tuning.RATIO_KEYS[1:]) if fitness == "comfort" else tuning.RATIO_KEYS
+        keys = tuning.ratio_names(fitness, tuning.RATIO_KEYS)
         best = _config.with_values(s, {"controller.kind": kind, "controller.weights": [float(x) for x in res.theta],
                                        "controller.reading": prob.lqr.reading, "controller.design": prob.lqr.design,
                                        "controller.schedule": prob.lqr.schedule, "simulation.dt": prob.plan.dt})

@@ -165,10 +165,10 @@ def _lock(out, args, flag: str = "--out"):
 
 
 def _check_crossing_memory(s, what: str, batch: int = 1, histories: int = 0, text: bool = False,
-                           controlled=None, lazy: bool = False) -> None:
+                           controlled=None) -> None:
     from .study import check_memory, crossing_memory
 
-    check_memory(crossing_memory(s, batch, histories, text, controlled=controlled, lazy=lazy), what)
+    check_memory(crossing_memory(s, batch, histories, text, controlled=controlled), what)
 
 
 def _nonfinite_cause(s) -> str:
@@ -527,10 +527,9 @@ def crossing_summary(plan, res, ctl, sections=None) -> tuple[dict, object]:
     return summ, env
 
 
-def _simulate(args, s, out, metrics, plot_responses, sections=None, line=None) -> int:
+def _simulate(args, s, out, metrics, plot_responses, sections, line) -> int:
+    """``vbikit simulate``'s run, files and output (``line``: the progress line, ended before stdout)."""
     from .files import FileSet
-
-    line = Progress("simulate", quiet=True) if line is None else line  # the progress line: ended before stdout
 
     # a non-finite result is reported below, in one line; the warnings of the run are shown only if it is not
     with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings(record=True) as caught:
@@ -565,11 +564,10 @@ def _simulate(args, s, out, metrics, plot_responses, sections=None, line=None) -
         folder = Path(PLOT_FOLDER)
         with _lock(folder, args, flag="--plot"), FileSet(folder) as fs:
             _write_plots(fs, names, res, ctl, env, plot_responses, _parts(s))
-        line.update(stage="done")
-        line.close()
-        print(f"figures ({len(fs.names)}) written to {folder.resolve()}", file=sys.stderr if args.json else sys.stdout)
     line.update(stage="done")
     line.close()
+    if out is None and args.plot:
+        print(f"figures ({len(fs.names)}) written to {folder.resolve()}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
         from .files import strict_json_dumps
 
@@ -913,8 +911,8 @@ class _Progress(_LineCallback):
     A context manager (the line is ended with a newline on leaving); called as the PSO's callback.
     """
 
-    def __init__(self, total: int, quiet: bool = False, stream=None, label: str = "optimize", **kw):
-        self.line = Progress(label, total, "iterations", stream=stream, quiet=quiet, **kw)
+    def __init__(self, total: int, quiet: bool = False):
+        self.line = Progress("optimize", total, "iterations", quiet=quiet)
         self.line.update(stage="PSO")
 
     def __call__(self, it: int, state: dict):
@@ -1168,14 +1166,14 @@ def run_optimize_hook(s, out: Path, kind: str, fitness: str, particles=None, ite
     return res, best
 
 
-def _improves(fitness: str, ratios, names=None) -> bool:
+def _improves(fitness: str, ratios, names) -> bool:
     """Whether a tuned controller beats the passive car in what its fitness optimises: the ``W_k``-weighted
-    body acceleration (comfort: the first ratio, or the mean of the bodies' among ``names``) or the sum of the
-    RMS ratios (H, below their count)."""
+    body acceleration (comfort: the mean of the bodies' ratios, ``names`` from ``tuning.ratio_names``) or the
+    sum of the RMS ratios (H, below their count)."""
     r = [float(x) for x in ratios]
     if fitness != "comfort":
         return bool(sum(r) < len(r))
-    body = [v for k, v in zip(names or (), r) if k.startswith("weighted_body_acceleration")] or r[:1]
+    body = [v for k, v in zip(names, r) if k.startswith("weighted_body_acceleration")]
     return bool(sum(body) / len(body) < 1.0)
 
 
@@ -1429,13 +1427,14 @@ def run_optimize_multi(s, out: Path, particles=None, iterations=None, seed=None,
         return res, None
     c = prob.lqr
     weights = [float(x) for x in res.theta]
+    names = tuning.ratio_names(fitness, prob.keys)
     best = {"controller": controller, "inputs": int(prob.plan.system.vehicle.actuators.shape[1]),
             "reading": (prob.lqg or c).reading, "design": (prob.lqg or c).design,
             "schedule": c.schedule if prob.lqg is None else "constant", "weighting": prob.weighting,
             "weights": dict(zip(prob.names, weights)), "fitness_kind": fitness, "force_penalty": float(force_penalty),
             "fitness": float(res.H), "feasible": bool(res.feasible),
-            "ratios": {k: float(v) for k, v in zip(tuning.ratio_names(fitness, prob.keys), res.ratios)},
-            "improves_on_passive": _improves(fitness, res.ratios, tuning.ratio_names(fitness, prob.keys)),
+            "ratios": {k: float(v) for k, v in zip(names, res.ratios)},
+            "improves_on_passive": _improves(fitness, res.ratios, names),
             "passive_rms": {k: float(v) for k, v in zip(prob.keys, prob.passive.mean(axis=0))},
             "start": {"weights": dict(zip(prob.names, map(float, prob.start))),
                       "fitness": float(tuning.evaluate_multi(prob, prob.start).H[0])},

@@ -1889,9 +1889,7 @@ def build_controller(s: Scenario, weights=None):
     if s.controller.kind == "lqg" and weights is None:
         # each vehicle its own LQG (a convoy: one per vehicle, docs/model.md §21); several axles: the
         # multi-input design (vehicle-only, or coupled at midspan)
-        models = [(f"vehicles.{i + 1}.model", e.vehicle.model) for i, e in enumerate(s.vehicles)] if s.vehicles \
-            else [("vehicle.model", model)]
-        if any(md != "quarter-car" for _, md in models):
+        if any(vc.model != "quarter-car" for vc in ([e.vehicle for e in s.vehicles] or [s.vehicle])):
             _check_hook_vehicles(s)
         lqg = s.controller.lqg(road_class=s.road.road_class, n_min=s.road.n_min)
         act = s.controller.actuator()

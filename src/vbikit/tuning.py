@@ -284,11 +284,11 @@ def evaluate(problem: TuningProblem, theta) -> Evaluation:
                          problem.force_penalty, designed)
 
 
-def _undesigned(P: int, S: int, n: int) -> Evaluation:
-    """The evaluation of ``P`` controllers none of which has a design (``n`` ratios): undefined, not ok."""
-    nan = np.full((P, S, n), np.nan)
+def _undesigned(P: int, S: int, n: int, fill: float = np.nan) -> Evaluation:
+    """The evaluation of ``P`` controllers none of which has a design (``n`` ratios, each ``fill``): not ok."""
+    bad = np.full((P, S, n), fill)
     none = np.zeros(P, dtype=bool)
-    return Evaluation(ratios=nan[:, 0], per_seed=nan, H=np.full(P, np.nan), feasible=none, ok=none, M=nan)
+    return Evaluation(ratios=bad[:, 0], per_seed=bad, H=np.full(P, fill), feasible=none, ok=none, M=bad)
 
 
 def _keys_fitness(plan: Plan, E: np.ndarray, fb, P: int, S: int, keys, passive: np.ndarray, passive_wk,
@@ -352,7 +352,7 @@ def _lqg_feedback(problem: TuningProblem, theta: np.ndarray):
     from .control import design_gains
 
     lqg, plan = problem.lqg, problem.plan
-    x_d = -1.0 if lqg.design == "vehicle" else plan.system.length / 2  # as control.LQG.design_on
+    x_d = lqg.design_position(plan.system)
     designed = design_gains(plan.system, theta, [x_d], lqg.reading, lqg.design, lqg.r, lqg.n_min,
                             on_failure="flag", cache=plan.cache.designs).ok
     if not designed.any():
@@ -1031,7 +1031,7 @@ def _multi_lqg_feedback(problem: MultiTuningProblem, theta: np.ndarray, S: int):
     from .control.controllers import _kind_weights
 
     lqg, plan = problem.lqg, problem.plan
-    x_d = 0.5 * plan.system.length if lqg.design == "coupled" else -1.0  # as lqg_general.design_general
+    x_d = lqg.design_position(plan.system)
     w, how = _kind_weights(theta, plan.system)
     info = multi_design_gains(plan.system, w, [x_d], lqg.reading, lqg.design, lqg.r, lqg.n_min, how,
                               on_failure="flag", cache=plan.cache.designs)
@@ -1066,7 +1066,7 @@ def evaluate_multi(problem: MultiTuningProblem, weights) -> Evaluation:
     P, S = W.shape[0], problem.n_seeds
     fb, info = _multi_feedback(problem, W, S)
     if fb is None:  # no weight vector has a design
-        return _undesigned(P, S, len(problem.keys))
+        return _undesigned(P, S, len(problem.keys), np.inf)
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: weight vector p on road s
     return _keys_fitness(problem.plan, E, fb, P, S, problem.keys, problem.passive, problem.passive_wk,
                          problem.fitness, problem.force_penalty, info.ok)

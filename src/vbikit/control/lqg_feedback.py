@@ -335,6 +335,20 @@ class LQG:
         if not (isinstance(self.n_min, (int, float)) and math.isfinite(self.n_min) and self.n_min > 0):
             raise ParameterError(f"road n_min = {self.n_min!r} must be a finite number > 0 cycle/m")
 
+    def design_position(self, system: CoupledSystem) -> float:
+        """Where the regulator and the filter are designed: the front contact point at midspan for the coupled
+        design, m; -1 (off the span, the rigid road) for the vehicle-only one.
+
+        Parameters
+        ----------
+        system : system.CoupledSystem
+
+        Returns
+        -------
+        float
+        """
+        return -1.0 if self.design == "vehicle" else 0.5 * system.length
+
     @property
     def noise_std(self) -> np.ndarray:
         """The sensor noise, standard deviation per sample (each sensor's unit)."""
@@ -382,7 +396,7 @@ class LQG:
             from .lqg_general import design_general  # several actuators (docs/model.md §21, "Several actuators")
 
             return design_general(self, plan)
-        x_d = -1.0 if self.design == "vehicle" else system.length / 2
+        x_d = self.design_position(system)
         A, b, C_f, d_f, G_w, d_w, idx, W = self._model(system, x_d)
         dg = design_gains(system, self.weights, [x_d], self.reading, self.design, self.r, self.n_min,
                           cache=plan.cache.designs)

@@ -157,7 +157,7 @@ def design_general(law, plan):
     if m == 0:
         raise ParameterError("LQG needs a vehicle with suspension actuators (this vehicle has none)")
     coupled = law.design == "coupled"
-    x_d = 0.5 * system.length if coupled else -1.0  # the front contact point's design position, m
+    x_d = law.design_position(system)
     keep = ~_decoupled(system, np.array([x_d]))[0] if coupled else None  # the modes the regulator's design keeps
     dm = multi_design_model(system, [x_d], law.reading, law.design, law.n_min, keep=keep)
     n = dm.A.shape[1]
@@ -576,15 +576,15 @@ def feedback_fleet(law, plan) -> FleetEstimatorFeedback:
     f0 = y0 = 0
     for part, fb, fnames in blocks:
         fi, yi = slice(f0, f0 + fb.Phi.shape[0]), slice(y0, y0 + len(fb.sensors))
-        a, mi = part.actuators, part.actuators.size
+        a = part.actuators
         zc = part.z_columns(fleet)
         ec = np.ravel(np.c_[2 * part.wheels, 2 * part.wheels + 1])
         ucols = np.r_[a, m + np.arange(yi.start, yi.stop)]  # u = [F, y] of the vehicle in the fleet's
         Phi[fi, fi] = fb.Phi
         G0[fi, ucols], G1[fi, ucols] = fb.Gamma0, fb.Gamma1
-        K[:, a, fi] = fb.K if fb.K.shape[0] == Bk else np.broadcast_to(fb.K, (Bk,) + fb.K.shape[1:])
-        C_f[yi, fi], d_f[yi, a] = fb.C_f, fb.d_f.reshape(-1, mi)
-        C_y[:, yi, zc], D_y[:, yi, ec], d_y[yi, a] = fb.C_y, fb.D_y, fb.d_y.reshape(-1, mi)
+        K[:, a, fi] = fb.K  # (a batch of one broadcast)
+        C_f[yi, fi], d_f[yi, a] = fb.C_f, fb.d_f
+        C_y[:, yi, zc], D_y[:, yi, ec], d_y[yi, a] = fb.C_y, fb.D_y, fb.d_y
         d_0y[:, yi], D_c[:, yi, part.wheels], noise[yi] = fb.d_0y, fb.D_c, fb.noise_std
         j = np.asarray(fb.index, dtype=np.int64)
         index[fi] = np.where(j >= 0, zc[np.maximum(j, 0)], -(part.wheels[np.maximum(-j - 1, 0)] + 1))

@@ -818,15 +818,6 @@ def _compress_steps(X2, nz, ne, ma, nw):
     return [rows] + cols
 
 
-def _join(parts):
-    """One :class:`compressed.Rows` of consecutive compressed parts."""
-    off = np.cumsum([0] + [r.idx.size for r in parts])
-    cat = lambda f, dt: np.concatenate([getattr(r, f) for r in parts] or [np.zeros(0, dt)])  # noqa: E731
-    return compressed.Rows(start=np.concatenate([r.start + o for r, o in zip(parts, off)] or [np.zeros(0, np.int64)]),
-                           end=np.concatenate([r.end + o for r, o in zip(parts, off)] or [np.zeros(0, np.int64)]),
-                           idx=cat("idx", np.int32), val=cat("val", float))
-
-
 class GeneralOutputs(NamedTuple):
     """Every output of a general plan, compressed (:mod:`.compressed`).
 
@@ -928,9 +919,9 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     s0 = np.zeros((nz, nw))
     s0[system.n_modes:n] = vm.static_road_map().reshape(vm.n_dof, nw)
     share = compressed.share_equal_rows
-    st = CSteps(rows=share(_join(sparts[0])), wa=_join(sparts[1]), wc0=_join(sparts[2]), wc1=_join(sparts[3]),
+    st = CSteps(rows=share(compressed.join_rows(sparts[0])), wa=compressed.join_rows(sparts[1]), wc0=compressed.join_rows(sparts[2]), wc1=compressed.join_rows(sparts[3]),
                 row=rows.astype(np.int64), h2=h2, s0=s0, n=n, m=ma)
-    outs = GeneralOutputs(rows=share(_join(oparts[0])), dc=_join(oparts[1]), tf=_join(oparts[2]),
+    outs = GeneralOutputs(rows=share(compressed.join_rows(oparts[0])), dc=compressed.join_rows(oparts[1]), tf=compressed.join_rows(oparts[2]),
                           TFe=np.concatenate(oparts[3]))
     out = OutputMap(names=names, C=None, D_r=None, d_a=d_a, d_0=None, units=units, D_a=D_a, D_c=None)
     return Plan(system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out, T_unique=np.zeros((0, n, nz)),
@@ -2424,7 +2415,8 @@ def _general_estimator_trace(plan: Plan, road, feedback, store, outputs, workers
     sensors = list(feedback.sensors)
     asked = None if outputs is None else list(dict.fromkeys(list(outputs) + sensors + forces))
     tr = np.zeros((B, np.asarray(feedback.Phi).shape[0], plan.nt))
-    res = _simulate_general(plan, E, feedback, True, 256, nw, asked, trace=tr)
+    keep = True if store is True else list(dict.fromkeys([*(store or ()), *sensors, *forces]))  # what is needed
+    res = _simulate_general(plan, E, feedback, keep, 256, nw, asked, trace=tr)
     y = np.stack([np.broadcast_to(res.histories[s], (B, plan.nt)) for s in sensors], axis=1)  # (B, p, nt)
     y = y + np.asarray(_sensor_noise(plan, feedback, 0, B)).transpose(0, 2, 1)
     F = np.stack([np.broadcast_to(res.histories[f], (B, plan.nt)) for f in forces], axis=1)  # (B, m, nt)

@@ -30,7 +30,7 @@ import numba
 import numpy as np
 
 
-__all__ = ["Rows", "CSteps", "COutputs", "CContact", "compress_parts", "share_equal_rows", "run_lanes"]
+__all__ = ["Rows", "CSteps", "COutputs", "CContact", "compress_parts", "join_rows", "share_equal_rows", "run_lanes"]
 
 class Rows(NamedTuple):
     """Compressed rows (or columns) of a stack of matrices, flattened: row ``q`` of matrix ``p`` is ``p R + q``.
@@ -216,6 +216,24 @@ def _point_to_first(start, end, idx, val, first):  # pragma: no cover - compiled
             end[q] = a0 + m
             n += 1
     return n
+
+
+def join_rows(parts) -> Rows:
+    """One :class:`Rows` of consecutive compressed parts (the rows of part 2 after those of part 1, ...).
+
+    Parameters
+    ----------
+    parts : sequence of Rows
+
+    Returns
+    -------
+    Rows
+    """
+    off = np.cumsum([0] + [r.idx.size for r in parts])
+    cat = lambda f, dt: np.concatenate([getattr(r, f) for r in parts] or [np.zeros(0, dt)])  # noqa: E731
+    return Rows(start=np.concatenate([r.start + o for r, o in zip(parts, off)] or [np.zeros(0, np.int64)]),
+                end=np.concatenate([r.end + o for r, o in zip(parts, off)] or [np.zeros(0, np.int64)]),
+                idx=cat("idx", np.int32), val=cat("val", float))
 
 
 def share_equal_rows(rows: Rows) -> Rows:

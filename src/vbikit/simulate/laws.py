@@ -347,11 +347,8 @@ ROWS_BLOCK = 1024
 def _compressed_blocks(make, nt: int) -> compressed.Rows:
     """The compressed rows of the stack ``make(0, nt)`` (nt, R, Q), made block by block of steps: ``make(a, e)``
     gives steps ``a .. e - 1`` dense; the same rows as compressing the whole stack at once."""
-    parts = [compressed.compress_parts([(make(a, min(a + ROWS_BLOCK, nt)), 0)]) for a in range(0, nt, ROWS_BLOCK)]
-    off = np.cumsum([0] + [r.idx.size for r in parts])
-    return compressed.Rows(start=np.concatenate([r.start + o for r, o in zip(parts, off)]),
-                           end=np.concatenate([r.end + o for r, o in zip(parts, off)]),
-                           idx=np.concatenate([r.idx for r in parts]), val=np.concatenate([r.val for r in parts]))
+    return compressed.join_rows([compressed.compress_parts([(make(a, min(a + ROWS_BLOCK, nt)), 0)])
+                                 for a in range(0, nt, ROWS_BLOCK)])
 
 
 @law_builder(GeneralEstimatorFeedback)
