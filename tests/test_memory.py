@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vbikit import config, metrics
+from vbikit import config, metrics, study
 from vbikit import simulate as sim
-from vbikit.cli import _with_sections, simulate_memory
+from vbikit.cli import _with_sections, lazy_crossing, simulate_memory
 from vbikit.study import PROCESS_BYTES
 
 from benchmark_code import load_benchmark
@@ -124,3 +124,68 @@ def test_the_simulation_modules_import_no_plotting_and_no_signal_processing():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={**os.environ, "PYTHONPATH": SRC}).stdout.strip()
     assert out == "[]"
+
+
+#: A three-axle truck (SI units), written as ``[vehicle]``; the same truck as ``[[vehicles]]`` replaces the header.
+TRUCK3 = """[vehicle]
+model = "truck"
+m_b = 20000.0
+I_b = 90000.0
+axles = [3.0, -1.5, -2.8]
+m_u = [700.0, 900.0, 900.0]
+k_s = [4e5, 1e6, 1e6]
+c_s = [1e4, 2e4, 2e4]
+b_s = 0.0
+k_u = [1.75e6, 3.5e6, 3.5e6]
+c_u = 0.0
+"""
+
+
+def _as(text: str, table: str, over=None):
+    """The scenario of ``text`` with its ``[vehicle]`` header written as ``table``."""
+    return config.with_values(config.loads(text.replace("[vehicle]", table) if text else ""), over or {})
+
+
+def test_a_multi_axle_vehicle_has_one_estimate_as_vehicle_and_as_vehicles():
+    """A three-axle truck as ``[vehicle]`` and as ``[[vehicles]]`` runs the same crossing (one general plan, its
+    record until the rear axle leaves), so the guard gives it the same estimate, to the byte; it was estimated
+    as a one-wheel crossing without output rows (26.5 MiB, 6501 steps: a quarter car's degrees of freedom
+    and duration) beside 58.4 MiB as [[vehicles]]."""
+    one, fleet = _as(TRUCK3, "[vehicle]"), _as(TRUCK3, "[[vehicles]]")
+    a, b = simulate_memory(one), simulate_memory(fleet)
+    assert (a.bytes, a.steps, a.driver) == (b.bytes, b.steps, b.driver)
+    plan = config.build_plan(one, lazy_outputs=lazy_crossing(one))
+    assert lazy_crossing(one) and not plan.lazy_outputs and plan.general is not None
+    assert a.steps == plan.nt == 7081
+
+
+@pytest.mark.parametrize("text, table, over", [
+    ("", "[vehicle]", {}),  # the paper's quarter car: the one lazy plan
+    ("", "[vehicle]", {"simulation.lift_off": True}),
+    ("", "[vehicle]", {"controller.kind": "skyhook"}),  # its kernel reads the rows: no lazy plan asked
+    ('[vehicle]\nmodel = "moving-force"\n', "[vehicle]", {}),
+    ('[vehicle]\nmodel = "quarter-car"\n', "[[vehicles]]", {}),  # a fleet of one: built as [vehicle]
+    ('[vehicle]\nmodel = "quarter-car"\ncount = 2\nheadway = 10.0\n', "[[vehicles]]", {}),
+    ('[vehicle]\nmodel = "half-car"\n', "[vehicle]", {}),
+    (TRUCK3, "[vehicle]", {}),
+    (TRUCK3, "[[vehicles]]", {}),
+])
+def test_the_guard_asks_which_plan_is_lazy_as_the_simulator_does(text, table, over):
+    """``study.lazy_plan`` (the guard's "lean" rule) is the plan ``vbikit simulate`` prepares: lazy exactly
+    when ``simulate.prepare`` keeps no rows for it (one vehicle with one contact point, no lift-off)."""
+    s = _as(text, table, {"bridge.length": 12.0, "bridge.n_modes": 3, **over})
+    lazy = lazy_crossing(s)
+    assert study.lazy_plan(s, lazy) == config.build_plan(s, lazy_outputs=lazy).lazy_outputs
+    assert not study.lazy_plan(s, lazy, batch=2)  # a batch makes every row
+
+
+def test_a_one_wheel_crossing_keeps_its_small_estimate():
+    """The paper's quarter car, as ``[vehicle]`` or as one ``[[vehicles]]`` table, is one crossing without output
+    rows: its estimate is its states, not the rows of every step (the same car asked with a batch of two)."""
+    qc, fleet = _as("[vehicle]\n", "[vehicle]"), _as("[vehicle]\n", "[[vehicles]]")
+    a, b = simulate_memory(qc), simulate_memory(fleet)
+    assert a.bytes == b.bytes and study.lazy_plan(qc) and study.lazy_plan(fleet)
+    full = study.crossing_memory(qc, 1, 14, lazy=False)
+    nt, nz, ny = a.steps, 14, 9
+    assert a.bytes == study.crossing_memory(qc, 1, 14, lazy=True).bytes
+    assert full.bytes - a.bytes == pytest.approx(8 * nt * (ny * (nz + 3) - (nz + 1)) + 8 * (45 / 20 / 5e-4 + 1) * 7 * (nz + 6))

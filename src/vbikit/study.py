@@ -255,7 +255,8 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     From the scenario alone (no model built): the crossing has
     ``nt = ((L - x_start) / v + t_after) / dt + 1`` steps, of which
     ``(L - max(x_start, 0)) / v / dt`` on the span have their own step matrices
-    (``n = n_modes + 2`` degrees of freedom, ``nz = 2 n`` states, ``ny`` outputs):
+    (``n = n_modes + n_v`` degrees of freedom, ``n_v`` those of the vehicles, ``nz = 2 n`` states,
+    ``ny`` outputs):
     ``8 n (nz + 6)`` bytes per step on the span, ``8 ny (nz + 3)`` per step of output
     rows (for ``lazy``, one crossing of a plan without output rows, ``8 (nz + 1)``: it
     keeps its states, and its step matrices one block of time points at a time, in the
@@ -284,7 +285,8 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     lazy : bool
         One crossing prepared without output rows (``simulate.prepare(lazy_outputs=True)``, as
         ``vbikit simulate`` runs it): its outputs are made from its states, block by block, and its
-        step matrices span by span of the time loop.
+        step matrices span by span of the time loop, where the plan is one (:func:`lazy_plan`: one
+        vehicle with one contact point, no lift-off; another plan keeps its rows, the flag ignored).
 
     Returns
     -------
@@ -298,6 +300,36 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
         if avail is not None and not (bound.bytes + PROCESS_BYTES <= avail):
             return bound
     return _crossing_memory(s, _dt_for_estimate(s, controlled), batch, histories, text, controlled, lazy)
+
+
+def lazy_plan(s: _config.Scenario, lazy_outputs: bool = True, batch: int = 1) -> bool:
+    """Whether ``batch`` crossings of ``s`` on a plan prepared with ``lazy_outputs`` run without output rows
+    and step rows per step: the question :func:`simulate.prepare` and :func:`simulate.simulate` ask,
+    asked of the scenario (no model built).
+
+    ``prepare`` keeps no rows (``Plan.lazy_outputs``) unless its plan is general, ``lift_off or not
+    system.single`` (the flag is then ignored): :attr:`system.CoupledSystem.single` is one vehicle
+    (``config.build_system`` builds one ``[[vehicles]]`` table of one copy as ``[vehicle]``) whose
+    :attr:`vehicle.VehicleMatrices.single` holds (one contact point, at most one actuator); and
+    ``simulate`` runs such a plan from its states for one crossing only (a batch makes every row).
+
+    Parameters
+    ----------
+    s : config.Scenario
+    lazy_outputs : bool
+        Whether the plan is prepared with ``lazy_outputs`` (``cli.lazy_crossing``).
+    batch : int
+        Crossings run at once on the plan.
+
+    Returns
+    -------
+    bool
+    """
+    if not lazy_outputs or batch != 1 or s.simulation.lift_off:
+        return False
+    if s.vehicles and (len(s.vehicles) > 1 or s.vehicles[0].count > 1):  # a fleet: speeds per wheel
+        return False
+    return bool((s.vehicles[0].vehicle if s.vehicles else s.vehicle).build().matrices(gravity=False).single)
 
 
 def _fleet_forms(s: _config.Scenario):
@@ -335,6 +367,12 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     n_v, n_w, start, count = 2, 1, f"simulation.x_start = {x0!r} m", ""
     if s.vehicles:  # several vehicles: the slowest, furthest back contact point sets the duration
         n_v, n_w, v, x0, start, count = _fleet_forms(s)
+    else:  # the one [vehicle]: its own degrees of freedom and contact points (a truck's, not a quarter car's)
+        f = s.vehicle.build().matrices(gravity=False)
+        n_v, n_w = f.n_dof, f.n_wheels
+        rear = x0 + float(np.min(f.offsets))  # the record runs until the last contact point leaves the span
+        if rear < x0:
+            start, x0 = f"simulation.x_start = {x0!r} m (its last contact point starts at x = {rear:g} m)", rear
     with np.errstate(all="ignore"):
         dur = float(np.float64(L - x0) / v + ta)
         nt = float(np.float64(dur) / dt + 1.0)
@@ -344,7 +382,7 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     nz, ny = 2 * n, 9 + len(sim.positions) * len(sim.position_quantities) + 5 * (n_w - 1)
     k = int(s.road.n_harmonics) if s.road.harmonic else 0
     with np.errstate(all="ignore"):
-        lean = lazy and n_w == 1 and not sim.lift_off  # no output rows, the step rows span by span
+        lean = lazy_plan(s, lazy, batch)  # no output rows, the step rows span by span
         rows = nt * (nz + 1) if lean else nt * ny * (nz + 3)
         steps = 0.0 if lean else min(on, nt) * n * (nz + 6)
         # the static mesh of the moment and shear outputs has a node at every position: its stiffness and
