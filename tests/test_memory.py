@@ -189,3 +189,64 @@ def test_a_one_wheel_crossing_keeps_its_small_estimate():
     nt, nz, ny = a.steps, 14, 9
     assert a.bytes == study.crossing_memory(qc, 1, 14, lazy=True).bytes
     assert full.bytes - a.bytes == pytest.approx(8 * nt * (ny * (nz + 3) - (nz + 1)) + 8 * (45 / 20 / 5e-4 + 1) * 7 * (nz + 6))
+
+
+_TRUCK_CONVOY = """[bridge]
+n_modes = 5
+[simulation]
+t_after = 0.0
+lift_off = true
+[[vehicles]]
+model = "truck"
+x_start = 0.0
+speed = 20.0
+count = 3
+headway = 20.0
+"""
+
+
+@pytest.mark.parametrize("name, text, table, over", [
+    ("truck", TRUCK3, "[vehicle]", {}),
+    ("half car", '[vehicle]\nmodel = "half-car"\n', "[vehicle]", {}),
+    ("quarter car, lift-off", "", "[vehicle]", {"simulation.lift_off": True}),
+    ("two vehicles", '[vehicle]\n[[vehicles]]\nmodel = "moving-force"\nx_start = -30.0\nspeed = 27.0\n',
+     "[[vehicles]]", {"simulation.speed": 20.0}),
+    ("three trucks", _TRUCK_CONVOY, "[vehicle]", {}),
+])
+def test_the_estimate_of_a_general_crossing_is_not_below_its_measured_peak(name, text, table, over):
+    """One crossing on a general plan (several contact points or lift-off: its maps compressed, not lazy):
+    the guard's estimate of its arrays (``cli.simulate_memory``, what check_memory adds PROCESS_BYTES to)
+    against the peak of every array ``cli.run_case`` allocates, measured by ``tracemalloc``, within the
+    guard's claimed +-30 % and not below 0.9 of it. Measured: truck 1.11, half car 1.11, quarter car with
+    lift-off 1.05, two vehicles 0.94, three trucks 1.08 (before: the truck 0.19 as [vehicle], 0.43 as
+    [[vehicles]], then 0.50, 0.57, 0.53, 0.43: the rows of a one-wheel plan, not the compressed maps, the
+    parts prepare keeps while it joins them and their sharing)."""
+    import tracemalloc
+
+    from vbikit.cli import run_case
+
+    s = _as(text, table, over)
+    with warnings.catch_warnings():  # the kernels compiled or loaded first (not this crossing's memory)
+        warnings.simplefilter("ignore")
+        run_case(config.with_values(s, {"bridge.length": 12.0}))
+    est = simulate_memory(s).bytes
+    tracemalloc.start()
+    try:
+        run_case(s)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert 0.9 < est / peak < 1.3, (name, est / 2**20, peak / 2**20)
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="VmHWM of /proc (Linux)")
+def test_the_memory_guard_estimates_a_truck_crossings_whole_process_peak(tmp_path):
+    """``vbikit simulate`` of the three-axle truck as ``[vehicle]`` with six deck positions: the guard's estimate
+    (the arrays plus PROCESS_BYTES) within +-30 % of the peak RSS of that process (its VmHWM), as for one
+    wheel (measured 495 MiB against 444 MiB, 1.12; before, 239 MiB as [vehicle], 0.54, and 301 MiB as
+    [[vehicles]], 0.67)."""
+    cfg = tmp_path / "truck.toml"
+    cfg.write_text(TRUCK3 + "[simulation]\npositions = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0]\n")
+    est = simulate_memory(config.load(cfg)).bytes + PROCESS_BYTES
+    peak, err = _peak_rss(["simulate", "--config", cfg, "--json"], tmp_path)
+    assert 0.7 < est / peak < 1.3, (est / 2**20, peak / 2**20, err)

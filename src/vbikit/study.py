@@ -258,9 +258,12 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     (``n = n_modes + n_v`` degrees of freedom, ``n_v`` those of the vehicles, ``nz = 2 n`` states,
     ``ny`` outputs):
     ``8 n (nz + 6)`` bytes per step on the span, ``8 ny (nz + 3)`` per step of output
-    rows (for ``lazy``, one crossing of a plan without output rows, ``8 (nz + 1)``: it
-    keeps its states, and its step matrices one block of time points at a time, in the
-    fixed temporaries), ``8 (4 + histories)`` per step and crossing, the static mesh of
+    rows (for ``lazy``, one crossing of a plan without output rows (:func:`lazy_plan`),
+    ``8 (nz + 1)``: it keeps its states, and its step matrices one block of time points at a
+    time, in the fixed temporaries). A plan of several contact points or with lift-off keeps
+    both compressed instead (:func:`_general_plan_bytes`; its fixed temporaries are freed
+    before its peak). Then ``8 (2 + 2 n_w + histories)`` per step and crossing (``n_w``
+    contact points), the static mesh of
     the outputs at ``simulation.positions`` (``64 nd^2``, ``nd = 2 (positions + 4)``) and
     fixed temporaries. The process itself (:data:`PROCESS_BYTES`) is not included:
     :func:`check_memory` adds it, once per process.
@@ -332,16 +335,113 @@ def lazy_plan(s: _config.Scenario, lazy_outputs: bool = True, batch: int = 1) ->
     return bool((s.vehicles[0].vehicle if s.vehicles else s.vehicle).build().matrices(gravity=False).single)
 
 
+def _single_vehicle(s: _config.Scenario, tables) -> bool:
+    """Whether the scenario's vehicles are one with one contact point and at most one actuator
+    (``system.CoupledSystem.single``): ``tables`` as :func:`_fleet_forms` gives them."""
+    return len(tables) == 1 and tables[0][1] == 1 and bool(tables[0][0].single)
+
+
+def _general_plan_bytes(s: _config.Scenario, tables, nt: float, dt: float, dur: float, L: float) -> tuple[float, int]:
+    """Peak bytes of a general plan (``simulate.prepare``: several contact points or lift-off) and its outputs.
+
+    Its step rows (velocity rows of the distinct steps, ``n`` per step over ``[z | e_k | F_k | 1 | e_k+1]``,
+    of the bridge and the vehicles with a wheel on the span solved together, the others their own constant
+    rows) and its output rows (``ny`` per time point over ``[z | e_k | F_k | 1]``) are kept compressed: 16
+    bytes per row and 12 per nonzero. ``prepare`` keeps their parts while it joins them (twice each) and
+    :func:`~vbikit.simulate.compressed.share_equal_rows` of the output rows adds 64 bytes per row and 29 per
+    nonzero (with the real plan's counts that sum is the peak ``tracemalloc`` measures, within 10 %). The
+    nonzeros are counted by what each row touches (the bridge's ``2 N`` states, a vehicle's own, the road
+    inputs of its tires, its actuators, the constant), a vehicle's terms of the deck (its mode shapes at the
+    contact points) for the share of the record it is on the span. The crossing's estimate is then 0.94 to
+    1.22 of its measured peak (a half car, a three-axle truck, two vehicles, a quarter car with lift-off,
+    convoys of three and ten trucks; tests/test_memory.py checks five of them).
+
+    Parameters
+    ----------
+    s : config.Scenario
+    tables : list of (vehicle.VehicleMatrices, int, float)
+        Each vehicle table's matrices, copies and speed (m/s).
+    nt : float
+        Time points of the record.
+    dt : float
+        The time step, s.
+    dur : float
+        Its duration, s.
+    L : float
+        The span, m.
+
+    Returns
+    -------
+    (float, int)
+        The bytes and the outputs ``ny``.
+    """
+    sim = s.simulation
+    N = float(s.bridge.n_modes)
+    q = set(sim.position_quantities)
+    P = len(sim.positions)
+    try:
+        from .system import reaction_names
+
+        n_r = len(reaction_names(s.bridge.beam()))
+    except (VbikitError, ValueError, ArithmeticError):
+        n_r = 2
+    on_t = [((L + (float(np.max(f.offsets)) - float(np.min(f.offsets)))) / v, f, c) for f, c, v in tables]
+    t_on = min(dur - float(sim.t_after), sum(c * t for t, _, c in on_t))  # some wheel on the span
+    t_on = max(t_on, max(t for t, _, _ in on_t))
+    # per table: the copies on the span at a distinct step (each its share of them), the share of the record
+    # a copy is on the span, and its degrees of freedom, contact points, tires, actuators, tires with a dashpot
+    near = [(min(float(c), c * t / t_on), min(1.0, t / dur), c, f.n_dof, f.n_wheels,
+             sum(w is not None for w in f.wheels), f.actuators.shape[1],
+             sum(w is not None and cu != 0.0 for w, cu in zip(f.wheels, np.ravel(f.c_u))), f) for t, f, c in on_t]
+    n = N + sum(c * nb for _, _, c, nb, *_ in near)
+    n_w = sum(c * wb for _, _, c, _, wb, *_ in near)
+    m = min(nt, t_on / dt + 2.0)  # distinct steps
+    # step rows: the bridge and the vehicles on the span (their states, both steps' road inputs, actuators),
+    # and the others' own rows; the columns of the actuator forces and the contact corrections
+    # (a tire's road inputs at both steps: its elevation, and its slope where it has a dashpot)
+    nc = sum(k * nb for k, _, _, nb, *_ in near)
+    ec = sum(k * 2 * (tb + cb) for k, _, _, _, _, tb, _, cb, _ in near)
+    ac = sum(k * ab for k, _, _, _, _, _, ab, *_ in near)
+    own = sum((c - k) * nb * (2 * nb + 2 * (tb + cb) + ab + 1) for k, _, c, nb, _, tb, ab, cb, _ in near)
+    step_nnz = m * ((N + nc) * (2 * N + 2 * nc + ec + ac + 1) + own)
+    col_rows = m * sum(c * (ab + 2 * wb) for _, _, c, _, wb, _, ab, *_ in near)
+    col_nnz = m * sum((ab + 2 * tb) * (c * nb + k * N) for k, _, c, nb, _, tb, ab, *_ in near)
+    # output rows per time point: the vehicles' (accelerations, suspensions, tires, contact forces,
+    # actuators, the deck under each contact point) and the bridge's (displacements, forces)
+    w_on = sum(c * r * (2 * tb + 2 * cb) for _, r, c, _, _, tb, _, cb, _ in near)  # a force row's contact terms
+    forces = 3 + P * len(q & {"moment", "shear", "acceleration"}) + n_r
+    disp = 1 + (P if "displacement" in q else 0)
+    ny, out_nnz = disp + forces, disp * N + forces * (2 * N + w_on + 1)
+    dc_nnz = tf_nnz = 0.0
+    for _, r, c, nb, wb, tb, ab, cb, f in near:
+        acc, sus = len(f.accelerations), f.suspensions.shape[0]
+        ny += c * (acc + 2 * sus + 2 * tb + wb + ab + wb)
+        tire = N * r * tb + 2 * tb + N * r * cb + 2 * cb  # per tire: modes, wheel, road; with c_u their rates
+        out_nnz += c * (acc * (2 * nb + ab + 1) + 2 * sus * nb + (N * r + 2) * tb + 2 * tire + tb + (wb - tb) + ab
+                        + wb * N * r)
+        dc_nnz += c * tb * (forces * r + 2 + acc)
+        tf_nnz += c * (tire - tb - cb)  # the tire forces' state rows (the road's columns apart)
+    Ro, No = nt * ny, nt * out_nnz
+    S = 16.0 * m * n + 12.0 * step_nnz
+    Wc = 16.0 * col_rows + 12.0 * col_nnz
+    O = 16.0 * Ro + 12.0 * No
+    extra = 16.0 * nt * n_w * 2 + 12.0 * nt * (dc_nnz + tf_nnz) + 24.0 * nt * n_w  # D_c, tire rows, TFe, X
+    return 2.0 * (S + Wc + O) + 64.0 * Ro + 29.0 * No + 2.0 * extra, int(round(ny))
+
+
 def _fleet_forms(s: _config.Scenario):
-    """``(n_v, n_w, v, x0, start, count)`` of a scenario's vehicles: degrees of freedom and contact points of all
-    of them, the speed and start of the slowest, furthest back contact point and the settings that place it and
-    that multiply the vehicles, for the messages (one matrices call per table, not per copy)."""
+    """``(n_v, n_w, v, x0, start, count, tables)`` of a scenario's vehicles: degrees of freedom and contact points
+    of all of them, the speed and start of the slowest, furthest back contact point and the settings that place
+    it and that multiply the vehicles, for the messages, and ``(matrices, count, speed)`` of each table (one
+    matrices call per table, not per copy)."""
     L = float(s.bridge.length)
     sim = s.simulation
     n_v = n_w = 0
     worst, v, x0, start, count, most = -math.inf, float(sim.speed), float(sim.x_start), "", "", 1
+    tables = []
     for i, e in enumerate(s.vehicles):
         f = e.vehicle.build().matrices(gravity=False)
+        tables.append((f, e.count, float(sim.speed if e.speed is None else e.speed)))
         if e.count > most:
             most, count = e.count, f"vehicles.{i + 1}.count = {e.count}"
         n_v += f.n_dof * e.count
@@ -356,7 +456,7 @@ def _fleet_forms(s: _config.Scenario):
             start = (f"vehicles.{i + 1}.count = {e.count} x headway = {e.headway:g} m (its last copy starts at "
                      f"x = {rear:g} m)" if e.count > 1 else
                      f"{'simulation' if e.x_start is None else f'vehicles.{i + 1}'}.x_start = {rear:g} m")
-    return n_v, n_w, v, x0, start, count
+    return n_v, n_w, v, x0, start, count, tables
 
 
 def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, controlled,
@@ -366,10 +466,10 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     L, v, x0, ta = float(b.length), float(sim.speed), float(sim.x_start), float(sim.t_after)
     n_v, n_w, start, count = 2, 1, f"simulation.x_start = {x0!r} m", ""
     if s.vehicles:  # several vehicles: the slowest, furthest back contact point sets the duration
-        n_v, n_w, v, x0, start, count = _fleet_forms(s)
+        n_v, n_w, v, x0, start, count, tables = _fleet_forms(s)
     else:  # the one [vehicle]: its own degrees of freedom and contact points (a truck's, not a quarter car's)
         f = s.vehicle.build().matrices(gravity=False)
-        n_v, n_w = f.n_dof, f.n_wheels
+        n_v, n_w, tables = f.n_dof, f.n_wheels, [(f, 1, v)]
         rear = x0 + float(np.min(f.offsets))  # the record runs until the last contact point leaves the span
         if rear < x0:
             start, x0 = f"simulation.x_start = {x0!r} m (its last contact point starts at x = {rear:g} m)", rear
@@ -381,15 +481,21 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     # 5 outputs per further wheel, one per recorded quantity at each position
     nz, ny = 2 * n, 9 + len(sim.positions) * len(sim.position_quantities) + 5 * (n_w - 1)
     k = int(s.road.n_harmonics) if s.road.harmonic else 0
+    general = sim.lift_off or not _single_vehicle(s, tables)  # simulate.prepare's general plan
     with np.errstate(all="ignore"):
         lean = lazy_plan(s, lazy, batch)  # no output rows, the step rows span by span
         rows = nt * (nz + 1) if lean else nt * ny * (nz + 3)
         steps = 0.0 if lean else min(on, nt) * n * (nz + 6)
+        if general:  # compressed maps instead: their bytes (ny counted as the plan names its outputs)
+            comp, ny = _general_plan_bytes(s, tables, nt, dt, dur, L)
+            rows = steps = 0.0
         # the static mesh of the moment and shear outputs has a node at every position: its stiffness and
         # flexibility (nd x nd, kept by bridge._static_flexibility) and their factorisation's temporaries
         nd = 2.0 * (len(sim.positions) + 4)
-        plan = 8.0 * (steps + rows + 4 * nt + 8.0 * nd * nd) + _PLAN_FIXED
-        cases = 8.0 * nt * batch * (4 + histories) + (nt * (ny + 3) * 32.0 * batch if text else 0.0)
+        # (a general plan's peak is after its blocks: its block temporaries are not beside its compressed maps)
+        plan = 8.0 * (steps + rows + 4 * nt + 8.0 * nd * nd) + (max(comp, _PLAN_FIXED) if general else _PLAN_FIXED)
+        # per crossing: the road under each contact point and its slope, two more, the histories
+        cases = 8.0 * nt * batch * (2 + 2 * n_w + histories) + (nt * (ny + 3) * 32.0 * batch if text else 0.0)
         harm = 8.0 * k * (2 + 2 * batch)
         total = float(plan + cases + harm)
     # the setting that makes it large: the biggest factor over the paper's case
