@@ -328,16 +328,18 @@ def lazy_plan(s: _config.Scenario, lazy_outputs: bool = True, batch: int = 1) ->
     -------
     bool
     """
-    if not lazy_outputs or batch != 1 or s.simulation.lift_off:
-        return False
-    if s.vehicles and (len(s.vehicles) > 1 or s.vehicles[0].count > 1):  # a fleet: speeds per wheel
-        return False
-    return bool((s.vehicles[0].vehicle if s.vehicles else s.vehicle).build().matrices(gravity=False).single)
+    return bool(lazy_outputs) and batch == 1 and not s.simulation.lift_off and _single_vehicle(s)
 
 
-def _single_vehicle(s: _config.Scenario, tables) -> bool:
-    """Whether the scenario's vehicles are one with one contact point and at most one actuator
-    (``system.CoupledSystem.single``): ``tables`` as :func:`_fleet_forms` gives them."""
+def _single_vehicle(s: _config.Scenario, tables=None) -> bool:
+    """:attr:`system.CoupledSystem.single` asked of the scenario: one vehicle (one table of one copy, which
+    ``config.build_system`` builds as ``[vehicle]``; several have speeds per wheel) whose
+    :attr:`vehicle.VehicleMatrices.single` holds. ``tables``: ``(matrices, count, speed)`` of each table as
+    :func:`_fleet_forms` gives them (default: made here)."""
+    if tables is None:
+        if s.vehicles and (len(s.vehicles) > 1 or s.vehicles[0].count > 1):
+            return False
+        tables = [((s.vehicles[0].vehicle if s.vehicles else s.vehicle).build().matrices(gravity=False), 1, 0.0)]
     return len(tables) == 1 and tables[0][1] == 1 and bool(tables[0][0].single)
 
 
@@ -481,7 +483,7 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     # 5 outputs per further wheel, one per recorded quantity at each position
     nz, ny = 2 * n, 9 + len(sim.positions) * len(sim.position_quantities) + 5 * (n_w - 1)
     k = int(s.road.n_harmonics) if s.road.harmonic else 0
-    general = sim.lift_off or not _single_vehicle(s, tables)  # simulate.prepare's general plan
+    general = sim.lift_off or not _single_vehicle(s, tables)  # simulate.prepare's general plan (lazy_plan's test)
     with np.errstate(all="ignore"):
         lean = lazy_plan(s, lazy, batch)  # no output rows, the step rows span by span
         rows = nt * (nz + 1) if lean else nt * ny * (nz + 3)
