@@ -483,7 +483,9 @@ def test_crossing_memory_estimate_matches_the_array_sizes():
     assert e1.steps == pytest.approx(45 / 20 / 5e-4 + 1 / 5e-4 + 1)
     assert (e2.bytes - fixed) / (e1.bytes - fixed) == pytest.approx(2.0, rel=0.01)
     per_case = study.crossing_memory(s, 101).bytes - study.crossing_memory(s, 100).bytes
-    assert per_case == pytest.approx(8 * 4 * e1.steps + 8 * 2 * 1000)  # road inputs and harmonic phases
+    # a batch of 100: its road synthesis is its largest phase (study._batch_bytes): the road rows and the
+    # temporaries of each profile (FFTs of nfft = 5103 points, 1000 harmonics), and the harmonic phases
+    assert per_case == pytest.approx(8 * 2 * e1.steps + 80 * 5103 + 48 * 1000 + 8 * 2 * 1000)
     n, nz, ny, on = 7, 14, 9, 45 / 20 / 5e-4 + 1
     steps = 8 * on * n * (nz + 6)
     assert e1.bytes - fixed - 8 * 2 * 1000 == pytest.approx(steps + 8 * e1.steps * (ny * (nz + 3) + 4 + 4))

@@ -262,8 +262,8 @@ def crossing_memory(s: _config.Scenario, batch: int = 1, histories: int = 0, tex
     ``8 (nz + 1)``: it keeps its states, and its step matrices one block of time points at a
     time, in the fixed temporaries). A plan of several contact points or with lift-off keeps
     both compressed instead (:func:`_general_plan_bytes`; its fixed temporaries are freed
-    before its peak). Then ``8 (2 + 2 n_w + histories)`` per step and crossing (``n_w``
-    contact points), the static mesh of
+    before its peak). Then ``8 (2 + 2 n_w + histories)`` per step of one crossing (``n_w``
+    contact points; a batch of several: the largest of its phases, :func:`_batch_bytes`), the static mesh of
     the outputs at ``simulation.positions`` (``64 nd^2``, ``nd = 2 (positions + 4)``) and
     fixed temporaries. The process itself (:data:`PROCESS_BYTES`) is not included:
     :func:`check_memory` adds it, once per process.
@@ -431,6 +431,67 @@ def _general_plan_bytes(s: _config.Scenario, tables, nt: float, dt: float, dur: 
     return 2.0 * (S + Wc + O) + 64.0 * Ro + 29.0 * No + 2.0 * extra, int(round(ny))
 
 
+#: Bytes of the temporaries of one road profile being synthesised (``road.HarmonicProfile.on_grid``: its
+#: FFTs' input and output, ``64 nfft``, and its weights and phases, ``48 K``, with ``K`` harmonics), per
+#: ``nfft``: measured 75 to 85 ``nfft`` bytes per profile with K = 1000 (nfft = 5103), 80 taken.
+_SYNTH_PER_FFT = 80.0
+
+
+def _batch_bytes(s: _config.Scenario, nt: float, n_w: int, batch: int, histories: int, general: bool) -> float:
+    """Peak bytes of the crossings of a batch of ``batch >= 2`` (beyond its plan): the largest of its phases.
+
+    ``simulate.simulate`` of a batch (and :func:`run_cases`, a study's chunk) runs in three phases, one after
+    the other, each with its own arrays per crossing and time step (``n_w`` contact points, ``h`` histories):
+
+    * the roads synthesised (a harmonic road): the rows made so far, ``16 n_w``, beside the temporaries of
+      the profiles in flight, ``80 nfft + 48 K`` bytes each (:data:`_SYNTH_PER_FFT`; ``road.on_grid``
+      makes at most ``road._CHUNK_BYTES / (96 nfft)`` at once per thread, on ``min(2, cores)`` threads);
+    * the roads in the time loop's layout beside the rows they were made from: ``32`` (one contact point),
+      ``48 n_w`` (a general plan: the rows of each contact point, their stack and its layout);
+    * the time loop: that layout and a second copy of it (the general plan's chunks, or the rows
+      :func:`run_cases` holds), ``32 n_w``, and the histories twice (the batch's and its chunk's, as the
+      batch is split between the threads), ``16 h``.
+
+    The phases do not overlap, so the largest is the batch's: measured with ``tracemalloc`` (the road and
+    ``simulate`` of a prepared plan, tests/test_memory_batch.py) the slope per crossing is 1.0 to 1.2 of
+    this one's (a quarter car passive and LQR, a half car, a three-axle truck).
+
+    Parameters
+    ----------
+    s : config.Scenario
+    nt : float
+        Time points of the record.
+    n_w : int
+        Contact points.
+    batch : int
+        Crossings run at once.
+    histories : int
+        Output time histories kept per crossing.
+    general : bool
+        Whether the plan is general (several contact points or lift-off).
+
+    Returns
+    -------
+    float
+    """
+    B = float(batch)
+    synth = 0.0
+    if s.road.harmonic:  # (a measured or smooth road is one profile, broadcast to the batch)
+        import scipy.fft
+
+        from .road import _CHUNK_BYTES
+
+        K = int(s.road.n_harmonics)
+        m = int(min(nt, 2**40)) if math.isfinite(nt) else 2**40
+        mb = min(m, max(4 * K, 4096))
+        nfft = scipy.fft.next_fast_len(K + mb - 1)
+        at_once = max(1, _CHUNK_BYTES // (96 * nfft)) * min(2, os.cpu_count() or 1)
+        synth = 16.0 * n_w * nt * B + min(B, float(at_once)) * (_SYNTH_PER_FFT * nfft + 48.0 * K)
+    layout = (48.0 * n_w if general else 32.0) * nt * B
+    loop = (32.0 * n_w + 16.0 * histories) * nt * B
+    return max(synth, layout, loop)
+
+
 def _fleet_forms(s: _config.Scenario):
     """``(n_v, n_w, v, x0, start, count, tables)`` of a scenario's vehicles: degrees of freedom and contact points
     of all of them, the speed and start of the slowest, furthest back contact point and the settings that place
@@ -496,8 +557,10 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
         nd = 2.0 * (len(sim.positions) + 4)
         # (a general plan's peak is after its blocks: its block temporaries are not beside its compressed maps)
         plan = 8.0 * (steps + rows + 4 * nt + 8.0 * nd * nd) + (max(comp, _PLAN_FIXED) if general else _PLAN_FIXED)
-        # per crossing: the road under each contact point and its slope, two more, the histories
-        cases = 8.0 * nt * batch * (2 + 2 * n_w + histories) + (nt * (ny + 3) * 32.0 * batch if text else 0.0)
+        # per crossing: one crossing the road under each contact point and its slope, two more, the histories;
+        # a batch the largest of its phases (_batch_bytes)
+        cases = ((_batch_bytes(s, nt, n_w, batch, histories, general) if batch > 1 else
+                  8.0 * nt * (2 + 2 * n_w + histories)) + (nt * (ny + 3) * 32.0 * batch if text else 0.0))
         harm = 8.0 * k * (2 + 2 * batch)
         total = float(plan + cases + harm)
     # the setting that makes it large: the biggest factor over the paper's case
@@ -519,6 +582,30 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     if not (harm < max(plan, cases)):
         driver = f"road.n_harmonics = {k}"
     return MemoryEstimate(bytes=total, steps=nt, driver=driver)
+
+
+def _fit_batch(s: _config.Scenario, budget: float, most: int) -> int:
+    """The most crossings of ``s``, at most ``most``, whose batch (one history each, as :func:`run_cases`
+    keeps) :func:`crossing_memory` puts within ``budget`` bytes; 1 if even one does not fit. The
+    estimate is not linear in the batch (the road's temporaries are bounded, a batch splits between
+    threads): the largest fitting batch is searched (bisection), not extrapolated from one and two."""
+    if most <= 1:
+        return 1
+    one = crossing_memory(s, 1, 1)
+    if not (math.isfinite(one.bytes) and one.bytes <= budget):
+        return 1
+    dt = _dt_for_estimate(s, None)
+
+    def fits(b: int) -> bool:
+        return _crossing_memory(s, dt, b, 1, False, None).bytes <= budget
+
+    lo, hi = 1, int(most)
+    if fits(hi):
+        return hi
+    while hi - lo > 1:  # fits(lo), not fits(hi)
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+    return lo
 
 
 def check_memory(est: MemoryEstimate, what: str, available: float | None = None, copies: int = 1) -> None:
@@ -742,12 +829,7 @@ class Study:
         if "chunk_seeds" not in self._memo:
             fit = self.seeds
             for p in self._points:
-                one, two = crossing_memory(p.scenario, 1, 1).bytes, crossing_memory(p.scenario, 2, 1).bytes
-                per_case, fixed = two - one, 2 * one - two
-                if not (math.isfinite(per_case) and per_case > 0):
-                    fit = 1
-                    break
-                fit = min(fit, int(max(CHUNK_BYTES - fixed, 0.0) // per_case))
+                fit = min(fit, _fit_batch(p.scenario, CHUNK_BYTES, fit))
             self._memo["chunk_seeds"] = max(1, min(self.seeds, fit))
         return self._memo["chunk_seeds"]
 

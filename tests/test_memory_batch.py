@@ -1,0 +1,108 @@
+"""The memory of a batch of crossings (a study's chunk, a Monte Carlo batch): the guard's per-crossing bytes
+follow the measured slope, and the chunks ``vbikit study`` sizes stay within their memory budget."""
+
+import tracemalloc
+import warnings
+
+import pytest
+
+from vbikit import config, study
+from vbikit import simulate as sim
+
+#: A three-axle truck (SI units), as tests/test_memory.py's.
+TRUCK3 = """[vehicle]
+model = "truck"
+m_b = 20000.0
+I_b = 90000.0
+axles = [3.0, -1.5, -2.8]
+m_u = [700.0, 900.0, 900.0]
+k_s = [4e5, 1e6, 1e6]
+c_s = [1e4, 2e4, 2e4]
+b_s = 0.0
+k_u = [1.75e6, 3.5e6, 3.5e6]
+c_u = 0.0
+"""
+
+VEHICLES = {
+    "quarter car": ("", {}),
+    "quarter car, LQR": ("", {"controller.kind": "lqr"}),
+    "half car": ('[vehicle]\nmodel = "half-car"\n', {}),
+    "truck": (TRUCK3, {}),
+}
+
+
+def _scenario(name, over=None):
+    text, o = VEHICLES[name]
+    return config.with_values(config.loads(text), {"bridge.length": 30.0, **o, **(over or {})})
+
+
+def _peak(fn) -> int:
+    """Peak bytes ``tracemalloc`` measures while ``fn()`` runs (allocated during it)."""
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def _batch_peak(s, plan, fb, B: int, store, workers=None) -> int:
+    """The peak of ``B`` crossings on the prepared ``plan``: their road profiles synthesised and the batch
+    run on ``workers`` threads (the road's too), the largest of two runs (on two threads the road's
+    temporaries are made at once or one after the other: the guard is for the first)."""
+    one_wheel = plan.general is None
+
+    def run():
+        road = config.build_road(s, plan if one_wheel else None, seeds=list(range(B)))
+        sim.simulate(plan, road, fb, store=store, workers=workers)
+
+    run()  # the kernels of this batch width compiled or loaded (compiling allocates)
+    return max(_peak(run) for _ in range(2))
+
+
+@pytest.mark.parametrize("name", list(VEHICLES))
+def test_the_per_crossing_bytes_of_a_batch_follow_the_measured_slope(name):
+    """``study.crossing_memory(s, B, h)``'s slope in ``B`` within [0.9, 1.3] of the measured one (the
+    ``tracemalloc`` peak of the batch's roads and ``simulate``, two batch sizes) in each of the batch's
+    phases: with all histories (``store=True``, h = the plan's outputs, the loop's phase: 16 h per step,
+    the batch's histories and its chunk's) at 16 and 64 crossings; without, the road synthesis of one
+    contact point (16 and 64, on one thread: its temporaries made one block after the other) and a
+    general plan's roads in the loop's layout (48 n_w per step, at 256 and 384: below, the loop's fixed
+    arrays over its 32 n_w per step are the peak, or the synthesis's bounded temporaries).
+    Measured (30 m bridge): 1.00 to 1.07 with histories, 1.01 to 1.19 without; before, 0.53 to 0.60 with
+    histories and 0.35 to 0.59 without (the road under each contact point once, the histories once)."""
+    s = _scenario(name)
+    system = config.build_system(s)
+    plan = config.build_plan(s, system)
+    fb = config.build_controller(s).feedback(plan)
+    ny, nt = len(plan.outputs.names), plan.nt
+    general = plan.general is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for store, (a, b), h, workers in ((True, (16, 64), ny, None),
+                                          (False, (256, 384) if general else (16, 64), 0, None if general else 1)):
+            meas = (_batch_peak(s, plan, fb, b, store, workers) - _batch_peak(s, plan, fb, a, store, workers)) / (b - a)
+            est = (study.crossing_memory(s, b, h).bytes - study.crossing_memory(s, a, h).bytes) / (b - a)
+            assert 0.9 <= est / meas <= 1.3, (name, store, est / nt, meas / nt)
+
+
+@pytest.mark.parametrize("name, mib", [("quarter car", 56), ("truck", 232)])
+def test_a_studys_default_chunk_stays_within_its_memory_budget(name, mib, monkeypatch):
+    """Without ``[study] chunk`` a point's seeds are split into chunks the guard sizes to fit
+    ``study.CHUNK_BYTES``: the ``tracemalloc`` peak of such a chunk through ``study.run_cases`` (its plan
+    built, its roads synthesised, its crossings run) is within the budget, and not far below it (at
+    least half). Measured: the quarter car's chunk of 43 seeds 35.1 MiB in a budget of 56 MiB, the truck's
+    (its plan alone about 110 MiB) of 154 seeds 155.6 MiB in 232 MiB; before, sized by the underestimated
+    per-crossing bytes, 110 seeds 64.7 MiB and 302 seeds 261.8 MiB."""
+    budget = mib * 2**20
+    monkeypatch.setattr(study, "CHUNK_BYTES", budget)
+    s = _scenario(name)
+    st = study.Study(base=s, axes=(), seeds=2000)
+    n = st.chunk_seeds
+    assert 1 < n < st.seeds
+    cache = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        study.run_cases(s, st.road_seeds[:2], modes_cache=cache)  # the kernels compiled or loaded first
+        peak = max(_peak(lambda: study.run_cases(s, st.road_seeds[:n], modes_cache=cache)) for _ in range(2))
+    assert 0.5 * budget < peak <= budget, (name, n, peak / 2**20)
