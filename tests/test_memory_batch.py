@@ -62,28 +62,51 @@ def _batch_peak(s, plan, fb, B: int, store, workers=None) -> int:
 
 @pytest.mark.parametrize("name", list(VEHICLES))
 def test_the_per_crossing_bytes_of_a_batch_follow_the_measured_slope(name):
-    """``study.crossing_memory(s, B, h)``'s slope in ``B`` within [0.9, 1.3] of the measured one (the
-    ``tracemalloc`` peak of the batch's roads and ``simulate``, two batch sizes) in each of the batch's
-    phases: with all histories (``store=True``, h = the plan's outputs, the loop's phase: 16 h per step,
-    the batch's histories and its chunk's) at 16 and 64 crossings; without, the road synthesis of one
-    contact point (16 and 64, on one thread: its temporaries made one block after the other) and a
-    general plan's roads in the loop's layout (48 n_w per step, at 256 and 384: below, the loop's fixed
-    arrays over its 32 n_w per step are the peak, or the synthesis's bounded temporaries).
-    Measured (30 m bridge): 1.00 to 1.07 with histories, 1.01 to 1.19 without; before, 0.53 to 0.60 with
-    histories and 0.35 to 0.59 without (the road under each contact point once, the histories once)."""
+    """The batch model's slope in ``B`` (``study._batch_bytes``, what ``crossing_memory`` adds for a batch)
+    within [0.9, 1.3] of the measured one: the ``tracemalloc`` peak of the batch's roads and ``simulate`` on
+    a prepared plan, 16 and 64 crossings, with all histories (``store=True``, h = the plan's outputs: the
+    loop's phase, 16 h per step, the batch's histories and its chunk's) and without (``store=False``: a
+    general plan's loop, 32 n_w per step; one contact point's road synthesis, on one thread, at 40 and 64
+    crossings, where it is the largest phase of the estimate too: below, the padded block of the lane
+    kernel that the estimate counts on each of two threads). Measured (30 m bridge): 0.99 to 1.06 with
+    histories, 0.97 to 1.16 without; before, 8 (2 + 2 n_w + h) per step: 0.53 to 0.60 with histories,
+    0.35 to 0.73 without (the road under each contact point once, the histories once)."""
     s = _scenario(name)
     system = config.build_system(s)
     plan = config.build_plan(s, system)
     fb = config.build_controller(s).feedback(plan)
     ny, nt = len(plan.outputs.names), plan.nt
     general = plan.general is not None
+    n_w = plan.X.shape[1] if general else 1
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for store, (a, b), h, workers in ((True, (16, 64), ny, None),
-                                          (False, (256, 384) if general else (16, 64), 0, None if general else 1)):
+                                          (False, (16, 64) if general else (40, 64), 0, None if general else 1)):
             meas = (_batch_peak(s, plan, fb, b, store, workers) - _batch_peak(s, plan, fb, a, store, workers)) / (b - a)
-            est = (study.crossing_memory(s, b, h).bytes - study.crossing_memory(s, a, h).bytes) / (b - a)
+            est = (study._batch_bytes(s, nt, n_w, b, h, general) - study._batch_bytes(s, nt, n_w, a, h, general)) / (b - a)
             assert 0.9 <= est / meas <= 1.3, (name, store, est / nt, meas / nt)
+
+
+@pytest.mark.parametrize("name", list(VEHICLES))
+def test_the_estimate_of_a_studys_chunk_is_not_below_its_measured_peak(name):
+    """``study.crossing_memory(s, B, 1)`` (a study's chunk: one history per crossing) against the
+    ``tracemalloc`` peak of ``study.run_cases`` of ``B`` seeds (its plan built, its roads synthesised, its
+    crossings run), 64 and 256 crossings: not below 0.9 of it, and at most 1.3 times it on a general plan
+    (whose batch is beside the maps it keeps, not beside its peak), 1.6 times on one contact point (the
+    plan's fixed temporaries, 24 MiB, counted as a process's resident memory sees them). Measured: half
+    car and truck 1.04 and 1.05 at both sizes, the quarter car 1.51 and 1.24, with LQR 1.47 and 1.18;
+    before, 1.29 and 1.06, 1.26 and 0.94 (a general plan's peak and its batch added, each road phase
+    counted once, falling below as the batch grows), 1.05 and 0.92, 1.20 and 0.98."""
+    s = _scenario(name)
+    general = config.build_plan(s, config.build_system(s)).general is not None
+    cache = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        study.run_cases(s, list(range(2)), modes_cache=cache)  # the kernels compiled or loaded first
+        for B in (64, 256):
+            peak = max(_peak(lambda: study.run_cases(s, list(range(B)), modes_cache=cache)) for _ in range(2))
+            r = study.crossing_memory(s, B, 1).bytes / peak
+            assert 0.9 <= r <= (1.3 if general else 1.6), (name, B, r)
 
 
 @pytest.mark.parametrize("name, mib", [("quarter car", 56), ("truck", 232)])
@@ -91,9 +114,9 @@ def test_a_studys_default_chunk_stays_within_its_memory_budget(name, mib, monkey
     """Without ``[study] chunk`` a point's seeds are split into chunks the guard sizes to fit
     ``study.CHUNK_BYTES``: the ``tracemalloc`` peak of such a chunk through ``study.run_cases`` (its plan
     built, its roads synthesised, its crossings run) is within the budget, and not far below it (at
-    least half). Measured: the quarter car's chunk of 43 seeds 35.1 MiB in a budget of 56 MiB, the truck's
-    (its plan alone about 110 MiB) of 154 seeds 155.6 MiB in 232 MiB; before, sized by the underestimated
-    per-crossing bytes, 110 seeds 64.7 MiB and 302 seeds 261.8 MiB."""
+    least half). Measured: the quarter car's chunk of 43 seeds 34 MiB in a budget of 56 MiB, the truck's
+    (its plan's peak alone about 110 MiB) of 251 seeds 222 MiB in 232 MiB; before, sized by the
+    underestimated per-crossing bytes, 110 seeds 64.7 MiB and 302 seeds 261.8 MiB."""
     budget = mib * 2**20
     monkeypatch.setattr(study, "CHUNK_BYTES", budget)
     s = _scenario(name)

@@ -117,7 +117,7 @@ from .errors import ConfigError, ParameterError, VbikitError
 from .files import FileSet, NonFiniteError, atomic_open, atomic_write_text, available_memory, format_bytes, \
     read_text_input
 from . import metrics as _metrics
-from .simulate import DEFAULT_DT, DEFAULT_DT_CONTROLLED, check_dt, simulate, time_grid
+from .simulate import DEFAULT_DT, DEFAULT_DT_CONTROLLED, GENERAL_LANES, LANE_WIDTHS, check_dt, simulate, time_grid
 
 __all__ = [
     "FORMAT",
@@ -374,8 +374,9 @@ def _general_plan_bytes(s: _config.Scenario, tables, nt: float, dt: float, dur: 
 
     Returns
     -------
-    (float, int)
-        The bytes and the outputs ``ny``.
+    (float, int, float)
+        The bytes, the outputs ``ny`` and the bytes the plan keeps after its peak (its compressed maps
+        once, ``S + O`` and their contact rows: what a batch's crossings are beside).
     """
     sim = s.simulation
     N = float(s.bridge.n_modes)
@@ -428,7 +429,7 @@ def _general_plan_bytes(s: _config.Scenario, tables, nt: float, dt: float, dur: 
     Wc = 16.0 * col_rows + 12.0 * col_nnz
     O = 16.0 * Ro + 12.0 * No
     extra = 16.0 * nt * n_w * 2 + 12.0 * nt * (dc_nnz + tf_nnz) + 24.0 * nt * n_w  # D_c, tire rows, TFe, X
-    return 2.0 * (S + Wc + O) + 64.0 * Ro + 29.0 * No + 2.0 * extra, int(round(ny))
+    return 2.0 * (S + Wc + O) + 64.0 * Ro + 29.0 * No + 2.0 * extra, int(round(ny)), S + Wc + O + extra
 
 
 #: Bytes of the temporaries of one road profile being synthesised (``road.HarmonicProfile.on_grid``: its
@@ -450,11 +451,14 @@ def _batch_bytes(s: _config.Scenario, nt: float, n_w: int, batch: int, histories
       ``48 n_w`` (a general plan: the rows of each contact point, their stack and its layout);
     * the time loop: that layout and a second copy of it (the general plan's chunks, or the rows
       :func:`run_cases` holds), ``32 n_w``, and the histories twice (the batch's and its chunk's, as the
-      batch is split between the threads), ``16 h``.
+      batch is split between the threads), ``16 h``; and, once per thread, its lane kernel's last block of
+      road inputs padded to its lane width ``W`` (``16 n_w W`` per step; ``W = 64`` on a general plan,
+      at most 32 on one contact point).
 
     The phases do not overlap, so the largest is the batch's: measured with ``tracemalloc`` (the road and
-    ``simulate`` of a prepared plan, tests/test_memory_batch.py) the slope per crossing is 1.0 to 1.2 of
-    this one's (a quarter car passive and LQR, a half car, a three-axle truck).
+    ``simulate`` of a prepared plan, tests/test_memory_batch.py) this slope per crossing is 0.97 to 1.16 of
+    the measured one (a quarter car passive and LQR, a half car, a three-axle truck; with and without
+    histories).
 
     Parameters
     ----------
@@ -488,7 +492,9 @@ def _batch_bytes(s: _config.Scenario, nt: float, n_w: int, batch: int, histories
         at_once = max(1, _CHUNK_BYTES // (96 * nfft)) * min(2, os.cpu_count() or 1)
         synth = 16.0 * n_w * nt * B + min(B, float(at_once)) * (_SYNTH_PER_FFT * nfft + 48.0 * K)
     layout = (48.0 * n_w if general else 32.0) * nt * B
-    loop = (32.0 * n_w + 16.0 * histories) * nt * B
+    # each thread's lane kernel pads its chunk's last block of road inputs to its lane width
+    lanes = GENERAL_LANES if general else max(LANE_WIDTHS)
+    loop = (32.0 * n_w + 16.0 * histories) * nt * B + min(2, os.cpu_count() or 1) * 16.0 * n_w * lanes * nt
     return max(synth, layout, loop)
 
 
@@ -550,7 +556,7 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
         rows = nt * (nz + 1) if lean else nt * ny * (nz + 3)
         steps = 0.0 if lean else min(on, nt) * n * (nz + 6)
         if general:  # compressed maps instead: their bytes (ny counted as the plan names its outputs)
-            comp, ny = _general_plan_bytes(s, tables, nt, dt, dur, L)
+            comp, ny, kept = _general_plan_bytes(s, tables, nt, dt, dur, L)
             rows = steps = 0.0
         # the static mesh of the moment and shear outputs has a node at every position: its stiffness and
         # flexibility (nd x nd, kept by bridge._static_flexibility) and their factorisation's temporaries
@@ -558,9 +564,14 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
         # (a general plan's peak is after its blocks: its block temporaries are not beside its compressed maps)
         plan = 8.0 * (steps + rows + 4 * nt + 8.0 * nd * nd) + (max(comp, _PLAN_FIXED) if general else _PLAN_FIXED)
         # per crossing: one crossing the road under each contact point and its slope, two more, the histories;
-        # a batch the largest of its phases (_batch_bytes)
-        cases = ((_batch_bytes(s, nt, n_w, batch, histories, general) if batch > 1 else
-                  8.0 * nt * (2 + 2 * n_w + histories)) + (nt * (ny + 3) * 32.0 * batch if text else 0.0))
+        # a batch the largest of its phases (_batch_bytes), on a general plan beside the maps the plan keeps,
+        # not beside its peak (the maps being joined), which is counted with one crossing's arrays as for one
+        cases = one = 8.0 * nt * (2 + 2 * n_w + histories)
+        if batch > 1:
+            cases = _batch_bytes(s, nt, n_w, batch, histories, general)
+            if general:
+                cases = max(one, kept + cases - max(comp, _PLAN_FIXED))
+        cases += nt * (ny + 3) * 32.0 * batch if text else 0.0
         harm = 8.0 * k * (2 + 2 * batch)
         total = float(plan + cases + harm)
     # the setting that makes it large: the biggest factor over the paper's case
