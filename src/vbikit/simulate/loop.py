@@ -57,6 +57,7 @@ from .compressed import (_accumulate, _airborne_at_prediction, _airborne_rows, _
                          _first_off, _full_columns, _holds, _load_level, _outputs, _predict, _reset, _update_active,
                          _write_case)
 from .general import _solve_new_level, _solve_small
+from .views import borrow
 
 __all__ = ["LawData", "run_cases"]
 
@@ -599,6 +600,12 @@ def _start_regime(law, b, a, Fd, yp, Gm, u, m):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
+def _keep(own):  # pragma: no cover - compiled
+    """A last use of ``own``: its arrays live until here."""
+    return len(own)
+
+
+@numba.njit(cache=True, nogil=True)
 def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - compiled
     """Step every case of ``E`` through all steps under its law, one after the other.
 
@@ -619,6 +626,7 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
     -------
     None
     """
+    st, oy, ct, law, rec, E, acc = borrow((st, oy, ct, law, rec, E, acc))
     nt, ne, B = E.shape
     nw = ne // 2
     nz = st.s0.shape[0]
@@ -650,6 +658,11 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
     k_off = _first_off(rec.win)
     q = (np.zeros((2, oy.ny)), np.zeros((2, oy.ny)), np.zeros((2, oy.ny)), np.zeros((2, oy.ny)),
          np.zeros((2, oy.ny), dtype=np.int64), np.zeros((2, 2)), np.zeros((2, max(nw, 1)), dtype=np.int64))
+    own = (x, P, y, F, c, xi, rx, ws, lw, aw, q)  # the workspaces' owner, kept to the end (views.borrow)
+    x, P, y, F, c, xi, rx, ws, lw, aw, q = borrow(own)
+    z = x[:nz]
+    yn = lw[2]
+    dem = lw[9]
     trace = law.trace.shape[0] > 0
     linear = m == 0 and not ct.on
     for b in range(B):
@@ -730,3 +743,4 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
         if k_off == nt:
             _copy_window(q)
         _write_case(q, acc, b)
+    _keep(own)
