@@ -355,7 +355,7 @@ def _update_regimes(law, b, LS, LSc, lr, F, c, na, A, yn, reg, dem, m):  # pragm
     return changed
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # noqa: C901 # pragma: no cover - compiled
     """The new time level: ``z``, ``F``, ``c`` (and the measurements ``yn``) at ``k + 1``; returns whether a
     force was clipped or held at its limit. Semi-active dampers behind a valve (``law.passive`` and
@@ -711,31 +711,30 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
             if nc > 0:
                 _state_rhs(law, xi, yn, rx)
                 _substitute(law, rx, xi)  # xi_p; rx stays the right-hand side of xi_{k+1} but for B_1 y_{k+1}
+            lim0 = False
             if valve:  # the demand through the valve's lag and limits from the command held over the step
-                lim0 = False
                 for a in range(m):
                     Fa, ca = _limit(law.act_a * aw[2][a] + (1.0 - law.act_a) * aw[0][a], aw[2][a], law.act_rate,
                                     law.limit)
                     aw[2][a] = Fa
                     dem[a] = Fa
                     lim0 = lim0 or ca
-                if _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi) or lim0:
-                    acc.sat[b] += 1
-                if law.sample[k + 1]:  # dem: the law's force at the new level, read now
-                    for a in range(m):
-                        if law.delay == 1:
-                            aw[0][a] = aw[1][a]
-                            aw[1][a] = dem[a]
-                        else:
-                            aw[0][a] = dem[a]
-            elif law.act_on:
-                if law.sample[k + 1] and law.delay == 1:
-                    for a in range(m):
-                        aw[0][a] = aw[1][a]
-                if _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):
-                    acc.sat[b] += 1
-            elif _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):
+            elif law.act_on and law.sample[k + 1] and law.delay == 1:
+                for a in range(m):
+                    aw[0][a] = aw[1][a]
+            if law.act_on and not valve:
+                lim0 = _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw)
+            elif _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # the one call site (inlined)
+                lim0 = True
+            if lim0:
                 acc.sat[b] += 1
+            if valve and law.sample[k + 1]:  # dem: the law's force at the new level, read now
+                for a in range(m):
+                    if law.delay == 1:
+                        aw[0][a] = aw[1][a]
+                        aw[1][a] = dem[a]
+                    else:
+                        aw[0][a] = dem[a]
             if nc > 0:
                 for i in range(nc):
                     rx[i] += _dot(law.B1, i, yn)
