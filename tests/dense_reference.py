@@ -354,7 +354,7 @@ def _step_new_level(k, b, st, ct, g, E, P, z, F, c, Waf, Wcf, Kk, S, rhs, A, isa
     clipped = False
     for _it in range(2 * nw + 4):
         _new_level_system(k, b, E, ct, Kk, m, P, Waf, Wcf, A, na, fP, S, rhs)
-        clipped = _solve_new_level(S, rhs, m, na, A, g.limit, F, c)
+        clipped = _solve_new_level(S, rhs, m, na, A, g.limit, F, c, np.empty_like(S), np.empty_like(rhs))
         for i in range(nz):
             zi = P[i]
             for a in range(m):

@@ -139,15 +139,18 @@ def _solve_small(S, rhs, n):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _solve_new_level(S, rhs, m, na, A, flim, F, c):  # pragma: no cover - compiled
-    """Solve for ``F`` (clipped to the limit; the corrections re-solved with clipped forces) and ``c_A``."""
+def _solve_new_level(S, rhs, m, na, A, flim, F, c, S2, r2):  # pragma: no cover - compiled
+    """Solve for ``F`` (clipped to the limit; the corrections re-solved with clipped forces) and ``c_A``
+    (``S2``, ``r2``: scratch of the shapes of ``S`` and ``rhs``, so that a step allocates nothing)."""
     nu = m + na
     clipped = False
     c[:] = 0.0
     if nu == 0:
         return clipped
-    S2 = S[:nu, :nu].copy()
-    r2 = rhs[:nu].copy()
+    for i in range(nu):
+        r2[i] = rhs[i]
+        for j in range(nu):
+            S2[i, j] = S[i, j]
     _solve_small(S2, r2, nu)
     for a in range(m):
         Fa = r2[a]

@@ -361,7 +361,7 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # noqa: C901 # pragma
     force was clipped or held at its limit. Semi-active dampers behind a valve (``law.passive`` and
     ``law.act_on``) realise the valve's demand ``dem`` (given); at a sample instant ``dem`` is then overwritten
     by the law's desired force at the new level (the valve's next command)."""
-    Waf, Wcf, S, rhs, A, isair, fP, xn = ws
+    Waf, Wcf, S, rhs, A, isair, fP, xn, S2, r2 = ws
     Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg, dem = lw
     m = law.m
     nz = P.size
@@ -391,7 +391,7 @@ def _level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi):  # noqa: C901 # pragma
             _correction_columns(law, k + 1, nz, Wcf, Dk, Gc, LSc)
             cols = True
         _system(law, b, k, ct, m, na, A, fP, Waf, Wcf, yp, Gm, Gc, LS, LSc, lr, reg, dem, S, rhs)
-        clipped = _solve_new_level(S, rhs, m, na, A, lim, F, c)
+        clipped = _solve_new_level(S, rhs, m, na, A, lim, F, c, S2, r2)
         _apply_new_level(P, Waf, Wcf, F, c, A, m, na, z)
         changed = False
         if law.passive:
@@ -442,7 +442,7 @@ def _command(m, LS, LSc, lr, F, c, na, A, u):  # pragma: no cover - compiled
 def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: C901 # pragma: no cover
     """The new time level through the real actuator (``aw``: held and pending commands, the old forces, the
     held values and which forces are held); returns whether a force was rate- or size-limited."""
-    Waf, Wcf, S, rhs, A, isair, fP, xn = ws
+    Waf, Wcf, S, rhs, A, isair, fP, xn, S2, r2 = ws
     Dk, yp, yn, Gm, Gc, LS, LSc, lr, reg, _ = lw
     held, pending, Fold, fixv, fixed = aw
     m = law.m
@@ -487,7 +487,7 @@ def _actuated_level(k, b, st, ct, law, E, P, z, F, c, ws, lw, xi, aw):  # noqa: 
                     for l2 in range(na):
                         S[a, m + l2] = (1.0 - aa) * LSc[a, A[l2]]
             _airborne_rows(k, ct, m, na, A, fP, Waf, Wcf, S, rhs)
-            _solve_new_level(S, rhs, m, na, A, -1.0, F, c)
+            _solve_new_level(S, rhs, m, na, A, -1.0, F, c, S2, r2)
             _apply_new_level(P, Waf, Wcf, F, c, A, m, na, z)
             if not ct.on:
                 break
@@ -646,7 +646,7 @@ def run_cases(st, oy, ct, law, rec, E, acc):  # noqa: C901 # pragma: no cover - 
     nu = max(m + nw, 1)
     ws = (np.zeros((nz, max(ma, 1))), np.zeros((nz, max(nw, 1))), np.zeros((nu, nu)), np.zeros(nu),
           np.zeros(max(nw, 1), dtype=np.int64), np.zeros(max(nw, 1), dtype=np.bool_), np.zeros(max(nw, 1)),
-          np.zeros(nx))
+          np.zeros(nx), np.zeros((nu, nu)), np.zeros(nu))
     lw = (np.zeros((max(m, 1), max(ny, 1))), np.zeros(max(ny, 1)), np.zeros(max(ny, 1)),
           np.zeros((max(ny, 1), max(m, 1))), np.zeros((max(ny, 1), max(nw, 1))), np.zeros((max(m, 1), max(m, 1))),
           np.zeros((max(m, 1), max(nw, 1))), np.zeros(max(m, 1)), np.zeros(max(m, 1), dtype=np.int64),
