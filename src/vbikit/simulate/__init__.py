@@ -1542,6 +1542,21 @@ def interpolation_stencil(grid, x, L):
     return idx, wts
 
 
+def _stencil(plan: Plan, grid: np.ndarray, hold: bool):
+    """The gain interpolation stencil of ``grid`` at the plan's positions (:func:`interpolation_stencil`; ``hold``:
+    beyond the span the nearest end of the grid, else the off-span row), kept in ``plan.cache``: it depends on
+    the plan and the grid only, so a swarm's evaluations share it."""
+    key = (grid.tobytes(), hold)
+    cached = plan.cache.stencil
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    idx, wts = interpolation_stencil(grid, plan.x_c, plan.system.length)
+    if hold:
+        idx[plan.x_c > plan.system.length, 0] = grid.size - 1
+    plan.cache.stencil = (key, (idx, wts))
+    return idx, wts
+
+
 def _gain_table(plan: Plan, fb: Feedback | None, B: int):
     nz = plan.system.n_state
     if fb is None:
@@ -1573,17 +1588,7 @@ def _gain_table(plan: Plan, fb: Feedback | None, B: int):
         off = tab[:, :1, :]
     tab = np.concatenate([tab, off], axis=1)
     tab = np.broadcast_to(tab, (B,) + tab.shape[1:])
-    # the stencil depends on the plan and the grid only: a swarm's evaluations share it
-    key = (grid.tobytes(), K_off is None)
-    cached = plan.cache.stencil
-    if cached is not None and cached[0] == key:
-        idx, wts = cached[1]
-    else:
-        idx, wts = interpolation_stencil(grid, plan.x_c, L)
-        if K_off is None:  # off the span: nearest end of the grid
-            after = plan.x_c > L
-            idx[after, 0] = grid.size - 1
-        plan.cache.stencil = (key, (idx, wts))
+    idx, wts = _stencil(plan, grid, K_off is None)
     flim = -1.0 if fb.force_limit is None else float(fb.force_limit)
     return np.ascontiguousarray(tab.transpose(1, 2, 0)), idx, wts, True, flim
 
@@ -1874,9 +1879,7 @@ def _general_gains(plan: Plan, fb, B: int):
     if tab.shape[0] not in (1, B):
         raise ParameterError(f"controller batch {tab.shape[0]} does not match road batch {B}")
     tab = np.broadcast_to(tab, (B,) + tab.shape[1:])
-    idx, wts = interpolation_stencil(grid, plan.x_c, L)
-    if fb.K_off is None:
-        idx[plan.x_c > L, 0] = grid.size - 1
+    idx, wts = _stencil(plan, grid, fb.K_off is None)
     flim = -1.0 if fb.force_limit is None else float(fb.force_limit)
     return _writable(GGains(table=np.ascontiguousarray(tab.transpose(1, 2, 3, 0)), idx=idx, wts=wts, active=True,
                             limit=flim))
