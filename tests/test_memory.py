@@ -44,7 +44,7 @@ def test_a_crossing_without_output_rows_has_the_same_numbers_bit_for_bit(kind, x
     assert lean.lazy_outputs and lean.outputs.C is None and not dense.lazy_outputs
     # no step rows kept either: the crossing ran in spans of at most one block of time points each
     assert lean.T_unique is None and lean.cache.steps is None
-    spans = [(p, q) for p, q, _ in lean._step_spans()]
+    spans = [(p, q) for p, q, _, _ in lean._step_spans()]
     assert len(spans) == -(-dense.nt // sim._prepare_block(dense.system.n_state)) >= 4
     assert spans[0][0] == 0 and spans[-1][1] == dense.nt and all(x[1] == y[0] for x, y in zip(spans, spans[1:]))
     assert limit is None or 0 < int(a.saturated[0]) < dense.nt - 1  # the clipped case clips some steps

@@ -109,6 +109,20 @@ _CPUS = os.cpu_count() or 1  # asked once: the call costs tens of microseconds
 NOISE_CACHE_CASES = 64
 
 
+def _rows_of(om: OutputMap, idx) -> OutputMap:
+    """The output rows ``idx`` of ``om`` (None: ``om`` itself)."""
+    if idx is None:
+        return om
+    return replace(om, names=tuple(om.names[i] for i in idx), units=tuple(om.units[i] for i in idx),
+                   C=om.C[:, idx], D_r=om.D_r[:, idx], d_0=om.d_0[:, idx], d_a=om.d_a[idx],
+                   D_a=None if om.D_a is None else om.D_a[idx], D_c=None if om.D_c is None else om.D_c[:, idx])
+
+
+def _points(ss: StateSpace, a: int, e: int) -> StateSpace:
+    """The state space ``ss`` at its points ``a <= i < e``."""
+    return replace(ss, A=ss.A[a:e], B_r=ss.B_r[a:e], f=ss.f[a:e], B_c=None if ss.B_c is None else ss.B_c[a:e])
+
+
 @dataclass(eq=False)
 class PlanCache:
     """What a :class:`Plan` derives from its own data once and keeps: owned by the plan, filled on demand.
@@ -220,24 +234,28 @@ class Plan:
         rows : system.OutputMap
             Its rows (``C`` (e - a, ny, nz), ``D_r``, ``d_0``, ``D_c``), the same numbers as the plan's.
         """
-        sys_, nz = self.system, self.system.n_state
         ny = len(self.outputs.names)
         idx = None if sel is None or list(sel) == list(range(ny)) else list(sel)
         if size is None:
-            size = max(1, min(_prepare_block(nz), OUTPUT_BLOCK_BYTES // (8 * ny * (nz + 4))))
+            size = self._output_block_size()
         for a in range(0, self.nt, size):
             e = min(a + size, self.nt)
             if not self.lazy_outputs:
                 o = self.outputs
-                om = replace(o, C=o.C[a:e], D_r=o.D_r[a:e], d_0=o.d_0[a:e], D_c=None)
+                yield a, e, _rows_of(replace(o, C=o.C[a:e], D_r=o.D_r[a:e], d_0=o.d_0[a:e], D_c=None), idx)
             else:
-                om = output_map(sys_, self.x_c[a:e], self.positions, quantities=self.position_quantities)
-            if idx is not None:
-                om = replace(om, names=tuple(om.names[i] for i in idx), units=tuple(om.units[i] for i in idx),
-                             C=om.C[:, idx], D_r=om.D_r[:, idx], d_0=om.d_0[:, idx], d_a=om.d_a[idx],
-                             D_a=None if om.D_a is None else om.D_a[idx],
-                             D_c=None if om.D_c is None else om.D_c[:, idx])
-            yield a, e, om
+                yield a, e, self._lazy_block(a, e, idx)
+
+    def _output_block_size(self) -> int:
+        """Time points per block of output rows made from a plan without them (:data:`OUTPUT_BLOCK_BYTES`)."""
+        nz, ny = self.system.n_state, len(self.outputs.names)
+        return max(1, min(_prepare_block(nz), OUTPUT_BLOCK_BYTES // (8 * ny * (nz + 4))))
+
+    def _lazy_block(self, a: int, e: int, idx, ss: StateSpace | None = None) -> OutputMap:
+        """The output rows ``idx`` (None: all) at the time points ``a <= k < e`` of a plan without them, from
+        the state space ``ss`` at those points if it is at hand (the crossing's own: not computed twice)."""
+        return _rows_of(output_map(self.system, self.x_c[a:e], self.positions, ss=ss,
+                                   quantities=self.position_quantities), idx)
 
     def _lazy_rows(self, sel) -> OutputMap:
         """The dense rows ``sel`` of every step of a plan without rows (``lazy_outputs``)."""
@@ -337,9 +355,12 @@ class Plan:
         ------
         a, e : int
         steps : kernels.Steps
+        ss : system.StateSpace or None
+            The state space at the points ``a .. e`` (``e`` included where there is one), or None for a plan
+            with its step matrices.
         """
         if self.T_unique is not None or self.cache.steps is not None:
-            yield 0, self.nt, self.steps
+            yield 0, self.nt, self.steps, None
             return
         nt, nz, h2 = self.nt, self.system.n_state, 0.5 * self.dt
         steps, rows, shared = _distinct_steps(self.on_bridge)
@@ -347,7 +368,6 @@ class Plan:
         loc = np.zeros(nt - 1, dtype=np.int64)  # the row serving step k, into its span's rows
         kept = None  # the one step shared by the steps with both ends off the span, once solved (its block)
         for a, e, ss, sel, X2 in _step_blocks(self.system, self.x_c, steps, h2):
-            del ss
             ks = min(e, nt - 1)
             need = rows[a:ks]
             M = X2 if X2 is not None else np.zeros((0, nz // 2, nz + 6))
@@ -358,8 +378,8 @@ class Plan:
             loc[a:ks] = np.searchsorted(sel, need)
             yield a, e, Steps(T=np.ascontiguousarray(M[:, :, :nz]), Gr=np.ascontiguousarray(M[:, :, nz:nz + 4]),
                               Fs=np.ascontiguousarray(M[:, :, nz + 4]), w=np.ascontiguousarray(M[:, :, nz + 5]),
-                              row=loc, h2=h2, s0=self.z0_road)
-            del M, X2
+                              row=loc, h2=h2, s0=self.z0_road), ss
+            del M, X2, ss
 
     def _full_rows(self):
         """Full step matrices of the distinct steps: the position rows are the trapezoid of the velocities,
@@ -1782,11 +1802,12 @@ def _simulate_states(plan: Plan, E: np.ndarray, g: Gains, sel, names, units, sto
     Z = np.empty((nz + 1, 1, nt))
     sat = np.zeros(1, dtype=np.int64)
     oz, zF = _state_rows(nt, nz), np.zeros(nz + 1)
-    for a, e, st in plan._step_spans():  # the step rows of one span at a time (none kept: Plan.lazy_outputs)
-        run_cases(st, oz, g, Ec, Z, sat, zF, a, e)
     ny = len(names)
     Y = np.empty((ny, 1, nt))
-    for a, e, om in plan.output_blocks(sel):
+    idx = None if list(sel) == list(range(len(plan.outputs.names))) else list(sel)
+    size = plan._output_block_size()
+
+    def outputs_at(a, e, om, Z):
         e0, e1, F = Ec[a:e, 0, 0][:, None], Ec[a:e, 1, 0][:, None], Z[nz, 0, a:e][:, None]
         y = om.d_0 + om.D_r[:, :, 0] * e0
         y += om.D_r[:, :, 1] * e1
@@ -1794,6 +1815,17 @@ def _simulate_states(plan: Plan, E: np.ndarray, g: Gains, sel, names, units, sto
         for j in range(nz):
             y += om.C[:, :, j] * Z[j, 0, a:e][:, None]
         Y[:, 0, a:e] = y.T
+
+    for a, e, st, ss in plan._step_spans():  # the step rows of one span at a time (none kept: Plan.lazy_outputs)
+        run_cases(st, oz, g, Ec, Z, sat, zF, a, e)
+        if ss is None:  # a plan with its step matrices: one span, the output rows block by block
+            for a2, e2, om in plan.output_blocks(sel):
+                outputs_at(a2, e2, om, Z)
+            continue
+        for a2 in range(a, e, size):  # the span's outputs from the span's own state space
+            e2 = min(a2 + size, e)
+            outputs_at(a2, e2, plan._lazy_block(a2, e2, idx, _points(ss, a2 - a, e2 - a)), Z)
+        del ss
     del Z
     acc = Accumulators(hist=np.zeros((0, 1, nt)), s_sum=np.zeros((2, ny, 1)), s_sq=np.zeros((2, ny, 1)),
                        s_min=np.full((2, ny, 1), np.inf), s_max=np.full((2, ny, 1), -np.inf),
