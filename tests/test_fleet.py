@@ -218,7 +218,7 @@ def test_fleet_errors(paper):
         simulate.prepare(fleet(paper, [(q, 0.0, 20.0), (q, 60.0, 20.0)]), DT)
     with pytest.raises(ParameterError, match="vehicles.speed"):
         system.Placed(q, 0.0, -1.0)
-    with pytest.raises(ParameterError, match="callable"):
+    with pytest.raises(ParameterError, match="finite actuator forces"):  # two actuators: (B, 2) forces
         simulate.simulate(simulate.prepare(fleet(paper, [(q, 0.0, 20.0), (q, -20.0, 20.0)]), DT), None,
                           lambda z, x, r: np.zeros(z.shape[0]))
 

@@ -51,7 +51,7 @@ from ..system import (CoupledSystem, DamperFeedback, EstimatorFeedback, Feedback
                       output_map, quantity, state_space)
 from ..system import PreviewFeedback
 from ..system import GeneralEstimatorFeedback
-from . import compressed
+from . import callables, compressed
 from .compressed import CContact, COutputs, CSteps
 from .general import GAccumulators, GGains, GRecord
 from .lanes_feedback import run_lanes_feedback
@@ -1643,7 +1643,9 @@ def simulate(
         ``F_a = f(z, x_c, r_c)`` taking the states ``z`` (B, nz), the contact
         position (m) and the road elevation under the wheel ``r_c`` (B,) and
         returning ``F_a`` (B,) in N (a Python time loop, much
-        slower; see :func:`_simulate_callable`); ``None`` is passive.
+        slower; see :func:`_simulate_callable`); on a general plan without lift-off
+        ``r`` is (B, n_w) with several contact points and ``F_a`` (B, m) with several
+        actuators (:mod:`.callables`); ``None`` is passive.
         A Feedback's batch must be 1 or equal the road batch.
     store : bool or sequence of str
         Which output time histories to keep (``True``: all; ``False``: none,
@@ -1994,9 +1996,7 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     or the lane kernels of batches of linear crossings (their dense reference kernel is the tests':
     tests/dense_reference.py)."""
     if feedback is not None and callable(feedback) and not _is_law(feedback):
-        raise ParameterError("a vehicle with several contact points or actuators (or lift-off) takes a controller's "
-                             "feedback or none; callable controllers need a one-wheel linear crossing (or give the "
-                             "law as data: control.StateSpaceLaw)")
+        return _simulate_callable_general(plan, road, feedback, store, outputs, workers)
     E_all = _road_inputs_general(plan, road, workers)
     Bc = 1 if feedback is None else feedback.batch
     Br = E_all.shape[2]
@@ -2039,6 +2039,42 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
 
     _run_chunks(run, _chunks(B, chunk, workers), workers)
     return _general_results(plan, names, units, stored, accs)
+
+
+def _simulate_callable_general(plan: Plan, road, fn, store, outputs, workers: int) -> Results:
+    """:func:`simulate` of a general plan under a controller given as a Python function (:mod:`.callables`:
+    the loop's step in numpy, the new level's force by predictor and corrector)."""
+    if plan.lift_off:
+        raise ParameterError("a controller given as a Python function runs without lift-off (the unilateral "
+                             "tires need the loop's implicit solve): prepare the plan with lift_off=False, or give "
+                             "the law as data (control.StateSpaceLaw)")
+    if plan.system.vehicle.actuators.shape[1] == 0:
+        raise ParameterError("feedback needs a vehicle with actuators; this one has none")
+    sel, names, units, stored, store_idx, _, _ = _outputs_of_run(plan.outputs, outputs, store)
+    E = _road_inputs_general(plan, road, workers)
+    Y = callables.run_python_law(_compressed_steps(plan), _compressed_outputs(plan, sel), E, plan.x_c, fn)
+    ny, B, nt = Y.shape
+    acc = Accumulators(hist=np.zeros((0, B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
+                       s_min=np.full((2, ny, B), np.inf), s_max=np.full((2, ny, B), -np.inf),
+                       s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
+                       sat=np.zeros(B, dtype=np.int64), road_ok=np.zeros(B))
+    window_stats(Y, Record(win=plan.on_bridge.astype(np.bool_), store=np.full(ny, -1, dtype=np.int64), i_act=-1,
+                           i_vel=-1), acc)
+    rec = _general_record(plan, names, store_idx)
+    pw = sum((Y[a] * Y[v] for a, v in zip(rec.p_act, rec.p_vel)), np.zeros((B, nt)))  # actuator power, W
+    for w, steps in enumerate((rec.win, np.ones(nt, dtype=bool))):
+        acc.s_pow[w, 0] = pw[:, steps].sum(axis=1)
+        acc.s_pow[w, 1] = np.abs(pw[:, steps]).sum(axis=1)
+    stats = Statistics(sum=acc.s_sum, sumsq=acc.s_sq, min=acc.s_min, max=acc.s_max, neg=acc.s_neg,
+                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=acc.s_pow)
+    _warn_if_diverging(names, acc.s_min, acc.s_max)
+    vm = plan.system.vehicle
+    tires = [j for j in range(vm.n_wheels) if vm.wheels[j] is not None]
+    wheel_names = tuple(numbered("airborne_share", j + 1, len(tires)) if vm.wheels[j] is not None else ""
+                        for j in range(vm.n_wheels))
+    return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units,
+                   histories={s_: Y[names.index(s_)].copy() for s_ in stored}, stats=stats, saturated=acc.sat,
+                   dt=plan.dt, wheel_names=wheel_names)
 
 
 def _general_accumulators(ns: int, ny: int, nw: int, B: int, nt: int) -> GAccumulators:
