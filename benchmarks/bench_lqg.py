@@ -12,7 +12,7 @@ import numpy as np
 from _timing import best
 
 from vbikit import bridge, control, road, simulate, system, vehicle
-from vbikit.simulate.estimator import Estimator, run_estimator
+from vbikit.simulate.estimator import Estimator, ideal, run_estimator_actuated
 from vbikit.simulate.kernels import Accumulators, OutputRows, Record, columns
 
 OUTS = ("body_acceleration", "suspension_travel", "tire_deflection", "actuator_force", "suspension_velocity")
@@ -50,7 +50,8 @@ def main():
                        s_min=np.zeros((2, ny, 1)), s_max=np.zeros((2, ny, 1)), s_neg=np.zeros((2, ny, 1), dtype=np.int64),
                        s_pow=np.zeros((2, 2, 1)), sat=np.zeros(1, dtype=np.int64), road_ok=np.zeros(1))
     Ec = np.ascontiguousarray(E)
-    t_k = best(lambda: run_estimator(plan.steps, oy, cy, es, rec, Ec, acc), n=20)
+    act0 = ideal(plan.nt)
+    t_k = best(lambda: run_estimator_actuated(plan.steps, oy, cy, es, act0, rec, Ec, acc), n=20)
     t_n = best(lambda: fb.noise(range(1), plan.nt), n=20)
     print(f"  of which the kernel (5 outputs, statistics included) {t_k * 1e3:.2f} ms ({t_k / plan.nt * 1e9:.0f} ns "
           f"per step); drawing the sensor noise {t_n * 1e3:.2f} ms (the plan keeps it: not in the crossing)")

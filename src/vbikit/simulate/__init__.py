@@ -56,7 +56,7 @@ from .compressed import CContact, COutputs, CSteps
 from .general import GAccumulators, GGains, GRecord
 from .lanes_feedback import run_lanes_feedback
 from .actuator import Act, run_actuated
-from .estimator import Estimator, run_estimator, run_estimator_actuated
+from .estimator import Estimator, ideal as _ideal_actuator, run_estimator_actuated
 from ..control.clipped import PassiveFeedback
 from ..control.statespace import StateSpaceLaw
 from . import laws
@@ -2404,17 +2404,14 @@ def _simulate_estimator(plan: Plan, E: np.ndarray, fb: EstimatorFeedback, store,
     actuator if it has one."""
     B = _batch(E, fb.batch)
     K, sensors, scols, lim = _estimator_bundle(plan, fb, B)
-    act = None if fb.actuator is None or fb.actuator.ideal else _act(plan, fb.actuator)
+    act = _ideal_actuator(plan.nt) if fb.actuator is None or fb.actuator.ideal else _act(plan, fb.actuator)
 
     def kernel(st, oy, cy, rec, lo, hi, Ec, acc):
         tr = np.zeros((0, 0, 0)) if trace is None else np.zeros((hi - lo, trace.shape[1], plan.nt))
         es = _writable(Estimator(Phi=fb.Phi, G0=fb.Gamma0, G1=fb.Gamma1, K=K[lo:hi], sensors=sensors, scols=scols,
                                  noise=_sensor_noise(plan, fb, lo, hi), index=fb.index, C_f=fb.C_f, d_f=fb.d_f,
                                  limit=lim, trace=tr))
-        if act is None:
-            run_estimator(st, oy, cy, es, rec, Ec, acc)
-        else:
-            run_estimator_actuated(st, oy, cy, es, act, rec, Ec, acc)
+        run_estimator_actuated(st, oy, cy, es, act, rec, Ec, acc)
         if trace is not None:
             trace[lo:hi] = tr
 

@@ -9,9 +9,11 @@ trapezoidal rule or a first-order hold on ``u = [F, y]``)
 
 is affine in it too, so ``F_{k+1} = -K x_hat_{k+1} = -K c0 / (1 + K c1)`` is exact (no lag of
 the sampled controller), then clipped to the force limit; the filter is told the force applied.
-:func:`run_estimator_actuated` puts a real actuator (lag, rate limit, sampled command with zero-order hold
-and delay, :mod:`vbikit.simulate.actuator`) between the command ``-K x_hat`` and the force; the filter is
-told the force delivered.
+:func:`run_estimator_actuated` is the one kernel: a real actuator (lag, rate limit, sampled command with
+zero-order hold and delay, :mod:`vbikit.simulate.actuator`) between the command ``-K x_hat`` and the force,
+the filter told the force delivered; the ideal actuator is its :func:`ideal` case (no lag, no rate limit,
+the command read at every step without delay), which gives the formula above bit for bit (the former
+kernel of the ideal actuator, removed 2026-12-25, and this one agreed bit for bit at the same speed).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 from .actuator import _limit
 from .kernels import case_finish, case_state0, case_y
 
-__all__ = ["Estimator", "run_estimator", "run_estimator_actuated"]
+__all__ = ["Estimator", "ideal", "run_estimator_actuated"]
 
 
 class Estimator(NamedTuple):
@@ -67,6 +69,14 @@ class Estimator(NamedTuple):
     limit: float
     trace: np.ndarray
 
+
+
+def ideal(nt: int):
+    """The ideal actuator as :func:`run_estimator_actuated`'s ``act`` for ``nt`` steps: the force is the
+    command, read at every step (no lag, no rate limit, no delay)."""
+    from .actuator import Act
+
+    return Act(a=0.0, rate=-1.0, sample=np.ones(nt, dtype=np.bool_), delay=0)
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _sense(sy, k, x, e0, e1, F, noise, b, y):  # pragma: no cover - compiled
@@ -113,20 +123,6 @@ def _filter_affine(es, xh, F, yk, y0, y1, c0, c1):  # pragma: no cover - compile
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _force(K, b, c0, c1, limit):  # pragma: no cover - compiled
-    """``-K[b] c0 / (1 + K[b] c1)``, clipped; returns the force and whether it was clipped."""
-    a0 = 0.0
-    a1 = 0.0
-    for i in range(c0.size):
-        a0 += K[b, i] * c0[i]
-        a1 += K[b, i] * c1[i]
-    F = -a0 / (1.0 + a1)
-    if limit > 0.0 and abs(F) > limit:
-        return (limit if F > 0.0 else -limit), True
-    return F, False
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
 def _estimate0(es, b, z, r0, xh):  # pragma: no cover - compiled
     """The estimate at the start, the true state of the filter's states (the filter has converged), and its
     unclipped command ``-K x_hat_0``."""
@@ -137,15 +133,6 @@ def _estimate0(es, b, z, r0, xh):  # pragma: no cover - compiled
     for i in range(xh.size):
         F -= es.K[b, i] * xh[i]
     return F
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _start(es, b, z, r0, xh):  # pragma: no cover - compiled
-    """The estimate at the start (:func:`_estimate0`) and its force, clipped."""
-    F = _estimate0(es, b, z, r0, xh)
-    if es.limit > 0.0 and abs(F) > es.limit:
-        return (es.limit if F > 0.0 else -es.limit), True
-    return F, False
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -178,67 +165,6 @@ def _predict(st, k, z, F, e0, e1, n0, n1, P, wf):  # pragma: no cover - compiled
         wf[n + i] = w[r, i]
 
 
-@numba.njit(cache=True, nogil=True)
-def run_estimator(st, oy, cy, es, rec, E, acc):  # pragma: no cover - compiled
-    """Step every case of ``E`` under its estimator feedback (one case after the other, statistics in the loop).
-
-    Parameters
-    ----------
-    st : kernels.Steps
-        The plan's step matrices (one contact point, one actuator).
-    oy : kernels.OutputRows
-    cy : kernels.Columns
-        The non-zero columns of ``oy.C``.
-    es : Estimator
-        Its ``K`` and ``noise`` hold exactly the cases of ``E``.
-    rec : kernels.Record
-    E : ndarray (nt, 2, B)
-        Road elevation (m) and slope under the wheel.
-    acc : kernels.Accumulators
-        Written (statistics of both windows, stored histories; ``sat``, the steps at which the force
-        was clipped to the limit, added to).
-
-    Returns
-    -------
-    None
-    """
-    nt, _, B = E.shape
-    nz = st.T.shape[2]
-    m, p = es.Phi.shape[0], es.G0.shape[1] - 1
-    z, P, wf = np.zeros(nz), np.zeros(nz), np.zeros(nz)
-    xh, c0, c1 = np.zeros(m), np.zeros(m), np.zeros(m)
-    yk, y0, y1 = np.zeros(p), np.zeros(p), np.zeros(p)
-    Y = np.empty((oy.C.shape[1], nt))
-    tr = es.trace.shape[0] > 0
-    for b in range(B):
-        case_state0(st.s0, E, b, z)
-        F, clipped = _start(es, b, z, E[0, 0, b], xh)
-        if clipped:
-            acc.sat[b] += 1
-        _sense(es.sensors, 0, z, E[0, 0, b], E[0, 1, b], F, es.noise, b, yk)
-        for k in range(nt):
-            e0, e1 = E[k, 0, b], E[k, 1, b]
-            case_y(oy, cy, k, e0, e1, F, z, Y)
-            if tr:
-                _trace(es, b, k, xh, yk, F)
-            if k == nt - 1:
-                break
-            n0, n1 = E[k + 1, 0, b], E[k + 1, 1, b]
-            _predict(st, k, z, F, e0, e1, n0, n1, P, wf)
-            _sense_new(es.sensors, es.scols, k + 1, P, wf, n0, n1, es.noise, b, y0, y1)
-            _filter_affine(es, xh, F, yk, y0, y1, c0, c1)
-            F, clipped = _force(es.K, b, c0, c1, es.limit)
-            if clipped:
-                acc.sat[b] += 1
-            for i in range(m):
-                xh[i] = c0[i] + c1[i] * F
-            for i in range(p):
-                yk[i] = y0[i] + y1[i] * F
-            for i in range(nz):
-                z[i] = P[i] + wf[i] * F
-        case_finish(Y, rec, acc, b)
-
-
 @numba.njit(cache=True, nogil=True, inline="always")
 def _lagged(K, b, a, c0, c1, F, held, now):  # pragma: no cover - compiled
     """The unlimited force of the new step through the actuator (lag factor ``a``), and the command held from
@@ -259,7 +185,9 @@ def _lagged(K, b, a, c0, c1, F, held, now):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True)
 def run_estimator_actuated(st, oy, cy, es, act, rec, E, acc):  # pragma: no cover - compiled
-    """:func:`run_estimator` with the regulator's command ``u = -K x_hat`` through a real actuator ``act``.
+    """Step every case of ``E`` under its estimator feedback with the regulator's command ``u = -K x_hat``
+    through the actuator ``act`` (:func:`ideal`: the force is the command; one case after the other,
+    statistics in the loop).
 
     The command is read at the sample instants and held (zero-order hold), applied at once or one sample
     later, and the force follows it through the lag ``F_{k+1} = a F_k + (1 - a) u``, then the rate and force
