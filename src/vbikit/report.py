@@ -422,7 +422,7 @@ def plot_responses(cases: dict, name: str, path, fmax: float = 30.0, scale: floa
     a2.set_title(f"{title}: amplitude spectrum")
     for a in (a1, a2):
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=8)
+        a.legend(fontsize=8, loc="upper right")  # "best" tests every point of every line: 40 % of the figure
     fig.tight_layout()
     atomic_savefig(fig, path)
 
