@@ -569,9 +569,9 @@ def test_prepare_in_blocks_equals_one_block(paper_system, monkeypatch, block, x_
     needed 2.9 GB per state array in one piece); every block size gives the same plan, bit for bit,
     an approach road and extra displacement positions included (blocks of one time point on the last
     7 m of the span: a block per step costs a Python call per step)."""
-    monkeypatch.setattr(simulate, "PREPARE_BLOCK", 10**9)
+    monkeypatch.setattr(simulate.plan, "PREPARE_BLOCK", 10**9)  # where prepare reads it
     whole = simulate.prepare(paper_system, 5e-4, x_start, 0.3, positions=(10.0,))
-    monkeypatch.setattr(simulate, "PREPARE_BLOCK", block)
+    monkeypatch.setattr(simulate.plan, "PREPARE_BLOCK", block)
     part = simulate.prepare(paper_system, 5e-4, x_start, 0.3, positions=(10.0,))
     for f in ("T_unique", "Gr_unique", "Fs_unique", "w_unique", "step_row", "x_c", "on_bridge"):
         assert np.array_equal(getattr(whole, f), getattr(part, f)), f

@@ -29,7 +29,6 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-
 __all__ = ["Rows", "CSteps", "COutputs", "CContact", "compress_parts", "join_rows", "share_equal_rows", "run_lanes"]
 
 class Rows(NamedTuple):

@@ -53,9 +53,23 @@ import numba
 import numpy as np
 
 from .actuator import _limit
-from .compressed import (_accumulate, _airborne_at_prediction, _airborne_rows, _apply_new_level, _copy_window, _dot,
-                         _first_off, _full_columns, _holds, _load_level, _outputs, _predict, _reset, _update_active,
-                         _write_case)
+from .compressed import (
+    _accumulate,
+    _airborne_at_prediction,
+    _airborne_rows,
+    _apply_new_level,
+    _copy_window,
+    _dot,
+    _first_off,
+    _full_columns,
+    _holds,
+    _load_level,
+    _outputs,
+    _predict,
+    _reset,
+    _update_active,
+    _write_case,
+)
 from .general import _solve_new_level, _solve_small
 from .views import borrow
 

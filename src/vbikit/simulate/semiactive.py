@@ -19,8 +19,18 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .kernels import (_accumulate, _first_off, _outputs, _pad, _predict, _record, case_finish, case_predict,
-                      case_state0, case_y)
+from .kernels import (
+    _accumulate,
+    _first_off,
+    _outputs,
+    _pad,
+    _predict,
+    _record,
+    case_finish,
+    case_predict,
+    case_state0,
+    case_y,
+)
 
 __all__ = ["Damper", "run_damper", "run_damper_blocks"]
 
