@@ -107,7 +107,7 @@ def test_every_public_parameter_is_documented():
 def test_the_walk_finds_the_core_api():
     """The walk reaches the functions it must check (a test that checks nothing cannot fail)."""
     names = {q for q, _ in _public_callables()}
-    for q in ("vbikit.simulate.simulate", "vbikit.simulate.prepare", "vbikit.control.care",
+    for q in ("vbikit.simulate.run.simulate", "vbikit.simulate.plan.prepare", "vbikit.control.care",
               "vbikit.control.design_gains", "vbikit.control.LQR.feedback", "vbikit.simulate.kernels.run_blocks"):
         assert q in names, q
     assert len(names) > 60
@@ -140,7 +140,7 @@ def test_the_check_catches_an_undocumented_parameter():
     assert _problems(g, "g") == ["g: no Returns section"]
 
 
-@pytest.mark.parametrize("module", ["vbikit.simulate", "vbikit.simulate.kernels", "vbikit.control"])
+@pytest.mark.parametrize("module", ["vbikit.simulate.grid", "vbikit.simulate.kernels", "vbikit.control"])
 def test_doctests_of_core_functions(module):
     """The examples in the docstrings of the simulation and control modules run and print what they say."""
     import doctest

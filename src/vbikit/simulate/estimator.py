@@ -72,8 +72,18 @@ class Estimator(NamedTuple):
 
 
 def ideal(nt: int):
-    """The ideal actuator as :func:`run_estimator_actuated`'s ``act`` for ``nt`` steps: the force is the
-    command, read at every step (no lag, no rate limit, no delay)."""
+    """The ideal actuator as :func:`run_estimator_actuated`'s ``act``: the force is the command, read at every
+    step (no lag, no rate limit, no delay).
+
+    Parameters
+    ----------
+    nt : int
+        Time points of the crossing.
+
+    Returns
+    -------
+    actuator.Act
+    """
     from .actuator import Act
 
     return Act(a=0.0, rate=-1.0, sample=np.ones(nt, dtype=np.bool_), delay=0)

@@ -11,6 +11,9 @@ import numpy as np
 from ..errors import AccuracyWarning, ParameterError
 from ..system import CoupledSystem, state_space
 
+__all__ = ["DEFAULT_DT", "DEFAULT_DT_CONTROLLED", "check_dt", "crossing_window", "default_dt", "highest_frequency",
+           "phase_error", "steps_per_period", "time_grid"]
+
 #: Default time step of passive crossings, s (see module docstring).
 DEFAULT_DT = 5e-4
 

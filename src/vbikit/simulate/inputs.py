@@ -10,6 +10,8 @@ from ..system import Feedback
 from .general import GGains
 from .plan import Plan
 
+__all__ = ["road_inputs", "sample_instants"]
+
 
 def road_inputs(plan: Plan, road, workers: int = 1) -> np.ndarray:
     """The road under the wheel in the time loop's layout, (nt, 2, B): elevation ``r`` (m) and slope ``r'``.

@@ -10,6 +10,8 @@ import numpy as np
 from ..errors import AccuracyWarning, ParameterError
 from ..system import quantity
 
+__all__ = ["Results", "Statistics"]
+
 
 @dataclass(frozen=True, eq=False)
 class Statistics:

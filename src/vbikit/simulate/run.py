@@ -30,6 +30,8 @@ from .plan import (NOISE_CACHE_CASES, Plan, _compressed_contact, _compressed_out
 from .results import Results, Statistics, _warn_if_diverging
 from .semiactive import Damper, run_damper, run_damper_blocks
 
+__all__ = ["simulate"]
+
 #: Below this many cases per chunk the case-by-case kernel is used (the measured crossover:
 #: benchmarks/bench_simulate.py, README "Performance").
 SMALL_BATCH = 2

@@ -16,6 +16,8 @@ from .plan import Plan
 from .results import Results
 from .run import _CPUS, _batch, _sensor_noise, _simulate_estimator, _simulate_general
 
+__all__ = ["EstimatorTrace", "PreviewTrace", "estimator_trace", "preview_trace"]
+
 
 class PreviewTrace(NamedTuple):
     """The preview filter's states along a crossing (:func:`preview_trace`).
