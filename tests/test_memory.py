@@ -217,8 +217,10 @@ def test_the_estimate_of_a_general_crossing_is_not_below_its_measured_peak(name,
     """One crossing on a general plan (several contact points or lift-off: its maps compressed, not lazy):
     the guard's estimate of its arrays (``cli.simulate_memory``, what check_memory adds PROCESS_BYTES to)
     against the peak of every array ``cli.run_case`` allocates, measured by ``tracemalloc``, within the
-    guard's claimed +-30 % and not below 0.9 of it. Measured: truck 1.11, half car 1.11, quarter car with
-    lift-off 1.05, two vehicles 0.94, three trucks 1.08 (before: the truck 0.19 as [vehicle], 0.43 as
+    guard's claimed +-30 % and not below 0.9 of it. Measured: truck 1.21, half car 1.25, quarter car with
+    lift-off 1.17, two vehicles 1.09, three trucks 1.03, ten trucks 0.95 (prepare freeing each map's parts as
+    it joins them: the peaks 27 % lower; with the parts kept it was 1.11, 1.11, 1.05, 0.94, 1.08; before: the
+    truck 0.19 as [vehicle], 0.43 as
     [[vehicles]], then 0.50, 0.57, 0.53, 0.43: the rows of a one-wheel plan, not the compressed maps, the
     parts prepare keeps while it joins them and their sharing)."""
     import tracemalloc

@@ -349,13 +349,14 @@ def _general_plan_bytes(s: _config.Scenario, tables, nt: float, dt: float, dur: 
     Its step rows (velocity rows of the distinct steps, ``n`` per step over ``[z | e_k | F_k | 1 | e_k+1]``,
     of the bridge and the vehicles with a wheel on the span solved together, the others their own constant
     rows) and its output rows (``ny`` per time point over ``[z | e_k | F_k | 1]``) are kept compressed: 16
-    bytes per row and 12 per nonzero. ``prepare`` keeps their parts while it joins them (twice each) and
-    :func:`~vbikit.simulate.compressed.share_equal_rows` of the output rows adds 64 bytes per row and 29 per
-    nonzero (with the real plan's counts that sum is the peak ``tracemalloc`` measures, within 10 %). The
+    bytes per row and 12 per nonzero. ``prepare`` frees the parts of each map as it joins them; while a joined
+    map is shared (:func:`~vbikit.simulate.compressed.share_equal_rows`) its shared copy, smaller, coexists with
+    it (1.3 times the kept maps, measured), and sharing the output rows adds 64 bytes per row and 29 per nonzero
+    (before the parts were freed, 2.0 times: the parts lived to the end of ``prepare``). The
     nonzeros are counted by what each row touches (the bridge's ``2 N`` states, a vehicle's own, the road
     inputs of its tires, its actuators, the constant), a vehicle's terms of the deck (its mode shapes at the
-    contact points) for the share of the record it is on the span. The crossing's estimate is then 0.94 to
-    1.22 of its measured peak (a half car, a three-axle truck, two vehicles, a quarter car with lift-off,
+    contact points) for the share of the record it is on the span. The crossing's estimate is then 0.95 to
+    1.25 of its measured peak (a half car, a three-axle truck, two vehicles, a quarter car with lift-off,
     convoys of three and ten trucks; tests/test_memory.py checks five of them).
 
     Parameters
@@ -429,7 +430,7 @@ def _general_plan_bytes(s: _config.Scenario, tables, nt: float, dt: float, dur: 
     Wc = 16.0 * col_rows + 12.0 * col_nnz
     O = 16.0 * Ro + 12.0 * No
     extra = 16.0 * nt * n_w * 2 + 12.0 * nt * (dc_nnz + tf_nnz) + 24.0 * nt * n_w  # D_c, tire rows, TFe, X
-    return 2.0 * (S + Wc + O) + 64.0 * Ro + 29.0 * No + 2.0 * extra, int(round(ny)), S + Wc + O + extra
+    return 1.3 * (S + Wc + O) + 64.0 * Ro + 29.0 * No + 2.0 * extra, int(round(ny)), S + Wc + O + extra
 
 
 #: Bytes of the temporaries of one road profile being synthesised (``road.HarmonicProfile.on_grid``: its

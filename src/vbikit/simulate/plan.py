@@ -16,6 +16,8 @@ from .compressed import CContact, COutputs, CSteps
 from .grid import _leave_time, check_dt, crossing_window, default_dt, time_grid
 from .kernels import OutputRows, Steps
 
+__all__ = ["Plan", "PlanCache", "general_plan", "prepare"]
+
 #: Time points per block of :func:`prepare` (bounds its memory to about 3 x PREPARE_BLOCK x nz^2 doubles).
 PREPARE_BLOCK = 2048
 
@@ -670,7 +672,12 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     s0 = np.zeros((nz, nw))
     s0[system.n_modes:n] = vm.static_road_map().reshape(vm.n_dof, nw)
     share = compressed.share_equal_rows
-    join = compressed.join_rows
+
+    def join(parts):  # the parts freed as soon as they are joined: they are the largest arrays of the plan's peak
+        joined = compressed.join_rows(parts)
+        parts.clear()
+        return joined
+
     st = CSteps(rows=share(join(sparts[0])), wa=join(sparts[1]), wc0=join(sparts[2]), wc1=join(sparts[3]),
                 row=rows.astype(np.int64), h2=h2, s0=s0, n=n, m=ma)
     outs = GeneralOutputs(rows=share(join(oparts[0])), dc=join(oparts[1]), tf=join(oparts[2]),
