@@ -623,14 +623,14 @@ def _lanes_predict(k, st, x, P, W):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _lanes_start(st, E, lo, x, W):  # pragma: no cover - compiled
-    """Initial states of the block (the one loop's start, :func:`.loop._start`)."""
-    nz, nw = st.s0.shape
+def _lanes_start(s0, E, lo, x, W):  # pragma: no cover - compiled
+    """Initial states of the block (the one loop's start, :func:`.loop._start`; ``s0``: :class:`CSteps`'s)."""
+    nz, nw = s0.shape
     for i in range(nz):
         for b in range(W):
             x[i, b] = 0.0
         for j in range(nw):
-            s = st.s0[i, j]
+            s = s0[i, j]
             for b in range(W):
                 x[i, b] += s * E[0, 2 * j, lo + b]
 
@@ -705,7 +705,7 @@ def run_lanes(st, oy, rec, E, acc, lanes):  # pragma: no cover - compiled
             a[:] = 0.0
         q[2][:] = np.inf
         q[3][:] = -np.inf
-        _lanes_start(st, Eb, lo, x, W)
+        _lanes_start(st.s0, Eb, lo, x, W)
         for k in range(nt):
             _lanes_level(k, Eb, lo, x, nz, ne, m, W)
             _lanes_accumulate(k, k_off, oy, x, y, rec, q, W)

@@ -39,14 +39,15 @@ def _fb_level(k, E, x, F, nz, ne, m, W):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _fb_gains(tab, g, k, Kk, W):  # pragma: no cover - compiled
-    """Interpolated gain rows of the block (its gain table ``tab``) at step ``k`` into ``Kk`` (m, nz + n_w, W)."""
+def _fb_gains(tab, idx, wts, k, Kk, W):  # pragma: no cover - compiled
+    """Interpolated gain rows of the block (its gain table ``tab``, the stencil ``idx``, ``wts``) at step ``k`` into
+    ``Kk`` (m, nz + n_w, W)."""
     Kk[:, :, :] = 0.0
     for s in range(4):
-        a = g.wts[k, s]
+        a = wts[k, s]
         if a == 0.0:
             continue
-        im = g.idx[k, s]
+        im = idx[k, s]
         for i in range(Kk.shape[0]):
             for j in range(Kk.shape[1]):
                 for b in range(W):
@@ -61,11 +62,11 @@ def _fb_clip(Fa, flim):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _fb_start(st, tab, g, E, x, F, Kk, m, sat, W):  # pragma: no cover - compiled
+def _fb_start(s0, tab, idx, wts, flim, E, x, F, Kk, m, sat, W):  # pragma: no cover - compiled
     """Initial states and forces of the block (``compressed._start_case``)."""
-    nz, nw = st.s0.shape
-    _lanes_start(st, E, 0, x, W)
-    _fb_gains(tab, g, 0, Kk, W)
+    nz, nw = s0.shape
+    _lanes_start(s0, E, 0, x, W)
+    _fb_gains(tab, idx, wts, 0, Kk, W)
     for b in range(W):
         clipped = False
         for a in range(m):
@@ -74,7 +75,7 @@ def _fb_start(st, tab, g, E, x, F, Kk, m, sat, W):  # pragma: no cover - compile
                 u += Kk[a, j, b] * x[j, b]
             for j in range(nw):
                 u += Kk[a, nz + j, b] * E[0, 2 * j, b]
-            Fa, c = _fb_clip(-u, g.limit)
+            Fa, c = _fb_clip(-u, flim)
             F[a, b] = Fa
             clipped = clipped or c
         if clipped:
@@ -82,21 +83,22 @@ def _fb_start(st, tab, g, E, x, F, Kk, m, sat, W):  # pragma: no cover - compile
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _fb_accumulate(k, k_off, oy, x, y, rec, q, W):  # pragma: no cover - compiled
-    """Outputs of the block at step ``k`` and their window statistics (as ``compressed._accumulate``)."""
+def _fb_accumulate(k, k_off, rows, win, p_act, p_vel, x, y, q, W):  # pragma: no cover - compiled
+    """Outputs of the block at step ``k`` (``rows``: the outputs' compressed rows) and their window statistics
+    (as ``compressed._accumulate``; ``win``, ``p_act``, ``p_vel``: the record's)."""
     q_sum, q_sq, q_min, q_max, q_neg, q_pow = q
-    ny = oy.ny
+    ny = y.shape[0]
     for i in range(ny):
-        _lanes_dot(oy.rows, k * ny + i, x, y[i], W)
+        _lanes_dot(rows, k * ny + i, x, y[i], W)
     if k == k_off:
         for a in q:
             a[1] = a[0]
-    w_lo = 0 if rec.win[k] else 1
+    w_lo = 0 if win[k] else 1
     w_hi = 1 if k >= k_off else 0
     for b in range(W):
         pw = 0.0
-        for p in range(rec.p_act.size):
-            pw += y[rec.p_act[p], b] * y[rec.p_vel[p], b]
+        for p in range(p_act.size):
+            pw += y[p_act[p], b] * y[p_vel[p], b]
         for wdw in range(w_lo, w_hi + 1):
             for i in range(ny):
                 yb = y[i, b]
@@ -112,22 +114,22 @@ def _fb_accumulate(k, k_off, oy, x, y, rec, q, W):  # pragma: no cover - compile
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _fb_predict(k, st, x, P, Waf, W):  # pragma: no cover - compiled
-    """The prediction ``P`` of the block and the full actuator columns ``Waf`` of step ``k``."""
-    n, m = st.n, st.m
-    r = st.row[k]
+def _fb_predict(k, row, rows, wa, h2, n, m, x, P, Waf, W):  # pragma: no cover - compiled
+    """The prediction ``P`` of the block and the full actuator columns ``Waf`` of step ``k`` (``row``, ``rows``,
+    ``wa``, ``h2``, ``n``, ``m``: the :class:`~.compressed.CSteps` fields)."""
+    r = row[k]
     for i in range(n):
-        _lanes_dot(st.rows, r * n + i, x, P[n + i], W)
+        _lanes_dot(rows, r * n + i, x, P[n + i], W)
     for i in range(n):
         for b in range(W):
-            P[i, b] = x[i, b] + st.h2 * (x[n + i, b] + P[n + i, b])
+            P[i, b] = x[i, b] + h2 * (x[n + i, b] + P[n + i, b])
     Waf[:, :] = 0.0
     for a in range(m):
         q = r * m + a
-        for p in range(st.wa.start[q], st.wa.end[q]):
-            i = st.wa.idx[p]
-            Waf[i, a] = st.h2 * st.wa.val[p]
-            Waf[n + i, a] = st.wa.val[p]
+        for p in range(wa.start[q], wa.end[q]):
+            i = wa.idx[p]
+            Waf[i, a] = h2 * wa.val[p]
+            Waf[n + i, a] = wa.val[p]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -175,16 +177,17 @@ def _fb_forces(U, SS, S, r2, F, flim, sat, W):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _fb_step(k, st, tab, g, E, x, P, Waf, Kk, U, SS, S, r2, F, sat, W):  # pragma: no cover - compiled
+def _fb_step(k, row, rows, wa, h2, n, m, tab, idx, wts, flim, E, x, P, Waf, Kk, U, SS, S, r2, F, sat,
+             W):  # pragma: no cover - compiled
     """Step ``k -> k + 1`` of the block: prediction, the new level's forces, ``z_{k+1} = P + W_a F`` into ``x``."""
-    _fb_predict(k, st, x, P, Waf, W)
-    _fb_gains(tab, g, k + 1, Kk, W)
+    _fb_predict(k, row, rows, wa, h2, n, m, x, P, Waf, W)
+    _fb_gains(tab, idx, wts, k + 1, Kk, W)
     _fb_rows(k, E, P, Waf, Kk, U, SS, W)
-    _fb_forces(U, SS, S, r2, F, g.limit, sat, W)
+    _fb_forces(U, SS, S, r2, F, flim, sat, W)
     for i in range(P.shape[0]):
         for b in range(W):
             x[i, b] = P[i, b]
-        for a in range(st.m):
+        for a in range(m):
             w = Waf[i, a]
             for b in range(W):
                 x[i, b] += w * F[a, b]
@@ -266,6 +269,11 @@ def run_lanes_feedback(st, oy, g, rec, E, acc, lanes):  # pragma: no cover - com
     k_off = _first_off(rec.win)
     store = np.any(rec.store >= 0)
     G1 = g.table.shape[0]
+    # the arrays the step reads bound once (the bundles handed to the inlined helpers copied every array
+    # reference they hold into the compiled code at each call)
+    row, rows, wa, h2, n, s0 = st.row, st.rows, st.wa, st.h2, st.n, st.s0
+    idx, wts, flim, orows = g.idx, g.wts, g.limit, oy.rows
+    win, p_act, p_vel = rec.win, rec.p_act, rec.p_vel
     for c0 in range(0, B, W):
         nc = min(W, B - c0)
         Eb = np.zeros((nt, ne, W))
@@ -277,15 +285,15 @@ def run_lanes_feedback(st, oy, g, rec, E, acc, lanes):  # pragma: no cover - com
         q[2][:] = np.inf
         q[3][:] = -np.inf
         sat[:] = 0
-        _fb_start(st, tab, g, Eb, x, F, Kk, m, sat, W)
+        _fb_start(s0, tab, idx, wts, flim, Eb, x, F, Kk, m, sat, W)
         for k in range(nt):
             _fb_level(k, Eb, x, F, nz, ne, m, W)
-            _fb_accumulate(k, k_off, oy, x, y, rec, q, W)
+            _fb_accumulate(k, k_off, orows, win, p_act, p_vel, x, y, q, W)
             if store:
                 _lanes_store(k, rec, y, acc, c0, nc)
             if k == nt - 1:
                 break
-            _fb_step(k, st, tab, g, Eb, x, P, Waf, Kk, U, SS, S, r2, F, sat, W)
+            _fb_step(k, row, rows, wa, h2, n, m, tab, idx, wts, flim, Eb, x, P, Waf, Kk, U, SS, S, r2, F, sat, W)
         if k_off == nt:
             for a in q:
                 a[1] = a[0]
