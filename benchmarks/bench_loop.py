@@ -6,11 +6,11 @@ machine. The half car (Li et al.) with c_s = 300 N s/m on the paper's bridge, 5 
 (6,781 steps), class C, three outputs, statistics only. ``--cold`` also compiles the loop in a fresh
 process with an empty numba cache (``NUMBA_CACHE_DIR``) and reports its CPU time.
 
-Measured 2026-12-25 (2 cores, load 6-8 from other jobs; the former kernels' numbers from the same
-script on the previous main, interleaved): LQR 18.2 ms (former feedback kernel 13.6), LQR + lift-off
-19.2 (14.9), preview chain of 8 20.0 (16.4), semi-active skyhook 23.5 (14.1), passive + lift-off 6.4
-(6.3); cold compilation of the loop 41-44 s CPU (the former general case kernel 22.5 s, which ran
-LQR and passive lift-off only; preview and dampers were two more kernels).
+Measured 2026-12-25, fourth session (2 cores, load about 1; the session's start from the same script on its
+tree, interleaved): LQR 6.1-7.0 ms (21.3-23.0; the former feedback kernel 13.6), LQR + lift-off 6.8-7.6
+(22.2-23.3), preview chain of 8 9.2 (24.4), semi-active skyhook 6.9-8.3 (26.4-28.4), clipped-optimal 6.9-8.2
+(25.8-28.7), state-space 6.0-7.3 (21.0-23.5), passive + lift-off 4.2-4.6 (6.5-7.4); cold compilation of the
+loop 59.0 s CPU (49.0 s at the session's start).
 """
 
 from __future__ import annotations
