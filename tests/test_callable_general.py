@@ -75,15 +75,16 @@ def test_a_linear_python_controller_on_a_half_car_agrees_with_its_exact_feedback
     passive = simulate.simulate(plan, prof).rms()
     for k in passive:
         assert zero[k][0] == pytest.approx(passive[k][0], rel=1e-12, abs=1e-300), k
-    # the actuator power of the Python law is the exact feedback's to the same order
+    # the actuator power of the Python law is the exact feedback's (the same O(dt^2) gap; measured 9.3e-9)
     pe = simulate.simulate(plan, prof, fb).stats.power[0, 0]
     pg = simulate.simulate(plan, prof, law).stats.power[0, 0]
-    assert np.allclose(pg, pe, rtol=1e-2)
+    assert np.allclose(pg, pe, rtol=1e-6)
 
 
 def test_a_python_controller_on_a_convoy_and_its_refusals(paper):
     """Two quarter cars (two actuators): a Python law runs (a nonlinear one: a force capped at 500 N stays
-    within it); a wrong shape, NaN, or a plan with lift-off get one clear error."""
+    within it and sits at the cap a share of the time, measured 33 % and 51 %, so the cap acts); a wrong shape,
+    NaN, or a plan with lift-off get one clear error."""
     beam, md = paper
     q = vehicle.QuarterCar()
     s = system.coupled_system(beam, modes=md, fleet=[system.Placed(q, 0.0, 20.0), system.Placed(q, -20.0, 20.0)])
@@ -97,7 +98,7 @@ def test_a_python_controller_on_a_convoy_and_its_refusals(paper):
     res = simulate.simulate(plan, prof, capped)
     for i in (1, 2):
         F = res.histories[f"actuator_force_{i}"]
-        assert np.max(np.abs(F)) <= 500.0 and np.max(np.abs(F)) > 100.0
+        assert np.max(np.abs(F)) <= 500.0 and np.mean(np.abs(F) >= 500.0 - 1e-9) > 0.1
     with pytest.raises(ParameterError, match="finite actuator forces"):
         simulate.simulate(plan, None, lambda z, x, r: np.zeros(z.shape[0]))
     with pytest.raises(ParameterError, match="finite actuator forces"):

@@ -9,19 +9,7 @@ import pytest
 from vbikit import config, study
 from vbikit import simulate as sim
 
-#: A three-axle truck (SI units), as tests/test_memory.py's.
-TRUCK3 = """[vehicle]
-model = "truck"
-m_b = 20000.0
-I_b = 90000.0
-axles = [3.0, -1.5, -2.8]
-m_u = [700.0, 900.0, 900.0]
-k_s = [4e5, 1e6, 1e6]
-c_s = [1e4, 2e4, 2e4]
-b_s = 0.0
-k_u = [1.75e6, 3.5e6, 3.5e6]
-c_u = 0.0
-"""
+from test_memory import TRUCK3  # the same truck as the single crossings' tests
 
 VEHICLES = {
     "quarter car": ("", {}),

@@ -17,17 +17,16 @@ import numpy as np
 
 from ..errors import ParameterError
 from .compressed import COutputs, CSteps, Rows
+from .plan import _entries
 
 __all__ = ["run_python_law"]
 
 
 def _dense(rows: Rows, q: np.ndarray, ncols: int) -> np.ndarray:
     """Rows ``q`` of compressed ``rows`` as a dense (q.size, ncols) matrix."""
-    lo, hi = rows.start[q], rows.end[q]
-    cnt = hi - lo
-    take = np.repeat(lo - np.r_[0, np.cumsum(cnt)[:-1]], cnt) + np.arange(int(cnt.sum()))
+    ptr, idx, val = _entries(rows, q)
     out = np.zeros((q.size, ncols))
-    out[np.repeat(np.arange(q.size), cnt), rows.idx[take]] = rows.val[take]
+    out[np.repeat(np.arange(q.size), np.diff(ptr)), idx] = val
     return out
 
 

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .actuator import _limit
+from .actuator import Act, _limit
 from .kernels import case_finish, case_state0, case_y
 
 __all__ = ["Estimator", "ideal", "run_estimator_actuated"]
@@ -84,8 +84,6 @@ def ideal(nt: int):
     -------
     actuator.Act
     """
-    from .actuator import Act
-
     return Act(a=0.0, rate=-1.0, sample=np.ones(nt, dtype=np.bool_), delay=0)
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -165,8 +165,7 @@ class Plan:
         rows : system.OutputMap
             Its rows (``C`` (e - a, ny, nz), ``D_r``, ``d_0``, ``D_c``), the same numbers as the plan's.
         """
-        ny = len(self.outputs.names)
-        idx = None if sel is None or list(sel) == list(range(ny)) else list(sel)
+        idx = self._row_selection(sel)
         if size is None:
             size = self._output_block_size()
         for a in range(0, self.nt, size):
@@ -176,6 +175,10 @@ class Plan:
                 yield a, e, _rows_of(replace(o, C=o.C[a:e], D_r=o.D_r[a:e], d_0=o.d_0[a:e], D_c=None), idx)
             else:
                 yield a, e, self._lazy_block(a, e, idx)
+
+    def _row_selection(self, sel):
+        """The output rows ``sel`` as :meth:`_lazy_block` takes them: None for every row in order."""
+        return None if sel is None or list(sel) == list(range(len(self.outputs.names))) else list(sel)
 
     def _output_block_size(self) -> int:
         """Time points per block of output rows made from a plan without them (:data:`OUTPUT_BLOCK_BYTES`)."""

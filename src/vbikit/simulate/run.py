@@ -118,20 +118,27 @@ def _simulate_callable(plan: Plan, E: np.ndarray, fn, store, outputs) -> Results
         Fn = force(P + wk * Fn, k + 1)
         z = P + wk * Fn
         F = Fn
-    ny = len(names)
-    s_sum, s_sq = np.zeros((2, ny, B)), np.zeros((2, ny, B))
-    s_min, s_max = np.full((2, ny, B), np.inf), np.full((2, ny, B), -np.inf)
-    s_neg, s_pow = np.zeros((2, ny, B), dtype=np.int64), np.zeros((2, 2, B))
-    window_stats(Y, Record(win=plan.on_bridge.astype(np.bool_), store=np.full(ny, -1, dtype=np.int64), i_act=i_act,
-                           i_vel=i_vel),
-                 Accumulators(hist=np.zeros((0, B, nt)), s_sum=s_sum, s_sq=s_sq, s_min=s_min, s_max=s_max, s_neg=s_neg,
-                              s_pow=s_pow, sat=np.zeros(B, dtype=np.int64), road_ok=np.zeros(B)))
-    stats = Statistics(sum=s_sum, sumsq=s_sq, min=s_min, max=s_max, neg=s_neg,
-                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=s_pow)
-    _warn_if_diverging(names, s_min, s_max)
+    acc = _window_accumulators(plan, Y, i_act, i_vel)
+    stats = Statistics(sum=acc.s_sum, sumsq=acc.s_sq, min=acc.s_min, max=acc.s_max, neg=acc.s_neg,
+                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=acc.s_pow)
+    _warn_if_diverging(names, acc.s_min, acc.s_max)
     return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units,
                    histories={s_: Y[names.index(s_)].copy() for s_ in stored}, stats=stats,
                    saturated=np.zeros(B, dtype=np.int64), dt=plan.dt)
+
+
+def _window_accumulators(plan: Plan, Y: np.ndarray, i_act: int = -1, i_vel: int = -1) -> Accumulators:
+    """Window statistics of whole histories ``Y`` (ny, B, nt) made in Python (the callable controllers' loops),
+    as the kernels accumulate them (:func:`~vbikit.simulate.kernels.window_stats`; the power of the output
+    pair ``i_act``, ``i_vel`` if there is one)."""
+    ny, B, nt = Y.shape
+    acc = Accumulators(hist=np.zeros((0, B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
+                       s_min=np.full((2, ny, B), np.inf), s_max=np.full((2, ny, B), -np.inf),
+                       s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
+                       sat=np.zeros(B, dtype=np.int64), road_ok=np.zeros(B))
+    window_stats(Y, Record(win=plan.on_bridge.astype(np.bool_), store=np.full(ny, -1, dtype=np.int64), i_act=i_act,
+                           i_vel=i_vel), acc)
+    return acc
 
 
 def _lanes(b: int, widths: tuple = LANE_WIDTHS) -> tuple:
@@ -231,12 +238,8 @@ def simulate(  # noqa: C901 - one dispatch over every kind of controller
             raise ParameterError("feedback must be a system.Feedback, a callable F_a = f(z, x_c, r_c), or None")
         _check_road(E_all)
         return _simulate_callable(plan, E_all, feedback, store, outputs)
-    Bc = 1 if feedback is None else feedback.batch
-    Br = E_all.shape[2]
-    if Br != Bc and 1 not in (Br, Bc):
-        raise ParameterError(f"road batch ({Br}) and controller batch ({Bc}) must match or be 1")
-    B = max(Br, Bc)
-    if Br == 1 and B > 1:
+    B = _batch(E_all, 1 if feedback is None else feedback.batch)
+    if E_all.shape[2] == 1 and B > 1:
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, (plan.nt, 2, B)))
     Kg, kidx, kw, has_fb, flim = _gain_table(plan, feedback, B)
     sel, names, units, stored, store_idx, i_act, i_vel = _outputs_of_run(plan.outputs, outputs, store)
@@ -344,7 +347,7 @@ def _simulate_states(plan: Plan, E: np.ndarray, g: Gains, sel, names, units, sto
     oz, zF = _state_rows(nt, nz), np.zeros(nz + 1)
     ny = len(names)
     Y = np.empty((ny, 1, nt))
-    idx = None if list(sel) == list(range(len(plan.outputs.names))) else list(sel)
+    idx = plan._row_selection(sel)
     size = plan._output_block_size()
 
     def outputs_at(a, e, om, Z):
@@ -399,12 +402,8 @@ def _simulate_general(plan: Plan, road, feedback, store, chunk: int, workers: in
     if feedback is not None and callable(feedback) and not _is_law(feedback):
         return _simulate_callable_general(plan, road, feedback, store, outputs, workers)
     E_all = _road_inputs_general(plan, road, workers)
-    Bc = 1 if feedback is None else feedback.batch
-    Br = E_all.shape[2]
-    if Br != Bc and 1 not in (Br, Bc):
-        raise ParameterError(f"road batch ({Br}) and controller batch ({Bc}) must match or be 1")
-    B = max(Br, Bc)
-    if Br == 1 and B > 1:
+    B = _batch(E_all, 1 if feedback is None else feedback.batch)
+    if E_all.shape[2] == 1 and B > 1:
         E_all = np.ascontiguousarray(np.broadcast_to(E_all, E_all.shape[:2] + (B,)))
     plain = (type(feedback) is Feedback  # a linear state feedback, ideal actuator: the lane kernel serves its batches
              and (feedback.actuator is None or feedback.actuator.ideal))
@@ -455,27 +454,16 @@ def _simulate_callable_general(plan: Plan, road, fn, store, outputs, workers: in
     E = _road_inputs_general(plan, road, workers)
     Y = callables.run_python_law(_compressed_steps(plan), _compressed_outputs(plan, sel), E, plan.x_c, fn)
     ny, B, nt = Y.shape
-    acc = Accumulators(hist=np.zeros((0, B, nt)), s_sum=np.zeros((2, ny, B)), s_sq=np.zeros((2, ny, B)),
-                       s_min=np.full((2, ny, B), np.inf), s_max=np.full((2, ny, B), -np.inf),
-                       s_neg=np.zeros((2, ny, B), dtype=np.int64), s_pow=np.zeros((2, 2, B)),
-                       sat=np.zeros(B, dtype=np.int64), road_ok=np.zeros(B))
-    window_stats(Y, Record(win=plan.on_bridge.astype(np.bool_), store=np.full(ny, -1, dtype=np.int64), i_act=-1,
-                           i_vel=-1), acc)
+    acc = _window_accumulators(plan, Y)
     rec = _general_record(plan, names, store_idx)
     pw = sum((Y[a] * Y[v] for a, v in zip(rec.p_act, rec.p_vel)), np.zeros((B, nt)))  # actuator power, W
     for w, steps in enumerate((rec.win, np.ones(nt, dtype=bool))):
         acc.s_pow[w, 0] = pw[:, steps].sum(axis=1)
         acc.s_pow[w, 1] = np.abs(pw[:, steps]).sum(axis=1)
-    stats = Statistics(sum=acc.s_sum, sumsq=acc.s_sq, min=acc.s_min, max=acc.s_max, neg=acc.s_neg,
-                       count=np.array([plan.on_bridge.sum(), nt], dtype=float), power=acc.s_pow)
-    _warn_if_diverging(names, acc.s_min, acc.s_max)
-    vm = plan.system.vehicle
-    tires = [j for j in range(vm.n_wheels) if vm.wheels[j] is not None]
-    wheel_names = tuple(numbered("airborne_share", j + 1, len(tires)) if vm.wheels[j] is not None else ""
-                        for j in range(vm.n_wheels))
-    return Results(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units,
-                   histories={s_: Y[names.index(s_)].copy() for s_ in stored}, stats=stats, saturated=acc.sat,
-                   dt=plan.dt, wheel_names=wheel_names)
+    hist = Y[[names.index(s_) for s_ in stored]] if stored else np.zeros((0, B, nt))
+    return _general_results(plan, names, units, stored, GAccumulators(
+        hist=hist, s_sum=acc.s_sum, s_sq=acc.s_sq, s_min=acc.s_min, s_max=acc.s_max, s_neg=acc.s_neg,
+        s_pow=acc.s_pow, sat=acc.sat, air=np.zeros((2, plan.system.vehicle.n_wheels, B), dtype=np.int64)))
 
 
 def _general_accumulators(ns: int, ny: int, nw: int, B: int, nt: int) -> GAccumulators:
@@ -609,6 +597,7 @@ def _case_results(plan: Plan, names, units, stored, acc: Accumulators) -> Result
 
 
 def _batch(E: np.ndarray, Bc: int) -> int:
+    """The batch of road inputs ``E`` (nt, 2 n_w, Br) under a controller batch ``Bc``: they match or one is 1."""
     Br = E.shape[2]
     if Br != Bc and 1 not in (Br, Bc):
         raise ParameterError(f"road batch ({Br}) and controller batch ({Bc}) must match or be 1")
