@@ -23,6 +23,7 @@ run: $(STAMP)
 	$(VENV)/bin/vbikit paper --out results/paper
 
 test: $(TSTAMP)
+	$(PY) -m vbikit.simulate.warm
 	$(PY) -m pytest -q -n auto
 
 lint: $(TSTAMP)

@@ -4,7 +4,7 @@ used only after its self-check, and a failed check falls back to the portable ke
 
 Measured on numba 0.68.1 / llvmlite 0.50.0: every history, statistic and saturation count of the
 portable kernel equals the SIMD kernel's exactly (100 LQR cases with saturation, three plans, block
-widths 8, 16 and 32, padded last blocks).
+widths 8, 16 and 32, padded last blocks; the SIMD kernel runs 16 lanes since 2026-12-25).
 """
 
 from __future__ import annotations
@@ -44,11 +44,11 @@ def _same(a: simulate.Results, b: simulate.Results):
         np.testing.assert_array_equal(a.stats[key], b.stats[key], err_msg=key)
 
 
-@pytest.mark.parametrize("B, chunk", [(9, 256), (16, 256), (41, 256), (41, 7), (2, 256)])
+@pytest.mark.parametrize("B, chunk", [(9, 256), (16, 256), (41, 256), (41, 13), (2, 256)])
 def test_portable_kernel_is_bit_identical_to_simd(cases, B, chunk):
-    """Forced portable kernel against the SIMD kernel: blocks of 8, 16 and 32 lanes, full and padded."""
+    """Forced portable kernel against the SIMD kernel (16 lanes): portable blocks of 16 and 64 lanes, full and padded."""
     p, fb, E = cases
-    assert kernels.simd_status(8).ok, kernels.simd_status(8).reason
+    assert kernels.simd_status(16).ok, kernels.simd_status(16).reason
     fbB = replace(fb, K=fb.K[:B], h=fb.h[:B], K_off=fb.K_off[:B], h_off=fb.h_off[:B])
     for feedback in (None, fbB):
         simd = simulate.simulate(p, E[:, :, :B], feedback, chunk=chunk, workers=1, kernel="simd")
@@ -62,15 +62,15 @@ def test_portable_kernel_is_bit_identical_to_simd(cases, B, chunk):
 def test_self_check_exercises_feedback_saturation_and_padding():
     """The self-check problem runs every branch the SIMD kernel has: feedback, clipping, a padded last
     block, stored and unstored outputs, both windows; and a one-ulp change of one result fails it."""
-    st, oy, g, rec, E, B = kernels._check_problem(8)
+    st, oy, g, rec, E, B = kernels._check_problem(16)
     assert B % 8 != 0 and g.active and g.limit > 0
     acc = kernels._accumulators(B, oy.C.shape[1], 2, E.shape[0])
-    kernels.run_blocks(st, oy, g, rec, E, 1, acc, (0.0,) * 8)
+    kernels.run_blocks(st, oy, g, rec, E, 1, acc, (0.0,) * 16)
     assert 0 < np.count_nonzero(acc.sat) and np.all(np.isfinite(acc.s_sq))
     assert not np.array_equal(acc.s_sum[0], acc.s_sum[1])  # the record leaves the bridge window
     assert np.all(acc.hist[:, :, -1] != 0.0)
     # the SIMD kernel matches the case-by-case reference of the check, and so does the portable one
-    assert kernels.simd_status(8).ok
+    assert kernels.simd_status(16).ok
     ref = kernels._accumulators(B, oy.C.shape[1], 2, E.shape[0])
     Y = np.zeros((oy.C.shape[1], B, E.shape[0]))
     kernels.run_cases(st, oy, g._replace(table=np.ascontiguousarray(g.table[:, :, 1:1 + B])),
@@ -85,7 +85,7 @@ def test_failed_self_check_falls_back_to_portable(cases, monkeypatch):
     """A SIMD kernel that differs in one bit is detected at first use: "auto" runs the portable kernel
     (same numbers as before), "simd" is a one-line error."""
     p, fb, E = cases
-    ref = simulate.simulate(p, E[:, :, :20], None, kernel="portable", workers=1)
+    ref = simulate.simulate(p, E[:, :, :41], None, kernel="portable", workers=1)
     good = _simd.run_blocks
 
     def off_by_one_ulp(st, oy, g, rec, E, lo, acc, lanes):
@@ -95,15 +95,15 @@ def test_failed_self_check_falls_back_to_portable(cases, monkeypatch):
     monkeypatch.setattr(_simd, "run_blocks", off_by_one_ulp)
     kernels.simd_status.cache_clear()
     try:
-        status = kernels.simd_status(32)
+        status = kernels.simd_status(16)
         assert not status.ok and "s_sq" in status.reason
-        _same(simulate.simulate(p, E[:, :, :20], None, kernel="auto", workers=1), ref)
+        _same(simulate.simulate(p, E[:, :, :41], None, kernel="auto", workers=1), ref)
         with pytest.raises(ParameterError, match="kernel 'simd' cannot run"):
-            simulate.simulate(p, E[:, :, :20], None, kernel="simd", workers=1)
+            simulate.simulate(p, E[:, :, :41], None, kernel="simd", workers=1)
     finally:
         monkeypatch.undo()
         kernels.simd_status.cache_clear()
-    assert kernels.simd_status(32).ok
+    assert kernels.simd_status(16).ok
 
 
 def test_bad_kernel_name(cases):

@@ -38,8 +38,10 @@ SMALL_BATCH = 2
 
 
 #: Block widths of the SIMD-lane batch kernel (a chunk runs in blocks of the narrowest that holds it,
-#: else of the widest). Wider blocks have more independent sums to hide the latency of an addition.
-LANE_WIDTHS = (8, 16, 32)
+#: else of the widest). One width: each is a compilation of its own (5-7 s of CPU), and 16 lanes are as
+#: fast as the best of 8, 16 and 32 from 20 cases up (quarter-car LQR, 100 cases 17.2 ms against 24.9 with
+#: 32 lanes, 1,000 cases 150 against 185) and at most 1 ms slower below (8 cases 6.0 against 5.1 ms).
+LANE_WIDTHS = (16,)
 
 
 #: Block widths of the portable batch kernel: its loops over a block's cases are vectorised by numba's
