@@ -24,7 +24,7 @@ run: $(STAMP)
 
 test: $(TSTAMP)
 	$(PY) -m vbikit.simulate.warm
-	$(PY) -m pytest -q -n auto
+	$(PY) -m pytest -q -n auto --dist worksteal
 
 lint: $(TSTAMP)
 	$(VENV)/bin/ruff check src tests benchmarks

@@ -43,6 +43,7 @@ from .bridge import (
 )
 from .bridge import modes as bridge_modes
 from .errors import ParameterError, check_positive
+from .motion import SpeedProfile, WheelMotion
 from .vehicle import G, QuarterCar, VehicleMatrices
 
 __all__ = [
@@ -105,9 +106,15 @@ class CoupledSystem:
     vehicle : vehicle.VehicleMatrices
         The vehicle's linear model (``W`` included when gravity is on).
     speed : float
-        Vehicle speed ``v``, m/s.
+        Vehicle speed ``v``, m/s (at t = 0 if the vehicles change speed).
     C_b : ndarray, shape (N, N)
         Modal damping matrix of the support dashpots plus structural damping (docs/model.md ``C^b``).
+    speeds : ndarray (n_w,), optional
+        Speed of every contact point (several vehicles), m/s (at t = 0 with ``motion``).
+    x_start : float, optional
+        Front contact point of the first vehicle at t = 0, m (several vehicles).
+    motion : motion.WheelMotion, optional
+        Vehicles that brake, accelerate or stop (docs/model.md §23); None: every vehicle at constant speed.
     """
 
     modes: Modes
@@ -116,6 +123,7 @@ class CoupledSystem:
     C_b: np.ndarray
     speeds: np.ndarray | None = None
     x_start: float | None = None
+    motion: WheelMotion | None = None
 
     @property
     def wheel_speeds(self) -> np.ndarray:
@@ -125,7 +133,7 @@ class CoupledSystem:
     @property
     def single(self) -> bool:
         """One contact point and at most one actuator: the form the fast kernels run."""
-        return self.vehicle.single and self.speeds is None
+        return self.vehicle.single and self.speeds is None and self.motion is None
 
     def wheel_positions(self, t, x_start: float = 0.0) -> np.ndarray:
         """Position of every contact point at times ``t``, m, shape (len(t), n_w).
@@ -145,7 +153,30 @@ class CoupledSystem:
         ndarray (len(t), n_w)
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.motion is not None:
+            return self.motion.kinematics(t, x_start, self.vehicle.offsets)[0]
         return x_start + self.vehicle.offsets[None, :] + self.wheel_speeds[None, :] * t[:, None]
+
+    def wheel_kinematics(self, t, x_start: float = 0.0):
+        """Position, speed and acceleration of every contact point at times ``t``.
+
+        Parameters
+        ----------
+        t : array_like
+            Times, s.
+        x_start : float
+            Position of the front contact point at ``t = 0``, m.
+
+        Returns
+        -------
+        X, V, A : ndarray (len(t), n_w)
+            m, m/s, m/s^2 (``V`` the constant speeds and ``A`` zero without ``motion``).
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.motion is not None:
+            return self.motion.kinematics(t, x_start, self.vehicle.offsets)
+        X = self.wheel_positions(t, x_start)
+        return X, np.broadcast_to(self.wheel_speeds, X.shape).copy(), np.zeros(X.shape)
 
     @property
     def n_modes(self) -> int:
@@ -210,15 +241,21 @@ class Placed:
     x_start : float
         Position of its front contact point at ``t = 0``, m.
     speed : float
-        Its speed, m/s (> 0).
+        Its speed, m/s (> 0; with ``motion`` its speed at t = 0, which ``motion`` sets).
+    motion : motion.SpeedProfile, optional
+        Its speed history (braking, accelerating, stopping; docs/model.md §23); None: constant ``speed``.
     """
 
     vehicle: object
     x_start: float
     speed: float
+    motion: SpeedProfile | None = None
 
     def __post_init__(self):
-        check_positive("vehicles.speed", self.speed, "m/s")
+        if self.motion is not None and not isinstance(self.motion, SpeedProfile):
+            raise ParameterError(f"vehicles.motion must be a motion.SpeedProfile; got {type(self.motion).__name__}")
+        if self.motion is None:
+            check_positive("vehicles.speed", self.speed, "m/s")
         if not np.isfinite(self.x_start):
             raise ParameterError(f"vehicles.x_start = {self.x_start!r} m must be a finite number")
 
@@ -286,6 +323,7 @@ def coupled_system(
     g: float = G,
     modes: Modes | None = None,
     fleet=None,
+    motion: SpeedProfile | None = None,
 ) -> CoupledSystem:
     """Assemble the coupled system of a vehicle model crossing ``beam`` at ``speed`` (m/s).
 
@@ -311,6 +349,9 @@ def coupled_system(
         are then not used): their forms are combined block-diagonally
         (:func:`fleet_matrices`), ``speed`` and ``x_start`` of the system are the
         first vehicle's. Vehicles may not overlap at ``t = 0``.
+    motion : motion.SpeedProfile, optional
+        The vehicle's speed history (one vehicle; a fleet's vehicles carry theirs in ``Placed.motion``);
+        a profile of constant speed is the constant-speed crossing at that speed, the same numbers.
 
     Returns
     -------
@@ -332,12 +373,31 @@ def coupled_system(
                                          f"[{b0:g}, {b1:g}] m and [{a0:g}, {a1:g}] m): move x_start apart")
         x0 = fleet[0].x_start
         vm = fleet_matrices([(f, p.x_start - x0) for p, f in zip(fleet, forms)])
-        speeds = np.concatenate([np.full(f.n_wheels, float(p.speed)) for p, f in zip(fleet, forms)])
-        return CoupledSystem(modes=modes, vehicle=vm, speed=float(fleet[0].speed), C_b=damping_matrix(modes),
-                             speeds=speeds, x_start=float(x0))
-    speed = check_positive("simulation.speed", speed, "m/s")
+        moving = [None if p.motion is None or p.motion.constant else p.motion for p in fleet]
+        v0 = [float(p.speed) if p.motion is None else p.motion.start_speed(p.x_start) for p in fleet]
+        for i, (p, v) in enumerate(zip(fleet, v0)):
+            if moving[i] is None:
+                check_positive(f"vehicles[{i + 1}].speed", v, "m/s")
+        speeds = np.concatenate([np.full(f.n_wheels, v) for v, f in zip(v0, forms)])
+        wm = None
+        if any(mv is not None for mv in moving):
+            profs = [SpeedProfile(speed=v) if mv is None else mv for mv, v in zip(moving, v0)]
+            wm = WheelMotion(profiles=tuple(pr for pr, f in zip(profs, forms) for _ in range(f.n_wheels)),
+                             fronts=np.concatenate([np.full(f.n_wheels, p.x_start - x0) for p, f in zip(fleet, forms)]))
+        return CoupledSystem(modes=modes, vehicle=vm, speed=v0[0], C_b=damping_matrix(modes),
+                             speeds=speeds, x_start=float(x0), motion=wm)
     vehicle = QuarterCar() if vehicle is None else vehicle
     vm = vehicle.matrices(gravity=gravity, g=g)
+    if motion is not None:
+        if not isinstance(motion, SpeedProfile):
+            raise ParameterError(f"motion must be a motion.SpeedProfile; got {type(motion).__name__}")
+        if not motion.constant:
+            v0 = motion.start_speed(0.0) if motion.points is not None else float(motion.speed)
+            wm = WheelMotion(profiles=(motion,) * vm.n_wheels, fronts=np.zeros(vm.n_wheels))
+            return CoupledSystem(modes=modes, vehicle=vm, speed=v0, C_b=damping_matrix(modes),
+                                 speeds=np.full(vm.n_wheels, v0), motion=wm)
+        speed = motion.start_speed(0.0)
+    speed = check_positive("simulation.speed", speed, "m/s")
     return CoupledSystem(modes=modes, vehicle=vm, speed=speed, C_b=damping_matrix(modes))
 
 
@@ -435,7 +495,7 @@ def wheel_shapes(system: CoupledSystem, X) -> tuple[np.ndarray, np.ndarray]:
     return phi.reshape(G, nw, -1), dphi.reshape(G, nw, -1)
 
 
-def second_order(system: CoupledSystem, x_c, X=None) -> SecondOrder:
+def second_order(system: CoupledSystem, x_c, X=None, V=None) -> SecondOrder:
     """Second-order matrices of paper Eq. (11), one tire term per contact point (docs/model.md §4, §18).
 
     Parameters
@@ -446,6 +506,9 @@ def second_order(system: CoupledSystem, x_c, X=None) -> SecondOrder:
         Positions of the front contact point, m (off the span: the wheel on the rigid road).
     X : ndarray (G, n_w), optional
         Positions of every contact point, m; default ``x_c + offsets`` (one speed).
+    V : ndarray (G, n_w), optional
+        Speed of every contact point at each position, m/s (vehicles that change speed); default the
+        system's constant speeds.
 
     Returns
     -------
@@ -474,6 +537,9 @@ def second_order(system: CoupledSystem, x_c, X=None) -> SecondOrder:
     B_c = np.zeros((Gn, n, nw))
     for j in range(nw):
         phi, dphi, v = phis[:, j], dphis[:, j], float(speeds[j])
+        v1 = v2 = v  # v, and v shaped for the (G, N) and (G, N, N) terms
+        if V is not None:
+            v, v1, v2 = V[:, j], V[:, j, None], V[:, j, None, None]
         if nw == 1:
             f_W[:, :N] = -vm.loads[0] * phi
         else:
@@ -483,15 +549,15 @@ def second_order(system: CoupledSystem, x_c, X=None) -> SecondOrder:
         w = N + vm.wheels[j]
         ku, cu = float(vm.k_u[j]), float(vm.c_u[j])
         C[:, :N, :N] += cu * phi[:, :, None] * phi[:, None, :]
-        K[:, :N, :N] += ku * phi[:, :, None] * phi[:, None, :] + v * cu * phi[:, :, None] * dphi[:, None, :]
+        K[:, :N, :N] += ku * phi[:, :, None] * phi[:, None, :] + v2 * cu * phi[:, :, None] * dphi[:, None, :]
         C[:, :N, w] -= cu * phi
         K[:, :N, w] -= ku * phi
         C[:, w, :N] -= cu * phi
-        K[:, w, :N] -= ku * phi + v * cu * dphi
+        K[:, w, :N] -= ku * phi + v1 * cu * dphi
         C[:, w, w] += cu
         K[:, w, w] += ku
         D_r[:, :N, 2 * j] = -ku * phi
-        D_r[:, :N, 2 * j + 1] = -cu * v * phi
+        D_r[:, :N, 2 * j + 1] = -cu * v1 * phi
         D_r[:, w, 2 * j] = ku
         D_r[:, w, 2 * j + 1] = cu * v
         B_c[:, :N, j] = phi
@@ -527,7 +593,7 @@ class StateSpace:
     B_c: np.ndarray | None = None
 
 
-def state_space(system: CoupledSystem, x_c, X=None) -> StateSpace:
+def state_space(system: CoupledSystem, x_c, X=None, V=None) -> StateSpace:
     """State-space matrices of the coupled system at contact positions ``x_c`` (paper Eq. (12)).
 
     Parameters
@@ -538,13 +604,15 @@ def state_space(system: CoupledSystem, x_c, X=None) -> StateSpace:
         Positions of the front contact point, m.
     X : ndarray (G, n_w), optional
         Positions of every contact point, m (default ``x_c + offsets``).
+    V : ndarray (G, n_w), optional
+        Their speeds, m/s (default the system's constant speeds; :func:`second_order`).
 
     Returns
     -------
     StateSpace
         ``A`` (G, nz, nz), ``B_r`` (G, nz, 2 n_w), ``f`` (G, nz), ``b`` (nz,), ``B`` (nz, m), ``B_c`` (G, nz, n_w).
     """
-    M, C, K, D_r, f_W, b_a, B_a, B_c = second_order(system, x_c, X)
+    M, C, K, D_r, f_W, b_a, B_a, B_c = second_order(system, x_c, X, V)
     n = system.n_dof
     Gn = C.shape[0]
     Minv = np.linalg.inv(M)
@@ -700,7 +768,7 @@ def numbered(base: str, number: int, count: int) -> str:
 
 
 def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None = None, X=None,
-               quantities=None) -> OutputMap:
+               quantities=None, V=None) -> OutputMap:
     """The outputs of docs/model.md (``Y``) and the bridge displacements, at contact positions ``x_c``.
 
     Outputs: ``body_acceleration`` (``u_s''``, and ``pitch_acceleration`` in rad/s^2 for
@@ -737,6 +805,8 @@ def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None =
         Which of ``POSITION_QUANTITIES`` to give at ``positions`` (default all; the
         midspan outputs are always given). Each output costs time in every step of
         every case: ask for the ones you read.
+    V : ndarray (G, n_w), optional
+        Speed of every contact point, m/s (default the system's constant speeds; :func:`second_order`).
 
     Returns
     -------
@@ -749,7 +819,7 @@ def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None =
         if q not in POSITION_QUANTITIES:
             raise ParameterError(f"position quantity {q!r} is unknown; choose among {', '.join(POSITION_QUANTITIES)}")
     if ss is None:
-        ss = state_space(system, x_c, X)
+        ss = state_space(system, x_c, X, V)
     vm = system.vehicle
     N, n, nz = system.n_modes, system.n_dof, system.n_state
     L = system.length
@@ -787,6 +857,9 @@ def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None =
     contact_rows = {}
     for j in range(nw):
         phi, dphi, v = phis[:, j], dphis[:, j], float(speeds[j])
+        v1 = v
+        if V is not None:
+            v, v1 = V[:, j], V[:, j, None]
         W = np.full(Gn, vm.loads[j])
         dcj = np.zeros(nw)
         if vm.wheels[j] is not None:
@@ -799,12 +872,12 @@ def output_map(system: CoupledSystem, x_c, positions=(), ss: StateSpace | None =
             dr[2 * j] = -1.0
             add(numbered("tire_deflection", j + 1, len(tires)), c, dr)
             cf = np.zeros((Gn, nz))
-            cf[:, :N] = -ku * phi - cu * v * dphi
+            cf[:, :N] = -ku * phi - cu * v1 * dphi
             cf[:, w] = ku
             cf[:, n:n + N] = -cu * phi
             cf[:, n + w] = cu
-            drf = np.zeros(ne)
-            drf[2 * j], drf[2 * j + 1] = -ku, -cu * v
+            drf = np.zeros(ne) if V is None else np.zeros((Gn, ne))
+            drf[..., 2 * j], drf[..., 2 * j + 1] = -ku, -cu * v
             dcj[j] = 1.0
             add(numbered("tire_force", j + 1, len(tires)), cf, drf, None, None, None, dcj)
             add(numbered("contact_force", j + 1, nw), -cf, -drf, None, W, None, -dcj)

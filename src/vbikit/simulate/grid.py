@@ -51,7 +51,10 @@ def highest_frequency(system: CoupledSystem, n_max_road: float = 0.0) -> float:
     X = np.stack([np.full(off.size, -1.0), L / 2 + off])  # every wheel off the span; the front one at midspan
     A = state_space(system, np.array([-1.0, L / 2]), X).A
     f_sys = max(float(np.max(np.abs(np.linalg.eigvals(a).imag), initial=0.0)) for a in A) / (2 * math.pi)
-    return max(f_sys, float(np.max(system.wheel_speeds, initial=system.speed)) * n_max_road)
+    v = float(np.max(system.wheel_speeds, initial=system.speed))
+    if system.motion is not None:
+        v = max(v, system.motion.peak_speed())
+    return max(f_sys, v * n_max_road)
 
 
 def steps_per_period(system: CoupledSystem, dt: float, n_max_road: float = 0.0) -> float:
@@ -197,9 +200,36 @@ def time_grid(length: float, speed: float, dt: float, x_start: float = 0.0, t_af
 
 
 def _leave_time(system: CoupledSystem, x_start: float) -> float:
-    """Time (s) at which the last contact point leaves the span (``x_w = L``)."""
+    """Time (s) at which the last contact point leaves the span (``x_w = L``; ``inf`` if one stands before)."""
+    if system.motion is not None:
+        return float(np.max(system.motion.time_at(system.length, x_start, system.vehicle.offsets)))
     x0 = system.wheel_positions([0.0], x_start)[0]
     return float(np.max((system.length - x0) / system.wheel_speeds))
+
+
+#: Time a record runs on after the last vehicle comes to stand for good, at least, s (``prepare(t_end=...)``).
+STAND_RECORD = 5.0
+
+
+def _end_time(system: CoupledSystem, x_start: float, t_after: float, t_end: float | None) -> float:
+    """End of the record, s: ``t_after`` after the last contact point leaves the span, or, when a vehicle stands for
+    good on the span, ``t_end`` (default: the last stop plus ``max(t_after, STAND_RECORD)``); ``t_end`` may shorten
+    a crossing. A vehicle that stands for good before the span never crosses: refused."""
+    leave = _leave_time(system, x_start)
+    if system.motion is not None:
+        enter = system.motion.time_at(0.0, x_start, system.vehicle.offsets)
+        if np.any(np.isinf(enter)):
+            j = int(np.flatnonzero(np.isinf(enter))[0])
+            X = system.motion.kinematics([1e9], x_start, system.vehicle.offsets)[0][0]
+            raise ParameterError(f"contact point {j + 1} stops at x = {X[j]:.6g} m before it reaches the span "
+                                 "and stands there: that vehicle never crosses (less deceleration, a later stop "
+                                 "point, or a finite stand_time with a restart_acceleration)")
+    if math.isinf(leave):
+        if t_end is not None:
+            return float(t_end)
+        return system.motion.stop_time(x_start) + max(t_after, STAND_RECORD)
+    end = leave + t_after
+    return end if t_end is None else min(end, float(t_end))
 
 
 def crossing_window(system: CoupledSystem, t, x_start: float = 0.0) -> np.ndarray:
@@ -217,9 +247,13 @@ def crossing_window(system: CoupledSystem, t, x_start: float = 0.0) -> np.ndarra
     -------
     ndarray (nt,) of bool
     """
+    L = system.length
+    if system.motion is not None:
+        t_in = float(np.min(system.motion.time_at(0.0, x_start, system.vehicle.offsets)))
+        t_out = float(np.max(system.motion.time_at(L, x_start, system.vehicle.offsets)))
+        return (t >= t_in - 1e-12) & (t <= t_out + 1e-12)
     x0 = system.wheel_positions([0.0], x_start)[0]
     v = system.wheel_speeds
-    L = system.length
     t_in = float(np.min(-x0 / v))
     t_out = float(np.max((L - x0) / v))
     tol = 1e-9 * L / float(np.max(v))

@@ -184,6 +184,9 @@ def _road_inputs_general(plan: Plan, road, workers: int = 1) -> np.ndarray:
             r, dr = r[:, None, :], dr[:, None, :]
         if r.ndim != 3 or r.shape[1:] != (nwh, nt) or dr.shape != r.shape:
             raise ParameterError(f"road arrays must have shape (B, {nwh}, {nt}); got {r.shape} and {dr.shape}")
+    elif plan.system.motion is not None:  # vehicles that change speed: the road at each contact point's x(t)
+        r = np.stack([np.asarray(road.elevation(plan.X[:, j]), float).reshape(-1, nt) for j in range(nwh)], axis=1)
+        dr = np.stack([np.asarray(road.slope(plan.X[:, j]), float).reshape(-1, nt) for j in range(nwh)], axis=1)
     else:
         v = plan.system.wheel_speeds
         parts = [road.on_grid(plan.X[0, j], v[j] * plan.dt, nt, workers=workers) for j in range(nwh)]

@@ -13,7 +13,7 @@ from ..errors import ParameterError, check_finite, check_nonnegative, check_posi
 from ..system import CoupledSystem, OutputMap, StateSpace, numbered, output_map, state_space
 from . import compressed
 from .compressed import CContact, COutputs, CSteps
-from .grid import _leave_time, check_dt, crossing_window, default_dt, time_grid
+from .grid import _end_time, _leave_time, check_dt, crossing_window, default_dt, time_grid
 from .kernels import OutputRows, Steps
 
 __all__ = ["Plan", "PlanCache", "general_plan", "prepare"]
@@ -141,6 +141,7 @@ class Plan:
     t_after: float = 1.0
     cache: PlanCache = field(default_factory=PlanCache, repr=False, compare=False)
     X: np.ndarray | None = field(default=None, repr=False)    # (nt, n_w) contact point positions (general plans)
+    V: np.ndarray | None = field(default=None, repr=False)    # (nt, n_w) their speeds, m/s (system.motion only)
     general: CSteps | None = field(default=None, repr=False)  # the compressed steps of a general plan (prepare)
     lift_off: bool = False
     general_outputs: GeneralOutputs | None = field(default=None, repr=False)  # its compressed outputs
@@ -539,6 +540,8 @@ class _StepLayout:
         for j in range(X.shape[1]):
             if wb[j] >= 0:
                 coupled[:, wb[j]] |= on_step[:, j]
+        if system.motion is not None:  # a vehicle's own step off the span depends on its speed (c_u v r'): all coupled
+            coupled[:] = True
         self.patterns, self.pattern = np.unique(coupled, axis=0, return_inverse=True)
         self.pattern = self.pattern.reshape(-1)
         self.dofs = [np.concatenate([np.arange(N)] + [N + self.blocks[i] for i in np.flatnonzero(p)]).astype(np.int64)
@@ -612,7 +615,7 @@ def _compress_outputs(om: OutputMap, tires, tf_rows):
             TFe)
 
 
-def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantities=None) -> Plan:
+def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantities=None, t_end=None) -> Plan:
     """:func:`prepare` for any vehicle set (several contact points, speeds or actuators) or with lift-off.
 
     The step and output maps are kept compressed (:mod:`.compressed`), built block by block of time
@@ -622,11 +625,16 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     if np.max(x0) >= L:
         raise ParameterError(f"a contact point starts at x = {np.max(x0):g} m, at or beyond the end of the span "
                              f"({L:g} m): that vehicle never reaches the span")
-    t_end = _leave_time(system, x_start) + t_after
+    t_end = _end_time(system, x_start, t_after, t_end)
     nt = int(math.floor(t_end / dt + 1e-9)) + 1
     t = np.arange(nt) * dt
-    x_c = x_start + system.speed * t
-    X = system.wheel_positions(t, x_start)
+    V = None
+    if system.motion is None:
+        x_c = x_start + system.speed * t
+        X = system.wheel_positions(t, x_start)
+    else:  # vehicles that change speed: every position from the exact kinematics (docs/model.md §23)
+        X, V, _ = system.wheel_kinematics(t, x_start)
+        x_c = X[:, 0].copy()
     on_bridge = crossing_window(system, t, x_start)
     nz = system.n_state
     n = nz // 2
@@ -636,6 +644,8 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     ne = 2 * nw
     on_any = np.any((X >= 0.0) & (X <= L), axis=1)
     same = ~on_any[:-1] & ~on_any[1:]
+    if V is not None:  # off the span a step still depends on the speeds (the road's c_u v r')
+        same[:] = False
     steps = np.flatnonzero(~same)
     if same.any():
         steps = np.r_[steps, np.flatnonzero(same)[0]]
@@ -656,10 +666,11 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     for a in range(0, nt, PREPARE_BLOCK):
         e = min(a + PREPARE_BLOCK, nt)
         e1 = min(e + 1, nt)
-        ss = state_space(system, x_c[a:e1], X[a:e1])
+        ss = state_space(system, x_c[a:e1], X[a:e1], None if V is None else V[a:e1])
         k = e - a
         om = output_map(system, x_c[a:e], positions, X=X[a:e], quantities=quantities,
-                        ss=StateSpace(A=ss.A[:k], B_r=ss.B_r[:k], f=ss.f[:k], b=ss.b, B=ss.B, B_c=ss.B_c[:k]))
+                        ss=StateSpace(A=ss.A[:k], B_r=ss.B_r[:k], f=ss.f[:k], b=ss.b, B=ss.B, B_c=ss.B_c[:k]),
+                        V=None if V is None else V[a:e])
         if names is None:
             names, units, d_a, D_a = om.names, om.units, om.d_a, om.D_a
             tf_rows = {j: om.names.index(numbered("tire_force", j + 1, len(tires))) for j in tires}
@@ -689,8 +700,8 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     return Plan(system=system, dt=dt, t=t, x_c=x_c, on_bridge=on_bridge, outputs=out, T_unique=np.zeros((0, n, nz)),
                 Gr_unique=np.zeros((0, n, 2 * ne)), Fs_unique=np.zeros((0, n)), w_unique=np.zeros((0, n)),
                 step_row=rows.astype(np.int64), z0_road=s0[:, 0].copy() if nw else np.zeros(nz), x_start=x_start,
-                t_after=t_after, X=X, general=st, lift_off=lift_off, general_outputs=outs, positions=tuple(positions),
-                position_quantities=None if quantities is None else tuple(quantities))
+                t_after=t_after, X=X, V=V, general=st, lift_off=lift_off, general_outputs=outs,
+                positions=tuple(positions), position_quantities=None if quantities is None else tuple(quantities))
 
 
 def prepare(
@@ -704,6 +715,7 @@ def prepare(
     lift_off: bool = False,
     position_quantities=None,
     lazy_outputs: bool = False,
+    t_end: float | None = None,
 ) -> Plan:
     """Discretise a crossing once; the plan serves any number of cases.
 
@@ -750,6 +762,10 @@ def prepare(
         84 MiB for every step of a 100 m crossing with 20 modes), and :attr:`Plan.steps` solves them
         all when another run asks. Plans of several contact points or lift-off keep their rows
         compressed anyway (the flag is ignored).
+    t_end : float, optional
+        End of the record, s, when a vehicle comes to stand for good (``system.motion``; default: the
+        last stop plus ``max(t_after, 5 s)``); otherwise the record ends ``t_after`` after the last
+        contact point leaves the span and ``t_end`` may only shorten it.
 
     Returns
     -------
@@ -766,8 +782,10 @@ def prepare(
         raise ParameterError(f"simulation.x_start = {x_start!r} m must be < the span length {L:g} m")
     if explicit:  # the default passes by construction (default_dt already solved the eigenvalues)
         check_dt(system, dt, n_max_road, strict=strict)
+    if t_end is not None:
+        t_end = check_positive("simulation.t_end", t_end, "s")
     if lift_off or not system.single:
-        return _prepare_general(system, dt, x_start, t_after, positions, bool(lift_off), position_quantities)
+        return _prepare_general(system, dt, x_start, t_after, positions, bool(lift_off), position_quantities, t_end)
     pq = None if position_quantities is None else tuple(position_quantities)
     t, x_c = time_grid(L, v, dt, x_start, t_after)
     nt = t.size

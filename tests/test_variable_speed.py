@@ -1,0 +1,155 @@
+"""Vehicles that brake, accelerate and stop (vbikit.motion, docs/model.md §23): the exact kinematics, a
+decelerating moving force against its modal equations integrated independently, a quarter car that stops
+on the deck and settles to the static deflection, constant-speed runs unchanged, bad input refused."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from vbikit import bridge, control, motion, road, simulate, system, vehicle
+from vbikit.errors import ParameterError
+
+
+def test_kinematics_of_braking_stopping_and_a_profile_are_exact():
+    """x(t), v(t), a(t) against the closed forms of uniform deceleration and of v^2 linear in x."""
+    p = motion.SpeedProfile(speed=20.0, acceleration=-4.0, stand_time=2.0, restart_acceleration=1.0)
+    t = np.array([0.0, 1.0, 5.0, 6.0, 7.0, 9.0])
+    x, v, a = motion._evaluate(p.segments(-10.0), t)
+    np.testing.assert_allclose(x[:3], -10.0 + 20.0 * t[:3] - 2.0 * t[:3] ** 2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v[:3], [20.0, 16.0, 0.0], atol=1e-12)
+    assert x[3] == x[2] == 40.0 and v[3] == 0.0  # stands from t = 5 to t = 7
+    np.testing.assert_allclose(x[5], 40.0 + 0.5 * 1.0 * 2.0**2, atol=1e-12)
+    np.testing.assert_allclose(v[5], 2.0, atol=1e-12)
+    np.testing.assert_array_equal(a, [-4.0, -4.0, 0.0, 0.0, 1.0, 1.0])
+    # a profile: 20 m/s at x = 0, 10 m/s at x = 30 (a = (100 - 400) / 60 = -5 m/s^2), then constant
+    q = motion.SpeedProfile(points=[[0.0, 20.0], [30.0, 10.0]])
+    segs = q.segments(-20.0)
+    assert segs[0] == (0.0, -20.0, 20.0, 0.0) and segs[1][1:] == (0.0, 20.0, -5.0)
+    tq = np.linspace(0.0, 6.0, 61)
+    xq, vq, _ = motion._evaluate(segs, tq)
+    on = (xq >= 0.0) & (xq <= 30.0)
+    np.testing.assert_allclose(vq[on] ** 2, 400.0 - 10.0 * xq[on], rtol=1e-12)  # v^2 linear in x
+    assert q.start_speed(15.0) == pytest.approx(math.sqrt(400.0 - 150.0))
+    # the time a position is reached inverts the motion
+    for xt in (-5.0, 0.0, 12.5, 29.0, 45.0):
+        tt = motion._time_at(segs, xt)
+        assert motion._evaluate(segs, np.array([tt]))[0][0] == pytest.approx(xt, abs=1e-9)
+
+
+def _modal_reference(s, x_start, prof, t, P):
+    """The moving force's modal equations q'' + C_b q' + Omega^2 q = -P phi(x(t)) by DOP853."""
+    segs = prof.segments(x_start)
+    L = s.length
+
+    def rhs(tt, y):
+        n = s.n_modes
+        x = motion._evaluate(segs, np.array([tt]))[0][0]
+        phi = s.modes.phi(np.array([x]))[:, 0] if 0.0 <= x <= L else np.zeros(n)
+        return np.r_[y[n:], -s.C_b @ y[n:] - s.modes.omega**2 * y[:n] - P * phi]
+
+    sol = solve_ivp(rhs, (t[0], t[-1]), np.zeros(2 * s.n_modes), method="DOP853", t_eval=t, rtol=1e-11,
+                    atol=1e-14, max_step=2e-3)
+    return s.modes.phi(np.array([L / 2]))[:, 0] @ sol.y[:s.n_modes]
+
+
+def test_a_decelerating_moving_force_agrees_with_its_modal_equations():
+    """Issue 24's closed form: a moving force braking uniformly (x = x0 + v0 t + a t^2 / 2) on a simply
+    supported beam; the midspan displacement of the loop against DOP853 on the modal equations, to 1e-6 of its
+    peak (the trapezoidal rule's error at dt = 1e-4 s is about (omega dt)^2 / 12 = 3e-7 of the response)."""
+    beam = bridge.Beam.rectangular(30.0, 5.0, 1.2, 2500.0, 3e10, *bridge.support_preset("simply-supported"), 0.02)
+    force = vehicle.MovingForce(P=1e5)
+    prof = motion.SpeedProfile(speed=25.0, acceleration=-6.0)
+    s = system.coupled_system(beam, force, n_modes=3, motion=prof)
+    plan = simulate.prepare(s, 1e-4, x_start=0.0, t_after=0.5)
+    res = simulate.simulate(plan, None, None, outputs=["bridge_midspan_displacement"])
+    w = res.histories["bridge_midspan_displacement"][0]
+    ref = _modal_reference(s, 0.0, prof, plan.t, force.P)
+    peak = float(np.max(np.abs(ref)))
+    assert peak > 1e-3
+    assert float(np.max(np.abs(w - ref))) < 1e-6 * peak, float(np.max(np.abs(w - ref))) / peak
+    # braking from 25 m/s at 6 m/s^2 over 30 m: it leaves at t = (25 - sqrt(625 - 360)) / 6
+    t_leave = (25.0 - math.sqrt(625.0 - 360.0)) / 6.0
+    assert plan.t[-1] == pytest.approx(t_leave + 0.5, abs=1e-4)
+    assert plan.on_bridge.sum() == pytest.approx(t_leave / 1e-4, abs=2)
+
+
+def test_a_quarter_car_that_stops_on_the_deck_settles_to_the_static_deflection():
+    """A quarter car braking to a stand at midspan: the deck settles to the static deflection under the car's
+    weight (the modal static solution sum_i phi_i(L/2)^2 W / omega_i^2 of the model, and the exact beam within
+    the modal truncation), the body stops moving."""
+    beam = bridge.Beam.rectangular(30.0, 5.0, 1.2, 2500.0, 3e10, *bridge.support_preset("simply-supported"), 0.05)
+    qc = vehicle.QuarterCar()
+    W = float(np.sum(qc.matrices().loads))
+    v0, x0 = 15.0, -5.0
+    a = -v0**2 / (2 * (15.0 - x0))  # stops at x = 15 m (midspan)
+    s = system.coupled_system(beam, qc, n_modes=6, motion=motion.SpeedProfile(speed=v0, acceleration=a))
+    plan = simulate.prepare(s, 1e-3, x_start=x0, t_end=25.0)
+    res = simulate.simulate(plan, None, None, outputs=["bridge_midspan_displacement", "body_acceleration"])
+    w = res.histories["bridge_midspan_displacement"][0]
+    assert plan.x_c[-1] == pytest.approx(15.0, abs=1e-9)
+    phi = s.modes.phi(np.array([15.0]))[:, 0]
+    w_modal = -W * float(np.sum(phi**2 / s.modes.omega**2))
+    assert w[-1] == pytest.approx(w_modal, rel=2e-3)
+    w_exact = W * float(bridge.static_influence(beam, "displacement", [15.0], [15.0])[0, 0])
+    assert w[-1] == pytest.approx(w_exact, rel=2e-3)  # measured 7e-4 (6 modes)
+    acc = res.histories["body_acceleration"][0]
+    k_stop = int(np.searchsorted(plan.t, -v0 / a))
+    early = float(np.max(np.abs(acc[k_stop:k_stop + 2000])))
+    late = float(np.max(np.abs(acc[-2000:])))
+    assert late < 1e-3 * early
+
+
+@pytest.mark.parametrize("prof", [motion.SpeedProfile(speed=20.0, acceleration=0.0),
+                                  motion.SpeedProfile(points=[[0.0, 20.0], [40.0, 20.0]])])
+def test_a_constant_speed_profile_is_the_constant_speed_crossing(prof):
+    """Acceleration 0 (or a profile of one speed) takes the constant-speed path: the same numbers, bit for bit."""
+    beam = bridge.paper_beam()
+    a = system.coupled_system(beam, vehicle.QuarterCar(), speed=20.0, n_modes=3)
+    b = system.coupled_system(beam, vehicle.QuarterCar(), n_modes=3, motion=prof)
+    assert b.motion is None and b.speed == 20.0
+    E = road.harmonic_profiles(road.RoadSpec(road_class="C", n_harmonics=200), seeds=[3])
+    ra = simulate.simulate(simulate.prepare(a, 1e-3), E, control.LQR().feedback(simulate.prepare(a, 1e-3)))
+    pb = simulate.prepare(b, 1e-3)
+    rb = simulate.simulate(pb, E, control.LQR().feedback(pb))
+    for name in ra.histories:
+        np.testing.assert_array_equal(ra.histories[name], rb.histories[name])
+
+
+def test_a_braking_convoy_runs_under_lqr_with_the_exact_wheel_positions():
+    """Two half cars, the second braking to a stand on the deck: every contact point follows its vehicle's
+    kinematics exactly, and an LQR-controlled crossing on a rough road stays bounded."""
+    beam = bridge.paper_beam()
+    fleet = [system.Placed(vehicle.HalfCar(), 0.0, 20.0),
+             system.Placed(vehicle.HalfCar(), -30.0, 20.0, motion=motion.SpeedProfile(speed=20.0, acceleration=-5.0))]
+    s = system.coupled_system(beam, fleet=fleet, n_modes=3)
+    plan = simulate.prepare(s, 1e-3, t_end=8.0)
+    off = s.vehicle.offsets
+    t = plan.t
+    x2 = -30.0 + 20.0 * np.minimum(t, 4.0) - 2.5 * np.minimum(t, 4.0) ** 2  # stands at x = 10 m from t = 4 s
+    np.testing.assert_allclose(plan.X[:, 0], 20.0 * t, atol=1e-9)
+    np.testing.assert_allclose(plan.X[:, 2], x2, atol=1e-9)
+    np.testing.assert_allclose(plan.X[:, 3], x2 + off[3] - off[2], atol=1e-9)
+    assert plan.t[-1] == pytest.approx(8.0, abs=1e-3)  # a vehicle stands on the span: the record ends at t_end
+    E = road.harmonic_profiles(road.RoadSpec(road_class="B", n_harmonics=200), seeds=[1])
+    res = simulate.simulate(plan, E, control.MultiLQR(weights=(1e8, 1.96e8, 1e10, 1e12), design="vehicle")
+                            .feedback(plan), store=False)
+    assert all(np.all(np.isfinite(v)) for v in res.stats.max)
+
+
+def test_bad_profiles_are_one_line_errors():
+    with pytest.raises(ParameterError, match="positions must increase"):
+        motion.SpeedProfile(points=[[0.0, 20.0], [0.0, 10.0]])
+    with pytest.raises(ParameterError, match="must be >= 0"):
+        motion.SpeedProfile(points=[[0.0, 20.0], [10.0, -1.0]])
+    with pytest.raises(ParameterError, match="speed = -3"):
+        motion.SpeedProfile(speed=-3.0)
+    with pytest.raises(ParameterError, match="not both"):
+        motion.SpeedProfile(speed=10.0, points=[[0.0, 10.0]])
+    s = system.coupled_system(bridge.paper_beam(), vehicle.QuarterCar(), n_modes=2,
+                              motion=motion.SpeedProfile(speed=10.0, acceleration=-5.0))
+    with pytest.raises(ParameterError, match="before it reaches the span.*never crosses"):
+        simulate.prepare(s, 1e-3, x_start=-20.0)  # stops after 10 m, at x = -10 m
