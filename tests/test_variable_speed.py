@@ -153,3 +153,35 @@ def test_bad_profiles_are_one_line_errors():
                               motion=motion.SpeedProfile(speed=10.0, acceleration=-5.0))
     with pytest.raises(ParameterError, match="before it reaches the span.*never crosses"):
         simulate.prepare(s, 1e-3, x_start=-20.0)  # stops after 10 m, at x = -10 m
+
+
+def test_a_braking_half_car_reaches_the_static_pitch_of_its_braking_moment():
+    """Issue 24's closed form: on the rigid road (a flat approach), a half car braking at -3 m/s^2 settles to
+    the static pitch of M = m_b a h_cg against its suspension and tires in series,
+    theta = M (k_f + k_r) / ((k_f + k_r)(k_f a^2 + k_r b^2) - (k_f a - k_r b)^2), nose down."""
+    hc = vehicle.HalfCar()
+    M = hc.m_b * -3.0 * hc.h_cg
+    kf, kr = (ks * ku / (ks + ku) for ks, ku in zip(hc.k_s, hc.k_u))
+    a, b = hc.axles[0], -hc.axles[1]
+    theta = M * (kf + kr) / ((kf + kr) * (kf * a * a + kr * b * b) - (kf * a - kr * b) ** 2)
+    prof = motion.SpeedProfile(points=[[-300.0, 40.0], [-50.0, 10.0]])  # a = (100 - 1600) / 500 = -3 m/s^2
+    s = system.coupled_system(bridge.paper_beam(), hc, n_modes=2, motion=prof)
+    plan = simulate.prepare(s, 1e-3, x_start=-300.0)
+    res = simulate.simulate(plan, None, None, outputs=["pitch_acceleration", "suspension_travel_1",
+                                                       "suspension_travel_2"])
+    k = int(np.searchsorted(plan.t, 9.5))  # braking ends at t = 10 s
+    # the pitch from the suspension travels: D_i = z_b + a_i theta - u_i; the tire deflections take the rest
+    d1 = res.histories["suspension_travel_1"][0, k]
+    d2 = res.histories["suspension_travel_2"][0, k]
+    ks_f, ks_r = hc.k_s
+    # series springs: the axle force F_i = k_s,i D_i = k_u,i (u_i - r), so theta = (x_f - x_r) / (a + b) with
+    # x_i = D_i (1 + k_s,i / k_u,i) the body point's displacement
+    xf = d1 * (1 + ks_f / hc.k_u[0])
+    xr = d2 * (1 + ks_r / hc.k_u[1])
+    assert theta < 0.0  # braking pitches the nose down
+    assert (xf - xr) / (a + b) == pytest.approx(theta, rel=1e-3)
+    # h_cg = 0 switches it off
+    s0 = system.coupled_system(bridge.paper_beam(), vehicle.HalfCar(h_cg=0.0), n_modes=2, motion=prof)
+    p0 = simulate.prepare(s0, 1e-3, x_start=-300.0)
+    r0 = simulate.simulate(p0, None, None, outputs=["suspension_travel_1"])
+    assert float(np.max(np.abs(r0.histories["suspension_travel_1"][0, :k]))) < 1e-12

@@ -194,7 +194,7 @@ def test_three_plus_two_tractor_trailer():
 def test_scalar_and_list_per_axle_values():
     v = vehicle.HalfCar(m_u=[40, 45], k_s=20000, c_u=0)
     assert v.m_u == (40.0, 45.0) and v.k_s == (20000.0, 20000.0) and isinstance(v.axles, tuple)
-    assert vehicle.vehicle_keys("half-car") == ("m_b", "I_b", "axles", "m_u", "k_s", "c_s", "b_s", "k_u", "c_u")
+    assert vehicle.vehicle_keys("half-car") == ("m_b", "I_b", "axles", "m_u", "k_s", "c_s", "b_s", "k_u", "c_u", "h_cg")
     assert vehicle.vehicle_keys("truck") == vehicle.vehicle_keys("half-car")
     assert {"M", "C", "K", "wheels", "gravity", "suspension_wheel"} <= set(vehicle.vehicle_keys("generic"))
 

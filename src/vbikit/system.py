@@ -279,6 +279,7 @@ def fleet_matrices(parts) -> VehicleMatrices:
     M, C, K = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
     m = sum(vm.actuators.shape[1] for vm, _ in parts)
     act = np.zeros((n, m))
+    lon = np.zeros((n, sum(vm.n_wheels for vm, _ in parts)))
     wheels, offsets, k_u, c_u, loads, accs, sus, sus_w, names = [], [], [], [], [], [], [], [], []
     o = a = w0 = 0
     for iv, (vm, dx) in enumerate(parts):
@@ -286,6 +287,7 @@ def fleet_matrices(parts) -> VehicleMatrices:
         sl = slice(o, o + nv)
         M[sl, sl], C[sl, sl], K[sl, sl] = vm.M, vm.C, vm.K
         act[sl, a:a + vm.actuators.shape[1]] = vm.actuators
+        lon[sl, w0:w0 + vm.n_wheels] = vm.longitudinal
         wheels += [None if w is None else o + w for w in vm.wheels]
         offsets += list(dx + vm.offsets)
         k_u += list(vm.k_u)
@@ -310,7 +312,7 @@ def fleet_matrices(parts) -> VehicleMatrices:
     return VehicleMatrices(M=M, C=C, K=K, wheels=tuple(wheels), offsets=np.array(offsets), k_u=np.array(k_u),
                            c_u=np.array(c_u), actuators=act, loads=np.array(loads), accelerations=tuple(accs),
                            suspensions=np.array(sus).reshape(len(sus), n), suspension_wheel=tuple(sus_w),
-                           dof_names=tuple(names))
+                           dof_names=tuple(names), longitudinal=lon)
 
 
 def coupled_system(
@@ -495,7 +497,7 @@ def wheel_shapes(system: CoupledSystem, X) -> tuple[np.ndarray, np.ndarray]:
     return phi.reshape(G, nw, -1), dphi.reshape(G, nw, -1)
 
 
-def second_order(system: CoupledSystem, x_c, X=None, V=None) -> SecondOrder:
+def second_order(system: CoupledSystem, x_c, X=None, V=None, A=None) -> SecondOrder:
     """Second-order matrices of paper Eq. (11), one tire term per contact point (docs/model.md §4, §18).
 
     Parameters
@@ -509,6 +511,9 @@ def second_order(system: CoupledSystem, x_c, X=None, V=None) -> SecondOrder:
     V : ndarray (G, n_w), optional
         Speed of every contact point at each position, m/s (vehicles that change speed); default the
         system's constant speeds.
+    A : ndarray (G, n_w), optional
+        Their longitudinal accelerations, m/s^2: the bodies' pitch moments ``m_b a h_cg`` join ``f_W``
+        (``vehicle.longitudinal``; docs/model.md §23). Default none.
 
     Returns
     -------
@@ -562,6 +567,8 @@ def second_order(system: CoupledSystem, x_c, X=None, V=None) -> SecondOrder:
         D_r[:, w, 2 * j + 1] = cu * v
         B_c[:, :N, j] = phi
         B_c[:, w, j] = -1.0
+    if A is not None and np.any(vm.longitudinal):
+        f_W[:, N:] += np.asarray(A, dtype=float).reshape(Gn, nw) @ vm.longitudinal.T
     B_a = np.zeros((n, vm.actuators.shape[1]))
     B_a[N:] = vm.actuators
     b_a = B_a[:, 0].copy() if B_a.shape[1] else np.zeros(n)
@@ -593,7 +600,7 @@ class StateSpace:
     B_c: np.ndarray | None = None
 
 
-def state_space(system: CoupledSystem, x_c, X=None, V=None) -> StateSpace:
+def state_space(system: CoupledSystem, x_c, X=None, V=None, A=None) -> StateSpace:
     """State-space matrices of the coupled system at contact positions ``x_c`` (paper Eq. (12)).
 
     Parameters
@@ -604,15 +611,15 @@ def state_space(system: CoupledSystem, x_c, X=None, V=None) -> StateSpace:
         Positions of the front contact point, m.
     X : ndarray (G, n_w), optional
         Positions of every contact point, m (default ``x_c + offsets``).
-    V : ndarray (G, n_w), optional
-        Their speeds, m/s (default the system's constant speeds; :func:`second_order`).
+    V, A : ndarray (G, n_w), optional
+        Their speeds (m/s) and accelerations (m/s^2) (default constant speeds; :func:`second_order`).
 
     Returns
     -------
     StateSpace
         ``A`` (G, nz, nz), ``B_r`` (G, nz, 2 n_w), ``f`` (G, nz), ``b`` (nz,), ``B`` (nz, m), ``B_c`` (G, nz, n_w).
     """
-    M, C, K, D_r, f_W, b_a, B_a, B_c = second_order(system, x_c, X, V)
+    M, C, K, D_r, f_W, b_a, B_a, B_c = second_order(system, x_c, X, V, A)
     n = system.n_dof
     Gn = C.shape[0]
     Minv = np.linalg.inv(M)

@@ -81,6 +81,10 @@ class VehicleMatrices:
     suspension_wheel : tuple of int, length n_s
         The contact point of each suspension (for the output numbering).
     dof_names : tuple of str
+    longitudinal : ndarray, shape (n_v, n_w), optional
+        Generalised force on each degree of freedom per m/s^2 of longitudinal acceleration of each contact
+        point's vehicle (N or N m per m/s^2; docs/model.md §23): the pitch moment ``m_b a h_cg`` of a braking
+        or accelerating body, in the column of its vehicle's front contact point. Zeros by default.
     """
 
     M: np.ndarray
@@ -96,9 +100,15 @@ class VehicleMatrices:
     suspensions: np.ndarray
     suspension_wheel: tuple
     dof_names: tuple[str, ...]
+    longitudinal: np.ndarray | None = None
 
     def __post_init__(self):
         n, nw = self.M.shape[0], len(self.wheels)
+        lo = np.zeros((n, nw)) if self.longitudinal is None else np.asarray(self.longitudinal, dtype=float)
+        if lo.shape != (n, nw):
+            raise ParameterError(f"vehicle longitudinal must have shape ({n}, {nw}) (degrees of freedom, contact "
+                                 f"points); got {lo.shape}")
+        object.__setattr__(self, "longitudinal", lo)
         for name in ("offsets", "k_u", "c_u", "loads"):
             a = np.asarray(getattr(self, name), dtype=float).reshape(-1)
             if a.shape != (nw,):
@@ -492,14 +502,16 @@ def _check_static_loads(obj, where: str) -> None:
                              "the centre of gravity lies between the first and the last")
 
 
-def _rigid_bodies(bodies, axle_body, axle_pos, axle, L, names, x_axle, accelerations, gravity, g):
+def _rigid_bodies(bodies, axle_body, axle_pos, axle, L, names, x_axle, accelerations, gravity, g, h_cg=None):
     """The general form of rigid bodies on axles (half car, truck, tractor-trailer; docs/model.md §17).
 
     Full coordinates ``q = [z_1, theta_1, ..., z_B, theta_B, u_1..u_n]`` (bounce at the centre of
     gravity, pitch nose up, axle displacements); the model's coordinates ``p`` with ``q = L p``
     (``L`` the identity without a hinge). Suspension deflection ``D_i = z_b + a_i theta_b - u_i``,
     rows ``T_q``; with ``T = T_q L``: ``M = L^T diag(m, I, m_u) L + T^T diag(b_s) T``,
-    ``C = T^T diag(c_s) T``, ``K = T^T diag(k_s) T``; actuator i along row i of ``T``.
+    ``C = T^T diag(c_s) T``, ``K = T^T diag(k_s) T``; actuator i along row i of ``T``. A longitudinal
+    acceleration ``a`` pitches body ``b`` by the moment ``m_b a h_cg,b`` (``h_cg`` its centre of gravity's
+    height above the road, m; the generalised force ``L^T`` of it: docs/model.md §23).
     """
     B, n = len(bodies), len(axle_pos)
     nq = 2 * B + n
@@ -519,10 +531,15 @@ def _rigid_bodies(bodies, axle_body, axle_pos, axle, L, names, x_axle, accelerat
     k_u = np.asarray(axle["k_u"], dtype=float)
     loads = static_wheel_loads(K, wheels, k_u, weight, g) if gravity else np.zeros(n)
     x = np.asarray(x_axle, dtype=float)
+    lq = np.zeros(nq)
+    for b, h in enumerate(np.zeros(B) if h_cg is None else h_cg):
+        lq[2 * b + 1] = bodies[b][0] * float(h)  # the pitch moment m_b a h_cg per unit a
+    lon = np.zeros((L.shape[1], n))
+    lon[:, 0] = L.T @ lq
     return VehicleMatrices(
         M=M, C=C, K=K, wheels=wheels, offsets=x - x[0], k_u=k_u, c_u=np.asarray(axle["c_u"], dtype=float),
         actuators=T.T.copy(), loads=loads, accelerations=accelerations, suspensions=T,
-        suspension_wheel=tuple(range(n)), dof_names=names)
+        suspension_wheel=tuple(range(n)), dof_names=names, longitudinal=lon)
 
 
 @dataclass(frozen=True)
@@ -558,6 +575,10 @@ class HalfCar:
         Per axle, front to rear: unsprung mass (kg), suspension spring (N/m), damper (N s/m),
         inerter inertance (kg), tire spring (N/m) and tire damper (N s/m). TOML lists are
         converted to tuples.
+    h_cg : float
+        Height of the body's centre of gravity above the road, m (>= 0): braking at ``a`` pitches the
+        body by ``m_b a h_cg`` (docs/model.md §23); 0 switches it off. Li et al. give none: 0.5 m, a
+        typical passenger car's.
     """
 
     m_b: float = 690.0
@@ -569,13 +590,14 @@ class HalfCar:
     b_s: tuple = (0.0, 0.0)
     k_u: tuple = (200000.0, 200000.0)
     c_u: tuple = (0.0, 0.0)
+    h_cg: float = 0.5
 
-    _units = {"m_b": "kg", "I_b": "kg m^2"}
+    _units = {"m_b": "kg", "I_b": "kg m^2", "h_cg": "m"}
     #: Allowed number of axles (min, max or None).
     _n_axles = (2, None)
 
     def __post_init__(self):
-        _validate(self, positive=("m_b", "I_b"))
+        _validate(self, positive=("m_b", "I_b"), nonnegative=("h_cg",))
         a = _positions("axles", self.axles, *self._n_axles)
         object.__setattr__(self, "axles", a)
         _axle_parameters(self, len(a))
@@ -601,7 +623,8 @@ class HalfCar:
         return _rigid_bodies(
             bodies=[(self.m_b, self.I_b)], axle_body=[0] * n, axle_pos=self.axles, axle=axle,
             L=np.eye(2 + n), names=names, x_axle=self.axles,
-            accelerations=(("body_acceleration", 0), ("pitch_acceleration", 1)), gravity=gravity, g=g)
+            accelerations=(("body_acceleration", 0), ("pitch_acceleration", 1)), gravity=gravity, g=g,
+            h_cg=[self.h_cg])
 
 
 @dataclass(frozen=True)
@@ -618,8 +641,9 @@ class Truck(HalfCar):
 
     Parameters
     ----------
-    m_b, I_b, axles, m_u, k_s, c_s, b_s, k_u, c_u
-        As :class:`HalfCar` (kg, kg m^2, m, kg, N/m, N s/m, kg, N/m, N s/m); 2 or 3 axles.
+    m_b, I_b, axles, m_u, k_s, c_s, b_s, k_u, c_u, h_cg
+        As :class:`HalfCar` (kg, kg m^2, m, kg, N/m, N s/m, kg, N/m, N s/m, m); 2 or 3 axles. VBI-2D gives
+        no centre-of-gravity height: ``h_cg`` = 1.5 m, a typical loaded two-axle truck's.
     """
 
     m_b: float = 10500.0
@@ -631,6 +655,7 @@ class Truck(HalfCar):
     b_s: tuple = (0.0, 0.0)
     k_u: tuple = (1.75e6, 1.75e6)
     c_u: tuple = (0.0, 0.0)
+    h_cg: float = 1.5
 
     _n_axles = (2, 3)
 
@@ -683,6 +708,10 @@ class TractorTrailer:
     m_u, k_s, c_s, b_s, k_u, c_u : tuple of float (or one number for all axles)
         Per axle, tractor's then trailer's, front to rear: unsprung mass (kg), suspension spring
         (N/m), damper (N s/m), inerter (kg), tire spring (N/m) and damper (N s/m).
+    h_cg : tuple of float
+        Heights of the tractor's and the trailer's centres of gravity above the road, m (>= 0): braking at
+        ``a`` pitches each body by ``m a h_cg`` (each body braked by its own axles: the hinge carries no
+        longitudinal force; docs/model.md §23). VBI-2D gives none: 1.2 and 1.8 m, typical values.
     """
 
     m_tractor: float = 4500.0
@@ -699,11 +728,17 @@ class TractorTrailer:
     b_s: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
     k_u: tuple = (1.75e6, 3.5e6, 3.5e6, 3.5e6, 3.5e6)
     c_u: tuple = (1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4)
+    h_cg: tuple = (1.2, 1.8)
 
     _units = {"m_tractor": "kg", "I_tractor": "kg m^2", "m_trailer": "kg", "I_trailer": "kg m^2"}
 
     def __post_init__(self):
         _validate(self, positive=("m_tractor", "I_tractor", "m_trailer", "I_trailer"))
+        h = _floats("h_cg", self.h_cg, 2)
+        if min(h) < 0.0:
+            raise ParameterError(f"vehicle.h_cg = {list(h)} m must be >= 0 (heights of the tractor's and the "
+                                 "trailer's centres of gravity)")
+        object.__setattr__(self, "h_cg", h)
         for name in ("hinge_tractor", "hinge_trailer"):
             object.__setattr__(self, name, check_finite(f"vehicle.{name}", getattr(self, name)))
         ta = _positions("tractor_axles", self.tractor_axles, 2)
@@ -767,7 +802,7 @@ class TractorTrailer:
             names=names, x_axle=self._x_axles(),
             accelerations=(("body_acceleration", 0), ("pitch_acceleration", 1),
                            ("body_acceleration", L[2].copy()), ("pitch_acceleration", 2)),
-            gravity=gravity, g=g)
+            gravity=gravity, g=g, h_cg=self.h_cg)
 
 
 def _matrix(name: str, value) -> np.ndarray:

@@ -146,6 +146,10 @@ def preview_gains(system: CoupledSystem, weights, order: int = 4, method: str = 
     nw, m = vm.n_wheels, vm.actuators.shape[1]
     if nw < 2 or system.speeds is not None and np.any(system.speeds != system.speed):
         raise ParameterError("wheelbase preview needs one vehicle at one speed with two or more contact points")
+    if system.motion is not None:  # its filter delays the front road by the wheelbase at one speed
+        raise ParameterError("wheelbase preview of a vehicle that changes speed is not available yet (its delay "
+                             "chain holds the front road for wheelbase / speed at one speed): use an LQR without "
+                             "preview, or a constant speed")
     _, kinds = cost_outputs(system)
     Wy = _check_multi_weights(weights, kinds, weighting)
     Wn = Wy / Wy[:, :1]

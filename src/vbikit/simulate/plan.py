@@ -628,12 +628,12 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     t_end = _end_time(system, x_start, t_after, t_end)
     nt = int(math.floor(t_end / dt + 1e-9)) + 1
     t = np.arange(nt) * dt
-    V = None
+    V = Acc = None
     if system.motion is None:
         x_c = x_start + system.speed * t
         X = system.wheel_positions(t, x_start)
     else:  # vehicles that change speed: every position from the exact kinematics (docs/model.md §23)
-        X, V, _ = system.wheel_kinematics(t, x_start)
+        X, V, Acc = system.wheel_kinematics(t, x_start)
         x_c = X[:, 0].copy()
     on_bridge = crossing_window(system, t, x_start)
     nz = system.n_state
@@ -666,7 +666,7 @@ def _prepare_general(system, dt, x_start, t_after, positions, lift_off, quantiti
     for a in range(0, nt, PREPARE_BLOCK):
         e = min(a + PREPARE_BLOCK, nt)
         e1 = min(e + 1, nt)
-        ss = state_space(system, x_c[a:e1], X[a:e1], None if V is None else V[a:e1])
+        ss = state_space(system, x_c[a:e1], X[a:e1], None if V is None else V[a:e1], None if V is None else Acc[a:e1])
         k = e - a
         om = output_map(system, x_c[a:e], positions, X=X[a:e], quantities=quantities,
                         ss=StateSpace(A=ss.A[:k], B_r=ss.B_r[:k], f=ss.f[:k], b=ss.b, B=ss.B, B_c=ss.B_c[:k]),
