@@ -20,6 +20,7 @@ $(TSTAMP): pyproject.toml | $(PY)
 	touch $(STAMP) $@
 
 run: $(STAMP)
+	$(PY) -m vbikit.simulate.warm
 	$(VENV)/bin/vbikit paper --out results/paper
 
 test: $(TSTAMP)

@@ -75,7 +75,7 @@ def _run_group(name: str) -> None:
             simulate(plan, roads(w), lqr, store=False, workers=1)
         sky = control.Skyhook(c_sky=3000.0, c_max=3000.0).feedback(plan)
         simulate(plan, roads(1), sky)
-        simulate(plan, roads(16), sky, store=False, workers=1)
+        simulate(plan, roads(16), sky, store=False)  # on the default threads, as a study's chunk runs
         simulate(plan, roads(1), control.Actuated(control.LQR(), system.Actuator(bandwidth=100.0)).feedback(plan))
         simulate(plan, roads(1), control.LQG().feedback(plan))
     elif name == "portable":
@@ -136,14 +136,23 @@ def main(argv=None) -> int:
     jobs = None
     if "--jobs" in args:
         i = args.index("--jobs")
-        jobs = int(args[i + 1])
+        try:
+            jobs = int(args[i + 1])
+            if jobs < 1:
+                raise ValueError
+        except (IndexError, ValueError):
+            print("error: --jobs needs a whole number of processes >= 1", file=sys.stderr)
+            return 2
         del args[i:i + 2]
     groups = tuple(args) or ("loop", "lanes", "one-wheel")
     try:
         t = warm(groups, jobs)
-    except (ValueError, RuntimeError) as e:
+    except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except RuntimeError as e:  # compiling ahead is an optimisation: a run compiles what it needs anyway
+        print(f"warning: {e}; the kernels compile on first use instead", file=sys.stderr)
+        return 0
     print(f"kernels of {', '.join(groups)} compiled into numba's cache in {t:.0f} s")
     return 0
 
