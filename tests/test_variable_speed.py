@@ -101,6 +101,13 @@ def test_a_quarter_car_that_stops_on_the_deck_settles_to_the_static_deflection()
     early = float(np.max(np.abs(acc[k_stop:k_stop + 2000])))
     late = float(np.max(np.abs(acc[-2000:])))
     assert late < 1e-3 * early
+    # ... at the coupled system's damping: the body acceleration's envelope decays at the least damped
+    # eigenvalue's rate of the standing system (real part -0.670 1/s, 0.51 Hz; measured -0.68 from 6 to 14 s)
+    ev = np.linalg.eigvals(system.state_space(s, np.array([15.0]), np.array([[15.0]]), np.array([[0.0]])).A[0])
+    sigma = float(np.max(ev.real[np.abs(ev.imag) > 1e-6]))
+    t = plan.t
+    m6, m14 = (float(np.max(np.abs(acc[(t >= t0) & (t < t0 + 1.0)]))) for t0 in (6.0, 14.0))
+    assert np.log(m14 / m6) / 8.0 == pytest.approx(sigma, rel=0.1)
 
 
 @pytest.mark.parametrize("prof", [motion.SpeedProfile(speed=20.0, acceleration=0.0),
