@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from vbikit import bridge, control, motion, road, simulate, system, vehicle
+from vbikit import bridge, control, metrics, motion, road, simulate, system, vehicle
 from vbikit.errors import ParameterError
 
 
@@ -145,6 +145,11 @@ def test_a_braking_convoy_runs_under_lqr_with_the_exact_wheel_positions():
     res = simulate.simulate(plan, E, control.MultiLQR(weights=(1e8, 1.96e8, 1e10, 1e12), design="vehicle")
                             .feedback(plan), store=False)
     assert all(np.all(np.isfinite(v)) for v in res.stats.max)
+    assert not s.rigid_train  # the vehicles do not keep their spacing: the DAF's static peak over their record
+    daf = metrics.daf(res, s)["bridge_midspan_moment"][0]
+    st = metrics.static_response(s, "bridge_midspan_moment", None, plan.X)
+    assert float(res.stats["max"][0, res.names.index("bridge_midspan_moment"), 0]) / float(st.max()) == daf
+    assert 0.9 < daf < 1.5
 
 
 def test_bad_profiles_are_one_line_errors():

@@ -381,7 +381,7 @@ def _wheel_positions(system, x_c, X=None) -> np.ndarray:
     """Contact point positions (G, n_w) for front positions ``x_c`` (one speed) or as given."""
     if X is not None:
         return np.asarray(X, dtype=float)
-    if system.speeds is not None and np.any(system.speeds != system.speed):
+    if not system.rigid_train:
         raise ParameterError("vehicles at different speeds: give the wheel positions X (system.wheel_positions)")
     x_c = np.atleast_1d(np.asarray(x_c, dtype=float))
     return x_c[:, None] + system.vehicle.offsets[None, :]
@@ -555,7 +555,7 @@ def _static_references(system, names, X=None) -> dict:
 
 def _crossing_positions(results: Results, system):
     """Contact point positions over the record of ``results`` when vehicles run at different speeds, else None."""
-    if system.speeds is None or np.all(system.speeds == system.speed):
+    if system.rigid_train:
         return None
     return system.wheel_positions(results.t, float(results.x_c[0]))
 
@@ -580,7 +580,7 @@ def daf_outputs(system, names) -> list[str]:
         In the order of ``names``.
     """
     X = None
-    if system.speeds is not None and np.any(system.speeds != system.speed):
+    if not system.rigid_train:
         # whether a static response vanishes does not depend on how the vehicles are spaced in time: the
         # vehicles as one rigid train (the DAF itself takes the positions of the record, see daf)
         off = system.vehicle.offsets

@@ -131,6 +131,17 @@ class CoupledSystem:
         return np.full(self.vehicle.n_wheels, self.speed) if self.speeds is None else self.speeds
 
     @property
+    def rigid_train(self) -> bool:
+        """Every contact point keeps its offset from the front one at all times (one speed history for all):
+        positions follow from the front contact point's alone (``x_c + offsets``)."""
+        if self.speeds is not None and np.any(self.speeds != self.speed):
+            return False
+        if self.motion is None:
+            return True
+        first = self.motion.profiles[0]
+        return first.points is None and all(p == first for p in self.motion.profiles)
+
+    @property
     def single(self) -> bool:
         """One contact point and at most one actuator: the form the fast kernels run."""
         return self.vehicle.single and self.speeds is None and self.motion is None
@@ -470,7 +481,7 @@ def _positions(system: CoupledSystem, x_c, X):
     """Contact positions ``x_c`` (G,) and wheel positions ``X`` (G, n_w): ``X`` defaults to ``x_c + s_w``."""
     x_c = np.atleast_1d(np.asarray(x_c, dtype=float))
     if X is None:
-        if system.speeds is not None and np.any(system.speeds != system.speed):
+        if not system.rigid_train:
             raise ParameterError("vehicles at different speeds: give the wheel positions X (system.wheel_positions)")
         X = x_c[:, None] + system.vehicle.offsets[None, :]
     X = np.asarray(X, dtype=float).reshape(x_c.size, system.vehicle.n_wheels)

@@ -147,7 +147,7 @@ def multi_design_model(system: CoupledSystem, x_c, reading: str = "road-aware", 
     if design == "vehicle":  # every contact point on the rigid road (whatever the vehicles' speeds)
         x_c = np.full(x_c.shape, -1.0 - max(0.0, float(vm.offsets.max())))
         X = np.full((x_c.size, vm.n_wheels), -1.0)
-    elif system.speeds is not None and np.any(system.speeds != system.speed):
+    elif not system.rigid_train:
         raise ParameterError("controller.design = 'coupled' places every vehicle on the bridge at once, which "
                              "vehicles at different speeds are not: use controller.design = 'vehicle'")
     ss = state_space(system, x_c, X)
