@@ -1,0 +1,261 @@
+"""Random vibration without Monte Carlo: the exact second-order statistics of a crossing on a random road.
+
+vbikit's road of a class is the random-phase harmonic process of docs/model.md §6,
+``r(x) = sum_i a_i cos(2 pi n_i x + phi_i)`` with ``phi_i`` independent and uniform, ``a_i = sqrt(2 G_d(n_i) dn)``.
+A linear crossing (every controller that is a linear law: passive, LQR, LQG, preview, hook laws in their
+active mode, state-space laws; no lift-off, force or rate limits, no semi-active passivity) responds as
+
+    y(t) = y_0(t) + sum_i a_i [cos(phi_i) Y^c_i(t) - sin(phi_i) Y^s_i(t)]
+
+with ``y_0`` the response on a level road (gravity, the static start) and ``Y^c_i``, ``Y^s_i`` the
+responses to the unit roads ``cos(2 pi n_i x)`` and ``sin(2 pi n_i x)`` under every contact point (each at its
+own x_w(t): the delay between the wheels of one track is exact, and so is a vehicle that changes speed).
+The phases being independent and uniform,
+
+    E[y(t)] = y_0(t),        Var[y(t)] = sum_i (a_i^2 / 2) (Y^c_i(t)^2 + Y^s_i(t)^2)
+
+exactly, transient included (each unit-road crossing starts in static equilibrium on its road, as every
+Monte Carlo crossing does). This is the pseudo-excitation method of Lin and co-workers (Zhang et al., Vehicle
+System Dynamics 48(4), 2010) on vbikit's own time loop: the unit roads are ordinary road inputs of a batch
+of crossings, so both methods share one discretisation and no new compiled loop is needed
+(docs/model.md §24). ``frequencies`` (default the road's own ``n_harmonics``) trades cost for accuracy: a
+coarser midpoint sum over the same band approximates the road's spectrum.
+
+The statistics: the standard deviation history sigma(t) of every output, its mean history, the
+expected on-bridge mean square ``E[mean_window y^2] = mean_window (y_0^2 + sigma^2)``, the standard deviation of
+each output's rate (central differences of the unit responses, the grid's own derivative) and from it the
+expected largest value over the record by Rice's up-crossing rate under the Poisson assumption, and per
+contact point the probability that its contact force turns tensile, ``P(N_w < 0)(t) = Phi(-mu_N / sigma_N)``,
+with its time average over the window (the expected airborne share of the linear model: the number that
+says whether a linear analysis is valid).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import ndtr
+
+from .errors import ParameterError
+from .road import RoadSpec, iso_psd
+
+__all__ = ["ExpectedResponse", "expected", "road_frequencies"]
+
+
+def road_frequencies(spec: RoadSpec, frequencies: int | None = None):
+    """Spatial frequencies ``n_i`` (cycle/m) and the variances ``a_i^2 / 2`` (m^2) of the road's harmonics.
+
+    Parameters
+    ----------
+    spec : road.RoadSpec
+        Class and band.
+    frequencies : int, optional
+        None (default): the standard harmonic road's own ``n_harmonics`` equal bands, midpoints and
+        ``G_d(n_i) dn`` (the statistics are then exact for that road). An integer ``M``: ``M`` bands of equal
+        width in ``log n`` over the same band, each at its geometric centre with its exact share of the
+        spectrum (``int G_d dn`` over the band, 8-point Gauss-Legendre), a cheaper sum of the continuous
+        spectrum (docs/model.md §24: its error measured).
+
+    Returns
+    -------
+    n, var : ndarray (K,)
+    """
+    if frequencies is None:
+        k = spec.n_harmonics
+        dn = (spec.n_max - spec.n_min) / k
+        n = spec.n_min + (np.arange(k) + 0.5) * dn
+        return n, iso_psd(n, spec.road_class) * dn
+    if isinstance(frequencies, bool) or not isinstance(frequencies, (int, np.integer)) or frequencies < 1:
+        raise ParameterError(f"frequencies = {frequencies!r} must be an integer >= 1 (bands of the road's spectrum)")
+    edges = np.geomspace(spec.n_min, spec.n_max, int(frequencies) + 1)
+    xg, wg = np.polynomial.legendre.leggauss(8)
+    lo, hi = edges[:-1, None], edges[1:, None]
+    pts = 0.5 * (hi - lo) * xg[None, :] + 0.5 * (hi + lo)
+    var = np.sum(0.5 * (hi - lo) * wg[None, :] * iso_psd(pts.ravel(), spec.road_class).reshape(pts.shape), axis=1)
+    return np.sqrt(edges[:-1] * edges[1:]), var
+
+
+@dataclass(frozen=True, eq=False)
+class ExpectedResponse:
+    """The second-order statistics of every output of a crossing on a random road (:func:`expected`).
+
+    Attributes
+    ----------
+    t, x_c, on_bridge : ndarray (nt,)
+        Time (s), front contact position (m), the on-bridge window.
+    names, units : tuple of str
+        Output names and units (those of the deterministic crossing).
+    mean, sigma : ndarray (ny, nt)
+        Mean and standard deviation histories (each output's unit).
+    sigma_rate : ndarray (ny, nt)
+        Standard deviation of each output's time derivative (unit per s).
+    wheel_names : tuple of str
+        The contact-force outputs of the contact points with a tire.
+    """
+
+    t: np.ndarray
+    x_c: np.ndarray
+    on_bridge: np.ndarray
+    names: tuple
+    units: tuple
+    mean: np.ndarray
+    sigma: np.ndarray
+    sigma_rate: np.ndarray
+    wheel_names: tuple = ()
+
+    def _row(self, name: str) -> int:
+        if name not in self.names:
+            raise ParameterError(f"output {name!r} is not in the results; they have {', '.join(self.names)}")
+        return self.names.index(name)
+
+    def _window(self, window: str) -> np.ndarray:
+        if window in ("bridge", "on-bridge"):
+            return self.on_bridge
+        if window == "record":
+            return np.ones(self.t.size, dtype=bool)
+        raise ParameterError(f"window = {window!r} must be 'bridge' or 'record'")
+
+    def expected_rms(self, window: str = "bridge") -> dict:
+        """``E[mean over the window of y^2]^(1/2)`` of every output (its unit)."""
+        w = self._window(window)
+        ms = np.mean(self.mean[:, w] ** 2 + self.sigma[:, w] ** 2, axis=1)
+        return dict(zip(self.names, np.sqrt(ms)))
+
+    def expected_peak(self, window: str = "record") -> dict:
+        """Expected largest value of every output over the window (Rice's up-crossing rate of the level ``b``,
+        ``nu(b, t) = sigma_rate / (2 pi sigma) exp(-(b - mean)^2 / (2 sigma^2))``, and under the Poisson
+        assumption ``P(max <= b) = exp(-int nu(b, t) dt)``, so ``E[max] = b_0 + int_{b_0}^inf (1 - P) db`` from
+        ``b_0`` the largest mean). An output without randomness gives its largest mean."""
+        w = self._window(window)
+        dt = float(self.t[1] - self.t[0]) if self.t.size > 1 else 1.0
+        out = {}
+        for i, name in enumerate(self.names):
+            mu, s, sr = self.mean[i, w], self.sigma[i, w], self.sigma_rate[i, w]
+            b0 = float(np.max(mu))
+            top = float(np.max(s))
+            if not top > 0.0:
+                out[name] = b0
+                continue
+            b = b0 + np.linspace(0.0, 10.0 * top, 801)
+            ok = s > 1e-12 * top
+            z = (b[:, None] - mu[None, ok]) / s[None, ok]
+            rate = (sr[ok] / (2.0 * np.pi * s[ok]))[None, :] * np.exp(-0.5 * z * z)
+            p_le = np.exp(-np.sum(rate, axis=1) * dt)
+            out[name] = b0 + float(np.trapezoid(1.0 - p_le, b))
+        return out
+
+    def lift_off_probability(self, window: str = "bridge") -> dict:
+        """Per contact point with a tire, ``P(N_w < 0)`` averaged over the window (the expected airborne share of
+        the linear model); :meth:`lift_off_history` gives it at every time."""
+        w = self._window(window)
+        return {k: float(np.mean(v[w])) for k, v in self.lift_off_history().items()}
+
+    def lift_off_history(self) -> dict:
+        """``P(N_w(t) < 0) = Phi(-mean / sigma)`` at every time, per contact force output."""
+        out = {}
+        for name in self.wheel_names:
+            i = self._row(name)
+            s = self.sigma[i]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                z = np.where(s > 0.0, -self.mean[i] / s, np.where(self.mean[i] < 0.0, np.inf, -np.inf))
+            out[name] = ndtr(z)
+        return out
+
+
+def _unit_roads(plan, n: np.ndarray) -> np.ndarray:
+    """Road inputs (nt, 2 n_w, 2 K) of the unit roads cos(2 pi n_i x), then sin(2 pi n_i x), under every contact
+    point at its x_w(t): elevation and slope."""
+    X = plan.X if plan.X is not None else plan.x_c[:, None]
+    nt, nw = X.shape
+    K = n.size
+    E = np.empty((nt, 2 * nw, 2 * K))
+    w = 2.0 * np.pi * n
+    for j in range(nw):
+        cyc = np.outer(X[:, j], n)
+        cyc -= np.round(cyc)
+        c, s = np.cos(2.0 * np.pi * cyc), np.sin(2.0 * np.pi * cyc)
+        E[:, 2 * j, :K], E[:, 2 * j, K:] = c, s
+        E[:, 2 * j + 1, :K], E[:, 2 * j + 1, K:] = -w * s, w * c
+    return E
+
+
+def _refuse_nonlinear(plan, feedback) -> None:
+    if plan.lift_off:
+        raise ParameterError("method = 'covariance' needs a linear crossing: lift-off makes the tires unilateral "
+                             "(nonlinear); use Monte Carlo over road seeds (vbikit study) instead")
+    fb = feedback
+    limit = getattr(fb, "force_limit", None)
+    if limit is not None and np.any(np.isfinite(np.asarray(limit, dtype=float))):
+        raise ParameterError("method = 'covariance' needs a linear crossing: a force limit clips the actuator "
+                             "(nonlinear); use Monte Carlo over road seeds (vbikit study) instead")
+    act = getattr(fb, "actuator", None)
+    if act is not None and (getattr(act, "rate_limit", None) is not None or getattr(act, "force_limit", None)
+                            is not None):
+        raise ParameterError("method = 'covariance' needs a linear crossing: the actuator's rate or force limit is "
+                             "nonlinear; use Monte Carlo over road seeds (vbikit study) instead")
+    kind = type(fb).__name__
+    if kind in ("DamperFeedback", "PassiveFeedback") or (callable(fb) and not hasattr(fb, "K")
+                                                         and kind not in ("StateSpaceLaw", "PreviewFeedback",
+                                                                          "EstimatorFeedback",
+                                                                          "GeneralEstimatorFeedback")):
+        raise ParameterError("method = 'covariance' needs a linear law: a semi-active damper (or a Python "
+                             "function) is nonlinear; use Monte Carlo over road seeds (vbikit study) instead")
+
+
+def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int | None = None,
+             chunk: int = 128, workers: int | None = None) -> ExpectedResponse:
+    """The exact mean and standard deviation histories of a crossing on a random road (module docstring).
+
+    Parameters
+    ----------
+    plan : simulate.Plan
+        Any plan (one wheel or general; constant or variable speed) without lift-off.
+    road : road.RoadSpec
+        The road's class, band and harmonics (the seed plays no part).
+    feedback : optional
+        A linear law, as :func:`vbikit.simulate.simulate` takes it (no force or rate limits).
+    outputs : sequence of str, optional
+        Outputs (default all the plan's).
+    frequencies : int, optional
+        Number of equal bands of the road's spectrum (default its ``n_harmonics``: exact for the standard
+        harmonic road; fewer: a coarser sum, cheaper).
+    chunk : int
+        Frequencies per batch of crossings (memory: ``2 chunk`` crossings' histories at a time).
+    workers : int, optional
+        Threads of the batch (as :func:`vbikit.simulate.simulate`).
+
+    Returns
+    -------
+    ExpectedResponse
+    """
+    from .simulate import simulate
+
+    if not isinstance(road, RoadSpec):
+        raise ParameterError(f"road = {road!r} must be a road.RoadSpec (class, band, harmonics)")
+    _refuse_nonlinear(plan, feedback)
+    n, var = road_frequencies(road, frequencies)
+    base = simulate(plan, None, feedback, store=True if outputs is None else list(outputs),
+                    outputs=outputs, workers=workers)
+    names = tuple(base.histories)
+    sel = list(base.names).index
+    ny, nt = len(names), plan.nt
+    mean = np.stack([base.histories[k][0] for k in names])
+    s2 = np.zeros((ny, nt))
+    r2 = np.zeros((ny, nt))
+    dt = plan.dt
+    for a in range(0, n.size, max(1, int(chunk))):
+        e = min(a + int(chunk), n.size)
+        amp = np.sqrt(2.0 * var[a:e])  # each harmonic at its own amplitude a_i: physical responses
+        E = _unit_roads(plan, n[a:e]) * np.concatenate([amp, amp])[None, None, :]
+        res = simulate(plan, E, feedback, store=list(names), outputs=outputs, workers=workers)
+        for q, name in enumerate(names):
+            Y = res.histories[name] - mean[q][None, :]  # (2 k, nt): a_i Y^c_i, a_i Y^s_i
+            s2[q] += 0.5 * np.sum(Y * Y, axis=0)
+            D = np.gradient(Y, dt, axis=1)
+            r2[q] += 0.5 * np.sum(D * D, axis=0)
+        del res, E
+    units = tuple(base.units[sel(k)] for k in names)
+    wheels = tuple(k for k in names if k.startswith("contact_force"))
+    return ExpectedResponse(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units, mean=mean,
+                            sigma=np.sqrt(s2), sigma_rate=np.sqrt(r2), wheel_names=wheels)

@@ -1,0 +1,123 @@
+"""Random vibration without Monte Carlo (vbikit.stochastic, docs/model.md §24): the pseudo-excitation statistics
+against a Monte Carlo over the same random-phase harmonic roads, exact scaling with the road's class, the
+cheaper log-band sum, the lift-off probability, and the nonlinear crossings refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vbikit import bridge, control, motion, road, simulate, stochastic, system, vehicle
+from vbikit.errors import ParameterError
+
+OUTS = ["body_acceleration", "suspension_travel", "contact_force", "bridge_midspan_moment"]
+
+
+@pytest.fixture(scope="module")
+def case():
+    qc = system.coupled_system(bridge.paper_beam(), vehicle.QuarterCar(), speed=20.0, n_modes=3)
+    plan = simulate.prepare(qc, 1e-3)
+    return plan, road.RoadSpec(road_class="C", n_harmonics=200), control.LQR().feedback(plan)
+
+
+@pytest.mark.parametrize("controlled", [False, True])
+def test_expected_rms_and_sigma_agree_with_a_monte_carlo_on_the_same_roads(case, controlled):
+    """600 random-phase roads of the same 200 harmonics: the exact expected mean square over the window and
+    the variance at three times lie within 4 standard errors of the Monte Carlo estimates (the method is exact
+    for this road model: what remains is the Monte Carlo's own sampling error)."""
+    plan, spec, lqr = case
+    fb = lqr if controlled else None
+    ex = stochastic.expected(plan, spec, fb, outputs=OUTS)
+    mc = simulate.simulate(plan, road.harmonic_profiles(spec, seeds=range(1000, 1600)), fb, store=OUTS, outputs=OUTS)
+    erms = ex.expected_rms()
+    w = plan.on_bridge
+    for i, k in enumerate(OUTS):
+        Y = mc.histories[k]
+        ms = np.mean(Y[:, w] ** 2, axis=1)
+        se = np.std(ms) / np.sqrt(ms.size)
+        assert abs(erms[k] ** 2 - ms.mean()) < 4 * se, (k, erms[k] ** 2, ms.mean(), se)
+        for t_k in (int(0.25 * plan.nt), int(0.5 * plan.nt), int(0.75 * plan.nt)):
+            d = Y[:, t_k] - ex.mean[i, t_k]
+            v, se_v = np.mean(d**2), np.std(d**2) / np.sqrt(d.size)
+            assert abs(ex.sigma[i, t_k] ** 2 - v) < 4 * se_v, (k, t_k, ex.sigma[i, t_k] ** 2, v, se_v)
+        np.testing.assert_allclose(ex.mean[i], simulate.simulate(plan, None, fb, store=[k], outputs=[k]).histories[k][0])
+
+
+def test_sigma_scales_with_the_square_root_of_the_roads_psd_exactly(case):
+    """Class D has 4 times class C's G_d(n0): every sigma doubles (to rounding)."""
+    plan, spec, lqr = case
+    c = stochastic.expected(plan, spec, lqr, outputs=OUTS)
+    d = stochastic.expected(plan, road.RoadSpec(road_class="D", n_harmonics=200), lqr, outputs=OUTS)
+    np.testing.assert_allclose(d.sigma, 2.0 * c.sigma, rtol=1e-9, atol=1e-12 * float(np.max(c.sigma)))
+    np.testing.assert_array_equal(d.mean, c.mean)
+
+
+def test_the_log_band_sum_approximates_the_standard_road_cheaply(case):
+    """50 log-spaced bands with their exact spectral shares against the standard road's own 1000 harmonics: the
+    vehicle's expected RMS to 1e-3 (measured 3.5e-4 or better on the paper's case), at 1/20 of the crossings."""
+    plan, _, lqr = case
+    spec = road.RoadSpec(road_class="C")  # the standard road: 1000 harmonics (a coarser one has a coarser spectrum)
+    exact = stochastic.expected(plan, spec, lqr, outputs=OUTS).expected_rms()
+    cheap = stochastic.expected(plan, spec, lqr, outputs=OUTS, frequencies=50).expected_rms()
+    for k in ("body_acceleration", "suspension_travel", "contact_force"):
+        assert cheap[k] == pytest.approx(exact[k], rel=1e-3)
+    n, var = stochastic.road_frequencies(spec, 50)
+    _, var0 = stochastic.road_frequencies(spec)
+    # the same road variance: the bands' exact integral of G_d, 0.54 % above the standard road's midpoint sum
+    # (its lowest band, where G_d ~ n^-2 is steepest, is where a midpoint rule falls short)
+    assert n.size == 50 and var.sum() == pytest.approx(var0.sum(), rel=1e-2)
+    g0 = road.ISO_CLASSES["C"]
+    exact_var = g0 * road.N_0**2 * (1 / spec.n_min - 1 / spec.n_max)  # the integral of G_d(n0) (n / n0)^-2
+    assert var.sum() == pytest.approx(exact_var, rel=1e-12)
+
+
+def test_lift_off_probability_matches_the_share_of_tensile_contact_in_a_monte_carlo(case):
+    """The linear model's expected airborne share: P(N < 0) = Phi(-mu / sigma) averaged over the window,
+    against the share of tensile contact-force steps of 600 linear crossings on class D (rough enough to pull)."""
+    plan, _, _ = case
+    spec = road.RoadSpec(road_class="D", n_harmonics=200)
+    ex = stochastic.expected(plan, spec, None, outputs=["contact_force"])
+    p = ex.lift_off_probability()["contact_force"]
+    mc = simulate.simulate(plan, road.harmonic_profiles(spec, seeds=range(600)), None, store=["contact_force"],
+                           outputs=["contact_force"])
+    share = np.mean(mc.histories["contact_force"][:, plan.on_bridge] < 0.0, axis=1)
+    assert 0.005 < p < 0.5
+    assert abs(p - share.mean()) < 4 * np.std(share) / np.sqrt(share.size) + 2e-3
+
+
+def test_expected_peak_exceeds_the_rms_and_bounds_most_crossings(case):
+    plan, spec, lqr = case
+    ex = stochastic.expected(plan, spec, lqr, outputs=["body_acceleration"])
+    peak = ex.expected_peak()["body_acceleration"]
+    mc = simulate.simulate(plan, road.harmonic_profiles(spec, seeds=range(200)), lqr, store=["body_acceleration"],
+                           outputs=["body_acceleration"])
+    mc_peak = np.max(mc.histories["body_acceleration"], axis=1)
+    assert ex.expected_rms("record")["body_acceleration"] < peak
+    assert peak == pytest.approx(float(np.mean(mc_peak)), rel=0.15)  # Rice + Poisson: an approximation
+
+
+def test_a_braking_vehicle_and_a_convoy_run_too():
+    """The unit roads run under each contact point at its own x_w(t): a braking half car (general plan)."""
+    hc = system.coupled_system(bridge.paper_beam(), vehicle.HalfCar(), n_modes=2,
+                               motion=motion.SpeedProfile(speed=20.0, acceleration=-2.0))
+    plan = simulate.prepare(hc, 2e-3)
+    spec = road.RoadSpec(road_class="C", n_harmonics=60)
+    ex = stochastic.expected(plan, spec, None, outputs=["body_acceleration", "pitch_acceleration"])
+    mc = simulate.simulate(plan, road.harmonic_profiles(spec, seeds=range(300)), None, store=["body_acceleration"],
+                           outputs=["body_acceleration"])
+    ms = np.mean(mc.histories["body_acceleration"][:, plan.on_bridge] ** 2, axis=1)
+    assert abs(ex.expected_rms()["body_acceleration"] ** 2 - ms.mean()) < 4 * np.std(ms) / np.sqrt(ms.size)
+
+
+def test_nonlinear_crossings_are_refused_in_one_line(case):
+    plan, spec, _ = case
+    with pytest.raises(ParameterError, match="lift-off.*Monte Carlo"):
+        stochastic.expected(simulate.prepare(plan.system, 1e-3, lift_off=True), spec)
+    with pytest.raises(ParameterError, match="force limit.*Monte Carlo"):
+        stochastic.expected(plan, spec, control.LQR(force_limit=1000.0).feedback(plan))
+    with pytest.raises(ParameterError, match="semi-active damper.*Monte Carlo"):
+        stochastic.expected(plan, spec, control.Skyhook(c_sky=3000.0, c_max=3000.0).feedback(plan))
+    with pytest.raises(ParameterError, match="RoadSpec"):
+        stochastic.expected(plan, "C")
+    with pytest.raises(ParameterError, match="frequencies"):
+        stochastic.road_frequencies(spec, 0)
