@@ -197,3 +197,16 @@ def test_a_braking_half_car_reaches_the_static_pitch_of_its_braking_moment():
     p0 = simulate.prepare(s0, 1e-3, x_start=-300.0)
     r0 = simulate.simulate(p0, None, None, outputs=["suspension_travel_1"])
     assert float(np.max(np.abs(r0.histories["suspension_travel_1"][0, :k]))) < 1e-12
+
+
+def test_t_end_shortens_a_constant_speed_record_on_both_kinds_of_plan():
+    """``t_end`` before the natural end cuts the record: the one-wheel plan and the general plan alike, the same
+    numbers up to it."""
+    s = system.coupled_system(bridge.paper_beam(), vehicle.QuarterCar(), speed=20.0, n_modes=2)
+    full, cut = simulate.prepare(s, 1e-3), simulate.prepare(s, 1e-3, t_end=1.5)
+    assert cut.nt == 1501 and cut.t[-1] == pytest.approx(1.5) and full.nt > cut.nt
+    a = simulate.simulate(full, None, None, outputs=["body_acceleration"]).histories["body_acceleration"][0]
+    b = simulate.simulate(cut, None, None, outputs=["body_acceleration"]).histories["body_acceleration"][0]
+    np.testing.assert_array_equal(a[:cut.nt], b)
+    g = simulate.prepare(s, 1e-3, t_end=1.5, lift_off=True)
+    assert g.nt == 1501

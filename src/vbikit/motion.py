@@ -104,7 +104,18 @@ class SpeedProfile:
         return len({v for _, v in self.points}) == 1
 
     def start_speed(self, x0: float) -> float:
-        """Speed at t = 0 of a vehicle whose front contact point starts at ``x0`` (m), m/s."""
+        """Speed at t = 0 of a vehicle whose front contact point starts at ``x0``.
+
+        Parameters
+        ----------
+        x0 : float
+            Front contact point at t = 0, m.
+
+        Returns
+        -------
+        float
+            m/s (with ``points``: the v^2-linear interpolation at ``x0``).
+        """
         if self.points is None:
             return float(self.speed)
         P = self.points
@@ -270,7 +281,22 @@ class WheelMotion:
         return X, V, A
 
     def time_at(self, xq: float, x_start: float, offsets: np.ndarray) -> np.ndarray:
-        """When each contact point first reaches ``xq`` (m), s (``inf``: never), shape (n_w,)."""
+        """When each contact point first reaches a position.
+
+        Parameters
+        ----------
+        xq : float
+            The position, m.
+        x_start : float
+            First vehicle's front contact point at t = 0, m.
+        offsets : ndarray (n_w,)
+            Contact point offsets from the first vehicle's front contact point, m.
+
+        Returns
+        -------
+        ndarray (n_w,)
+            Times, s (``inf``: never).
+        """
         out = np.empty(len(self.profiles))
         for p, f, js in self._groups():
             segs = p.segments(x_start + f)
@@ -279,7 +305,18 @@ class WheelMotion:
         return out
 
     def stop_time(self, x_start: float) -> float:
-        """The latest time (s) at which a vehicle comes to stand for good (0 if none does)."""
+        """The latest time at which a vehicle comes to stand for good.
+
+        Parameters
+        ----------
+        x_start : float
+            First vehicle's front contact point at t = 0, m.
+
+        Returns
+        -------
+        float
+            s (0 if none does).
+        """
         t = 0.0
         for p, f, _ in self._groups():
             segs = p.segments(x_start + f)
@@ -289,16 +326,12 @@ class WheelMotion:
         return t
 
     def peak_speed(self) -> float:
-        """The highest speed any profile names (its start speed or a point's), m/s: the speed of the time step's
-        road-content check (an open acceleration runs beyond it)."""
-        return max(max([p.speed or 0.0] + [v for _, v in (p.points or ())]) for p in self.profiles)
+        """The highest speed any profile names (its start speed or a point's): the speed of the time step's
+        road-content check (an open acceleration runs beyond it).
 
-    def max_speed(self, t_end: float, x_start: float) -> float:
-        """The highest speed of any vehicle up to ``t_end`` (s), m/s."""
-        best = 0.0
-        for p, f, _ in self._groups():
-            segs = p.segments(x_start + f)
-            for i, (ti, _, vi, ai) in enumerate(segs):
-                te = segs[i + 1][0] if i + 1 < len(segs) else max(t_end, ti)
-                best = max(best, vi, vi + ai * (min(te, max(t_end, ti)) - ti))
-        return best
+        Returns
+        -------
+        float
+            m/s.
+        """
+        return max(max([p.speed or 0.0] + [v for _, v in (p.points or ())]) for p in self.profiles)

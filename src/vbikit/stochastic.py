@@ -42,6 +42,9 @@ from .road import RoadSpec, iso_psd
 
 __all__ = ["ExpectedResponse", "expected", "road_frequencies"]
 
+#: Bytes of unit-road histories held at a time (``expected`` runs its frequencies in chunks within it).
+CHUNK_BYTES = 256 * 2**20
+
 
 def road_frequencies(spec: RoadSpec, frequencies: int | None = None):
     """Spatial frequencies ``n_i`` (cycle/m) and the variances ``a_i^2 / 2`` (m^2) of the road's harmonics.
@@ -117,7 +120,18 @@ class ExpectedResponse:
         raise ParameterError(f"window = {window!r} must be 'bridge' or 'record'")
 
     def expected_rms(self, window: str = "bridge") -> dict:
-        """``E[mean over the window of y^2]^(1/2)`` of every output (its unit)."""
+        """``E[mean over the window of y^2]^(1/2)`` of every output.
+
+        Parameters
+        ----------
+        window : {"bridge", "record"}
+            The on-bridge window or the whole record.
+
+        Returns
+        -------
+        dict
+            Output name -> float (the output's unit).
+        """
         w = self._window(window)
         ms = np.mean(self.mean[:, w] ** 2 + self.sigma[:, w] ** 2, axis=1)
         return dict(zip(self.names, np.sqrt(ms)))
@@ -126,7 +140,18 @@ class ExpectedResponse:
         """Expected largest value of every output over the window (Rice's up-crossing rate of the level ``b``,
         ``nu(b, t) = sigma_rate / (2 pi sigma) exp(-(b - mean)^2 / (2 sigma^2))``, and under the Poisson
         assumption ``P(max <= b) = exp(-int nu(b, t) dt)``, so ``E[max] = b_0 + int_{b_0}^inf (1 - P) db`` from
-        ``b_0`` the largest mean). An output without randomness gives its largest mean."""
+        ``b_0`` the largest mean). An output without randomness gives its largest mean.
+
+        Parameters
+        ----------
+        window : {"record", "bridge"}
+            Where the maximum is taken.
+
+        Returns
+        -------
+        dict
+            Output name -> float (the output's unit).
+        """
         w = self._window(window)
         dt = float(self.t[1] - self.t[0]) if self.t.size > 1 else 1.0
         out = {}
@@ -146,13 +171,30 @@ class ExpectedResponse:
         return out
 
     def lift_off_probability(self, window: str = "bridge") -> dict:
-        """Per contact point with a tire, ``P(N_w < 0)`` averaged over the window (the expected airborne share of
-        the linear model); :meth:`lift_off_history` gives it at every time."""
+        """Per contact force, ``P(N_w < 0)`` averaged over the window (the expected airborne share of the linear
+        model); :meth:`lift_off_history` gives it at every time.
+
+        Parameters
+        ----------
+        window : {"bridge", "record"}
+            The on-bridge window or the whole record.
+
+        Returns
+        -------
+        dict
+            Contact force output name -> probability.
+        """
         w = self._window(window)
         return {k: float(np.mean(v[w])) for k, v in self.lift_off_history().items()}
 
     def lift_off_history(self) -> dict:
-        """``P(N_w(t) < 0) = Phi(-mean / sigma)`` at every time, per contact force output."""
+        """``P(N_w(t) < 0) = Phi(-mean / sigma)`` at every time.
+
+        Returns
+        -------
+        dict
+            Contact force output name -> ndarray (nt,) of probabilities.
+        """
         out = {}
         for name in self.wheel_names:
             i = self._row(name)
@@ -221,7 +263,8 @@ def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int
         Number of equal bands of the road's spectrum (default its ``n_harmonics``: exact for the standard
         harmonic road; fewer: a coarser sum, cheaper).
     chunk : int
-        Frequencies per batch of crossings (memory: ``2 chunk`` crossings' histories at a time).
+        Frequencies per batch of crossings at most (``2 chunk`` crossings' histories at a time, and no more than
+        :data:`CHUNK_BYTES` of them).
     workers : int, optional
         Threads of the batch (as :func:`vbikit.simulate.simulate`).
 
@@ -244,8 +287,9 @@ def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int
     s2 = np.zeros((ny, nt))
     r2 = np.zeros((ny, nt))
     dt = plan.dt
-    for a in range(0, n.size, max(1, int(chunk))):
-        e = min(a + int(chunk), n.size)
+    step = max(1, min(int(chunk), CHUNK_BYTES // (2 * 8 * 2 * ny * nt)))  # the histories and their differences
+    for a in range(0, n.size, step):
+        e = min(a + step, n.size)
         amp = np.sqrt(2.0 * var[a:e])  # each harmonic at its own amplitude a_i: physical responses
         E = _unit_roads(plan, n[a:e]) * np.concatenate([amp, amp])[None, None, :]
         res = simulate(plan, E, feedback, store=list(names), outputs=outputs, workers=workers)

@@ -788,6 +788,9 @@ def prepare(
         return _prepare_general(system, dt, x_start, t_after, positions, bool(lift_off), position_quantities, t_end)
     pq = None if position_quantities is None else tuple(position_quantities)
     t, x_c = time_grid(L, v, dt, x_start, t_after)
+    if t_end is not None and t_end < t[-1]:  # t_end shortens the record (as on a general plan)
+        keep = int(math.floor(t_end / dt + 1e-9)) + 1
+        t, x_c = t[:keep], x_c[:keep]
     nt = t.size
     on_bridge = (x_c >= 0.0) & (x_c <= L + 1e-9 * L)
     nz = system.n_state
