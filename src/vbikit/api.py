@@ -41,7 +41,8 @@ OVERRIDES = {
     "road_class": "road.class", "road_file": "road.file", "n_modes": "bridge.n_modes", "modes": "bridge.n_modes",
     "method": "bridge.method", "controller": "controller.kind", "weights": "controller.weights",
     "reading": "controller.reading", "design": "controller.design", "schedule": "controller.schedule",
-    "force_limit": "controller.force_limit", "r": "controller.r",
+    "force_limit": "controller.force_limit", "r": "controller.r", "t_end": "simulation.t_end",
+    "acceleration": "vehicle.acceleration",  # (or every [[vehicles]] table's: config.acceleration_values)
 }
 
 
@@ -96,7 +97,13 @@ def _with_overrides(s: _config.Scenario, overrides: dict, values: Mapping | None
             raise ConfigError(f"unknown override {name}={v!r}{_config.nearest_key(name, OVERRIDES)}; the overrides "
                               f"are {', '.join(OVERRIDES)}, and any scenario key through "
                               "values={'section.key': value}")
-        if v is not None:
+        if v is None:
+            continue
+        if name == "acceleration":  # the vehicle(s) speed= sets, as the command line's --acceleration
+            over.update(_config.acceleration_values(s, v, "acceleration"))
+        else:
+            if name == "speed":
+                _config.check_speed_override(s, "speed")
             over[OVERRIDES[name]] = list(v) if isinstance(v, (list, tuple, np.ndarray)) else v
     if values is not None:
         if not isinstance(values, Mapping):
@@ -217,7 +224,9 @@ def simulate(scenario=None, *, envelope: int | None = None, values: Mapping | No
         The command line's options by name (:data:`OVERRIDES`): ``speed`` (m/s), ``dt`` (s),
         ``road_class``, ``seed``, ``road_file``, ``n_modes``, ``method``, ``controller``,
         ``weights``, ``reading``, ``design``, ``schedule``, ``force_limit`` (N), ``r``,
-        ``positions`` (m), ``lift_off``.
+        ``positions`` (m), ``lift_off``, ``acceleration`` (m/s^2: the vehicle's, or every
+        ``[[vehicles]]`` table's without its own, :func:`vbikit.config.acceleration_values`),
+        ``t_end`` (s).
 
     Returns
     -------

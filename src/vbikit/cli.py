@@ -71,10 +71,15 @@ def _scenario(args, base=None):
                       ("method", "bridge.method"), ("controller", "controller.kind"),
                       ("weights", "controller.weights"), ("reading", "controller.reading"),
                       ("design", "controller.design"), ("schedule", "controller.schedule"),
-                      ("force_limit", "controller.force_limit"), ("r", "controller.r")]:
+                      ("force_limit", "controller.force_limit"), ("r", "controller.r"),
+                      ("t_end", "simulation.t_end")]:
         v = getattr(args, attr, None)
         if v is not None:
             over[key] = list(v) if isinstance(v, (list, tuple)) else v
+    if getattr(args, "speed", None) is not None:
+        config.check_speed_override(s, "--speed")
+    if getattr(args, "acceleration", None) is not None:  # the vehicle(s) --speed sets, as --speed does
+        over.update(config.acceleration_values(s, args.acceleration, "--acceleration"))
     if over.get("road.file") is not None:
         from .files import check_input_file
 
@@ -577,6 +582,7 @@ def _simulate(args, s, out, metrics, plot_responses, sections, line) -> int:
     speeds = sorted({p.speed for p in fleet})
     who = (f"of {len(fleet)} vehicles at {', '.join(f'{v:g}' for v in speeds)} m/s" if len(fleet) > 1 else
            f"at {fleet[0].speed:g} m/s")
+    who += _motion_text(fleet)
     lift = ", lift-off" if s.simulation.lift_off else ""
     units = dict(zip(res.names, res.units))
     hide = _envelope_outputs(s, sections) if sections is not None else set()
@@ -586,6 +592,18 @@ def _simulate(args, s, out, metrics, plot_responses, sections, line) -> int:
     if out is not None:
         print(f"summary and time histories written to {args.out}")
     return 0
+
+
+def _motion_text(fleet) -> str:
+    """How the summary's head names vehicles that change speed (``""`` when every one keeps its speed)."""
+    moving = [p.motion for p in fleet if p.motion is not None and not p.motion.constant]
+    if not moving:
+        return ""
+    if len(fleet) == 1:
+        m = moving[0]
+        return (" at t = 0, along its speed profile" if m.points is not None else
+                f" at t = 0, {'braking' if m.acceleration < 0 else 'accelerating'} at {m.acceleration:g} m/s^2")
+    return f" at t = 0, {len(moving)} of them changing speed"
 
 
 #: Where ``simulate --plot`` without ``--out`` writes its figures (in the working folder).
@@ -842,6 +860,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="one crossing: RMS and peaks of every output")
     _common(p, sim=True, ctrl=True)
+    p.add_argument("--acceleration", type=float, metavar="A",
+                   help="constant acceleration from --speed at t = 0, m/s^2 (negative brakes; [vehicle] "
+                        "acceleration, or that of every [[vehicles]] table without its own acceleration or "
+                        "speed_profile)")
+    p.add_argument("--t-end", dest="t_end", type=float, metavar="T",
+                   help="end of the record, s ([simulation] t_end: a vehicle that stops on the span is recorded "
+                        "until then; a crossing otherwise ends t_after after the last wheel leaves, or at T)")
     p.add_argument("--out", metavar="DIR", help="write summary.json and histories.csv")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", action="store_true",

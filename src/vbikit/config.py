@@ -303,15 +303,98 @@ class RoadConfig:
         return _road.harmonic_profiles(self.spec(), seeds=seeds)
 
 
+#: The keys of a vehicle's speed history (``motion.SpeedProfile``, docs/model.md §23), in ``[vehicle]`` and in
+#: each ``[[vehicles]]`` table, and their defaults (the constant-speed crossing): ``acceleration`` (m/s^2, from
+#: t = 0, negative brakes), ``speed_profile`` (``[[x, v], ...]``: front-axle positions, m, and speeds, m/s),
+#: ``stand_time`` (s a stopped vehicle stands; inf: to the end of the run), ``restart_acceleration`` (m/s^2).
+MOTION_KEYS = ("acceleration", "speed_profile", "stand_time", "restart_acceleration")
+_MOTION_DEFAULTS = {"acceleration": 0.0, "speed_profile": None, "stand_time": math.inf, "restart_acceleration": 0.0}
+
+
+def _speed_profile(where: str, speed, acceleration, speed_profile, stand_time, restart_acceleration):
+    """The :class:`motion.SpeedProfile` of a vehicle (``where``: ``"vehicle"`` or ``"vehicles"``), validated with
+    its errors naming ``where.<key>``; ``None`` for the constant-speed crossing (acceleration 0, no profile)."""
+    from .motion import SpeedProfile
+
+    if speed_profile is not None and acceleration != 0.0:
+        raise ParameterError(f"{where}.acceleration = {acceleration!r} m/s^2 and {where}.speed_profile: give either "
+                             "acceleration (from the speed at t = 0) or a speed profile (its points give the speeds), "
+                             "not both")
+    kw = dict(stand_time=stand_time, restart_acceleration=restart_acceleration)
+    try:
+        if speed_profile is not None:
+            prof = SpeedProfile(points=speed_profile, **kw)
+        else:
+            prof = SpeedProfile(speed=speed, acceleration=acceleration, **kw)
+    except ParameterError as e:
+        msg = re.sub(r"^(speed_profile|stand_time|restart_acceleration|acceleration) ", rf"{where}.\1 ", str(e))
+        raise ParameterError(msg if msg.startswith(where) else f"{where}.speed_profile: {msg}") from None
+    return None if speed_profile is None and acceleration == 0.0 else prof
+
+
+def _motion_fields(obj, where: str) -> None:
+    """Check the types of the motion fields (:data:`MOTION_KEYS`) of a VehicleConfig or FleetEntry."""
+    for k in ("acceleration", "stand_time", "restart_acceleration"):
+        v = getattr(obj, k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ParameterError(f"{where}.{k} = {v!r} must be a number")
+        object.__setattr__(obj, k, float(v))
+    p = obj.speed_profile
+    if p is not None:
+        if not isinstance(p, (list, tuple)) or not p or not all(
+                isinstance(q, (list, tuple)) and len(q) == 2 and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) for x in q) for q in p):
+            raise ParameterError(f"{where}.speed_profile = {p!r} must be a list of [x, v] pairs: front-axle "
+                                 "positions (m, increasing) and speeds there (m/s)")
+        object.__setattr__(obj, "speed_profile", tuple((float(x), float(v)) for x, v in p))
+
+
 @dataclass(frozen=True)
 class VehicleConfig:
-    """``[vehicle]``: ``model`` and that model's parameters (docs/model.md names), SI units."""
+    """``[vehicle]``: ``model`` and that model's parameters (docs/model.md names), SI units, and the one
+    vehicle's speed history (:data:`MOTION_KEYS`; its speed at t = 0 is ``simulation.speed``).
+
+    ``acceleration`` (m/s^2, constant from t = 0, negative brakes), ``speed_profile`` (``((x, v), ...)``:
+    front-axle positions, m, and speeds, m/s; not with ``acceleration``; its speeds replace
+    ``simulation.speed``), ``stand_time`` (s a vehicle that comes to a stop stands; inf: to the end of the
+    run) and ``restart_acceleration`` (m/s^2 after standing). A ``[[vehicles]]`` table gives them on its
+    :class:`FleetEntry` (its ``vehicle`` leaves them at their defaults).
+    """
 
     model: str = "quarter-car"
     params: tuple = ()  # ((key, value), ...)
+    acceleration: float = 0.0
+    speed_profile: tuple | None = None
+    stand_time: float = math.inf
+    restart_acceleration: float = 0.0
 
     def __post_init__(self):
+        _motion_fields(self, "vehicle")
+        self.profile(1.0)  # the keys of the speed history alone (its speed at t = 0 is simulation.speed, > 0)
         self.build()
+
+    @property
+    def moves(self) -> bool:
+        """Whether any key of the speed history is set (not at its default)."""
+        return any(getattr(self, k) != d for k, d in _MOTION_DEFAULTS.items())
+
+    def profile(self, speed: float, where: str = "vehicle"):
+        """The speed history of this vehicle starting at ``speed`` (m/s at t = 0).
+
+        Parameters
+        ----------
+        speed : float
+            Speed at t = 0, m/s (not used with ``speed_profile``).
+        where : str
+            How errors name the table.
+
+        Returns
+        -------
+        motion.SpeedProfile or None
+            None for the constant-speed crossing (``acceleration`` 0, no ``speed_profile``).
+        """
+        return _speed_profile(where, speed, self.acceleration, self.speed_profile, self.stand_time,
+                              self.restart_acceleration)
 
     def build(self):
         """The vehicle model object this section describes.
@@ -331,17 +414,19 @@ class VehicleConfig:
         Parameters
         ----------
         key : str
-            A parameter name of the model, e.g. ``"b_s"``.
+            A parameter name of the model, e.g. ``"b_s"``, or a key of the speed history (:data:`MOTION_KEYS`).
 
         Returns
         -------
         float
             Its value, SI units.
         """
+        if key in MOTION_KEYS:
+            return getattr(self, key)
         return getattr(self.build(), key)
 
 
-_PLACEMENT_KEYS = ("x_start", "speed", "count", "headway")
+_PLACEMENT_KEYS = ("x_start", "speed", "count", "headway", *MOTION_KEYS)
 
 
 def _vehicle_error(where: str, e: Exception) -> ParameterError:
@@ -371,6 +456,11 @@ class FleetEntry:
         Copies of the vehicle (>= 1): copy ``k`` (from 0) starts ``k * headway`` behind ``x_start``.
     headway : float or None
         Front axle to front axle of successive copies, m (> the vehicle's length); needed when ``count > 1``.
+    acceleration, speed_profile, stand_time, restart_acceleration
+        Its speed history (:data:`MOTION_KEYS`, as in :class:`VehicleConfig`): constant acceleration from
+        ``speed`` at t = 0 (m/s^2), or ``((x, v), ...)`` points (m, m/s; not with ``speed`` or
+        ``acceleration``), how long a stopped vehicle stands (s) and its acceleration after (m/s^2). Every
+        copy of a convoy follows it from its own start.
 
     Errors name ``vehicles.<key>``; :func:`from_dict` names the table, ``vehicles.<i>.<key>``.
     """
@@ -380,6 +470,10 @@ class FleetEntry:
     speed: float | None = None
     count: int = 1
     headway: float | None = None
+    acceleration: float = 0.0
+    speed_profile: tuple | None = None
+    stand_time: float = math.inf
+    restart_acceleration: float = 0.0
 
     def __post_init__(self):
         from .errors import check_finite, check_positive
@@ -388,6 +482,16 @@ class FleetEntry:
             check_finite("vehicles.x_start", self.x_start)
         if self.speed is not None:
             check_positive("vehicles.speed", self.speed, "m/s")
+        if not isinstance(self.vehicle, VehicleConfig):
+            raise ParameterError(f"vehicles.vehicle = {self.vehicle!r} must be a config.VehicleConfig")
+        if self.vehicle.moves:
+            raise ParameterError("vehicles: give a [[vehicles]] table's acceleration, speed_profile, stand_time and "
+                                 "restart_acceleration on its FleetEntry, not on its VehicleConfig")
+        _motion_fields(self, "vehicles")
+        if self.speed_profile is not None and self.speed is not None:
+            raise ParameterError(f"vehicles.speed = {self.speed!r} m/s and vehicles.speed_profile: the profile's "
+                                 "points give the speeds; give one of them")
+        self.profile(1.0 if self.speed is None else self.speed)
         if isinstance(self.count, bool) or not isinstance(self.count, int) or self.count < 1:
             raise ParameterError(f"vehicles.count = {self.count!r} must be an integer >= 1 (copies of the vehicle)")
         if self.headway is not None:
@@ -405,10 +509,31 @@ class FleetEntry:
         """Distance from the front to the rear contact point, m."""
         return -float(min(self.vehicle.build().matrices(gravity=False).offsets))
 
+    @property
+    def moves(self) -> bool:
+        """Whether any key of the speed history is set (not at its default)."""
+        return any(getattr(self, k) != d for k, d in _MOTION_DEFAULTS.items())
+
+    def profile(self, speed: float):
+        """The speed history of this table's vehicles from ``speed`` (m/s at t = 0; its own ``speed`` if given).
+
+        Returns
+        -------
+        motion.SpeedProfile or None
+            None for the constant-speed crossing (``acceleration`` 0, no ``speed_profile``).
+        """
+        return _speed_profile("vehicles", speed if self.speed is None else self.speed, self.acceleration,
+                              self.speed_profile, self.stand_time, self.restart_acceleration)
+
 
 @dataclass(frozen=True)
 class SimulationConfig:
-    """``[simulation]``: speed (m/s), time step (s), start position (m), free-vibration time (s), gravity, lift-off.
+    """``[simulation]``: speed (m/s), time step (s), start position (m), free-vibration time (s), gravity, lift-off,
+    end time (s).
+
+    ``t_end`` (optional) ends the record of a run in which a vehicle comes to stand for good on the span
+    (default: its stop plus ``max(t_after, 5 s)``); a crossing of vehicles that all leave the span ends
+    ``t_after`` after the last one leaves, or at ``t_end`` if that is earlier (``simulate.prepare``).
 
     ``lift_off`` (default false) makes every tire unilateral: a wheel whose
     contact force would turn tensile leaves the deck (docs/model.md §18) and
@@ -429,11 +554,14 @@ class SimulationConfig:
     position_quantities: tuple = ("displacement", "moment", "shear", "acceleration")  # what is recorded there
     strict_dt: bool = False  # a dt coarser than the accuracy rule is an error, not a warning
     lift_off: bool = False  # unilateral tires (see the class docstring for the default)
+    t_end: float | None = None  # end of the record (s) when a vehicle stands for good (simulate.prepare)
 
     def __post_init__(self):
         from .errors import check_finite, check_nonnegative, check_positive
 
         check_positive("simulation.speed", self.speed, "m/s")
+        if self.t_end is not None:
+            check_positive("simulation.t_end", self.t_end, "s")
         if self.dt is not None:
             check_positive("simulation.dt", self.dt, "s")
             f_min = 2.0 * WK_PARAMETERS["f4"]
@@ -869,6 +997,8 @@ class Scenario:
             check_weights(self.controller.weights, self.controller.kind,
                           self.vehicles[0].vehicle.model if self.vehicles else self.vehicle.model)
         if not self.vehicles:
+            if self.vehicle.moves:
+                self._check_reaches_span()
             return
         object.__setattr__(self, "vehicles", tuple(self.vehicles))
         for i, e in enumerate(self.vehicles):
@@ -904,29 +1034,71 @@ class Scenario:
                                      f"[{b0:g}, {b1:g}] m): move their x_start apart")
             if reach is None or spans[j][2] > spans[reach][2]:
                 reach = j
+        if any(e.moves for e in self.vehicles):
+            self._check_reaches_span()
+
+    def _check_reaches_span(self) -> None:
+        """A vehicle whose speed history stops it for good before its rear contact point reaches the span never
+        crosses: refused naming the key that stops it (``simulate.prepare`` refuses it too, later)."""
+        import numpy as np
+
+        from .motion import WheelMotion
+
+        tables = [("vehicle", self.vehicle, 1)] if not self.vehicles else \
+            [(f"vehicles.{i + 1}", e, e.count) for i, e in enumerate(self.vehicles)]
+        placed = iter(self.fleet)
+        for where, t, count in tables:
+            for k in range(count):
+                p = next(placed)
+                if p.motion is None:
+                    continue
+                rear = -float(np.min(p.vehicle.matrices(gravity=False).offsets))
+                wm = WheelMotion(profiles=(p.motion,), fronts=np.zeros(1))
+                if np.isfinite(wm.time_at(0.0, p.x_start, np.array([-rear]))[0]):
+                    continue
+                x_stop = float(wm.kinematics([1e12], p.x_start, np.zeros(1))[0][0, 0])
+                key = (f"{where}.speed_profile" if t.speed_profile is not None else
+                       f"{where}.acceleration = {t.acceleration!r} m/s^2")
+                who = f"vehicle {where.split('.')[-1]}" if where != "vehicle" else "the vehicle"
+                copy = f" (copy {k + 1} of {count})" if count > 1 else ""
+                raise ParameterError(f"{key} stops {who}{copy} at x = {x_stop:.6g} m (front axle), before it "
+                                     f"reaches the span, and it stands there: that vehicle never crosses; brake "
+                                     "less, stop later, or give a finite stand_time with a restart_acceleration")
 
     @property
     def fleet(self) -> tuple:
-        """Every vehicle of the scenario with its start and speed, in order (convoy copies expanded).
+        """Every vehicle of the scenario with its start, speed and speed history, in order (convoy copies expanded).
 
         Returns
         -------
         tuple of system.Placed
-            ``Placed(vehicle, x_start, speed)``: the model object, its front contact point at
-            ``t = 0`` (m) and its speed (m/s); one entry for a ``[vehicle]`` scenario.
+            ``Placed(vehicle, x_start, speed, motion)``: the model object, its front contact point at
+            ``t = 0`` (m), its speed (m/s, at t = 0) and its ``motion.SpeedProfile`` (None: constant
+            speed; every copy of a convoy the same profile, from its own start); one entry for a
+            ``[vehicle]`` scenario.
         """
         from .system import Placed
 
         sim = self.simulation
         if not self.vehicles:
-            return (Placed(self.vehicle.build(), float(sim.x_start), float(sim.speed)),)
+            prof = self.vehicle.profile(float(sim.speed))
+            return (_placed(Placed, self.vehicle.build(), float(sim.x_start), float(sim.speed), prof),)
         out = []
         for e in self.vehicles:
             x0 = sim.x_start if e.x_start is None else e.x_start
             v = sim.speed if e.speed is None else e.speed
             model = e.vehicle.build()
-            out += [Placed(model, float(x0 - k * (e.headway or 0.0)), float(v)) for k in range(e.count)]
+            prof = e.profile(float(v))
+            out += [_placed(Placed, model, float(x0 - k * (e.headway or 0.0)), float(v), prof)
+                    for k in range(e.count)]
         return tuple(out)
+
+
+def _placed(Placed, model, x0: float, v: float, prof):
+    """``Placed(model, x0, v)``, with the speed history ``prof`` when it has one (its speed at t = 0 then)."""
+    if prof is None:
+        return Placed(model, x0, v)
+    return Placed(model, x0, float(prof.start_speed(x0)), motion=prof)
 
 
 # ---------------------------------------------------------------- parsing
@@ -1054,7 +1226,9 @@ def from_dict(data: dict, base_dir: str | None = None) -> Scenario:
         else:
             if not isinstance(data.get("vehicle", {}), dict):
                 raise ConfigError("[vehicle] must be a table (for several vehicles write one [[vehicles]] table each)")
-            kw["vehicle"] = _parse_vehicle("vehicle", dict(data.get("vehicle", {})))
+            vsec = dict(data.get("vehicle", {}))
+            motion = {k: vsec.pop(k) for k in MOTION_KEYS if k in vsec}
+            kw["vehicle"] = _parse_vehicle("vehicle", vsec, extra=MOTION_KEYS, motion=motion)
         return Scenario(**kw, base_dir=base_dir)
     except ConfigError:
         raise
@@ -1105,8 +1279,26 @@ def _named_param(where: str, key: str, value):
     return tuple(out)
 
 
-def _parse_vehicle(where: str, vsec: dict, extra: tuple = ()) -> VehicleConfig:
-    """A ``[vehicle]`` table (``where = "vehicle"``) or the model part of a ``[[vehicles]]`` one (``"vehicles.2"``)."""
+def _motion_value(where: str, key: str, value):
+    """A key of the speed history (:data:`MOTION_KEYS`) from TOML: ``speed_profile`` a list of ``[x, v]`` pairs,
+    ``stand_time`` a number or ``"inf"`` (as vbikit writes an infinity), the others numbers."""
+    name = f"[vehicle] {key}" if where == "vehicle" else f"{where}.{key}"
+    if key == "speed_profile":
+        if not isinstance(value, (list, tuple)) or not value or not all(
+                isinstance(q, (list, tuple)) and len(q) == 2 for q in value):
+            raise ConfigError(f"{name} = {value!r} must be a list of [x, v] pairs: front-axle positions (m, "
+                              "increasing) and speeds there (m/s), e.g. [[0.0, 20.0], [30.0, 0.0]]")
+        return tuple(tuple(_num(where, f"{key}[{i}][{j}]", x) for j, x in enumerate(q)) for i, q in enumerate(value))
+    if key == "stand_time" and isinstance(value, str) and value.strip().lower() in _INF_STRINGS:
+        return _INF_STRINGS[value.strip().lower()]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name} = {value!r} must be a number")
+    return float(value)
+
+
+def _parse_vehicle(where: str, vsec: dict, extra: tuple = (), motion: dict | None = None) -> VehicleConfig:
+    """A ``[vehicle]`` table (``where = "vehicle"``) or the model part of a ``[[vehicles]]`` one (``"vehicles.2"``);
+    ``motion``: the keys of the one vehicle's speed history (:data:`MOTION_KEYS`, split off ``[vehicle]``)."""
     model = vsec.pop("model", "quarter-car")
     if not isinstance(model, str) or model not in VEHICLE_MODELS:
         near = nearest_key(str(model), VEHICLE_MODELS)
@@ -1120,8 +1312,10 @@ def _parse_vehicle(where: str, vsec: dict, extra: tuple = ()) -> VehicleConfig:
             if where == "vehicle":
                 raise ConfigError(f"unknown key {k!r} in [vehicle]{hint}; model {model!r} takes: {takes}")
             raise ConfigError(f"unknown key '{where}.{k}'{hint}; model {model!r} takes: {takes}")
+    motion = {k: _motion_value(where, k, v) for k, v in (motion or {}).items()}
     try:
-        return VehicleConfig(model=model, params=tuple((k, _named_param(where, k, v)) for k, v in vsec.items()))
+        return VehicleConfig(model=model, params=tuple((k, _named_param(where, k, v)) for k, v in vsec.items()),
+                             **motion)
     except ParameterError as e:
         raise _vehicle_error(where, e) from None
 
@@ -1142,6 +1336,9 @@ def _parse_fleet(tables) -> tuple:
         place = {k: t.pop(k) for k in _PLACEMENT_KEYS if k in t}
         vc = _parse_vehicle(where, t, extra=_PLACEMENT_KEYS)
         for k, v in place.items():
+            if k in MOTION_KEYS:
+                place[k] = _motion_value(where, k, v)
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ConfigError(f"{where}.{k} = {v!r} must be a number")
             if k == "count":
@@ -1274,9 +1471,22 @@ def _vehicle_dict(v: VehicleConfig, full: bool) -> dict:
     """``model`` and the parameters as given, or (``full``) every parameter of the model."""
     if full:
         vm = v.build()
-        return {"model": v.model, **{f.name: _plain(getattr(vm, f.name)) for f in fields(vm)
-                                     if not f.name.startswith("_")}}
-    return {"model": v.model, **{k: _plain(x) for k, x in v.params}}
+        d = {"model": v.model, **{f.name: _plain(getattr(vm, f.name)) for f in fields(vm)
+                                  if not f.name.startswith("_")}}
+    else:
+        d = {"model": v.model, **{k: _plain(x) for k, x in v.params}}
+    return {**d, **_motion_dict(v)}
+
+
+def _motion_dict(obj) -> dict:
+    """The keys of the speed history (:data:`MOTION_KEYS`) of a VehicleConfig or FleetEntry that are not at
+    their defaults (a constant-speed vehicle writes none)."""
+    out = {}
+    for k, d in _MOTION_DEFAULTS.items():
+        v = getattr(obj, k)
+        if v != d:
+            out[k] = [list(q) for q in v] if k == "speed_profile" else v
+    return out
 
 
 def _entry_dict(s: Scenario, i: int, full: bool) -> dict:
@@ -1285,7 +1495,8 @@ def _entry_dict(s: Scenario, i: int, full: bool) -> dict:
     d = _vehicle_dict(e.vehicle, full)
     if full:
         d["x_start"] = float(s.simulation.x_start if e.x_start is None else e.x_start)
-        d["speed"] = float(s.simulation.speed if e.speed is None else e.speed)
+        if e.speed_profile is None:  # (a profile's points give the speeds)
+            d["speed"] = float(s.simulation.speed if e.speed is None else e.speed)
         d["count"] = e.count
     else:
         d.update({k: getattr(e, k) for k in ("x_start", "speed") if getattr(e, k) is not None})
@@ -1293,6 +1504,7 @@ def _entry_dict(s: Scenario, i: int, full: bool) -> dict:
             d["count"] = e.count
     if e.headway is not None:
         d["headway"] = e.headway
+    d.update(_motion_dict(e))
     return d
 
 
@@ -1573,6 +1785,60 @@ def with_values(s: Scenario, values: dict) -> Scenario:
         raise ConfigError(_name_key_once(str(e), list(named))) from None
 
 
+def acceleration_values(s: Scenario, acceleration: float, flag: str = "acceleration") -> dict:
+    """The dotted keys a constant ``acceleration`` (m/s^2) for the scenario's vehicles sets, as a speed
+    override sets ``simulation.speed``: ``vehicle.acceleration`` of the one ``[vehicle]``, or the
+    ``vehicles.<i>.acceleration`` of every ``[[vehicles]]`` table that gives neither its own
+    ``acceleration`` nor a ``speed_profile`` (as a table's own ``speed`` wins over ``simulation.speed``).
+
+    Parameters
+    ----------
+    s : Scenario
+    acceleration : float
+        m/s^2 (negative brakes).
+    flag : str
+        How messages name the setting (``--acceleration`` on the command line).
+
+    Returns
+    -------
+    dict
+        Dotted key -> value for :func:`with_values`; raises :class:`errors.ParameterError` when no
+        vehicle takes it.
+    """
+    if isinstance(acceleration, bool) or not isinstance(acceleration, (int, float)):
+        raise ParameterError(f"{flag} = {acceleration!r} must be a number (m/s^2)")
+    if not s.vehicles:
+        if s.vehicle.speed_profile is not None:
+            raise ParameterError(f"{flag} {acceleration:g}: the vehicle follows its vehicle.speed_profile (its points "
+                                 "give the speeds); leave it out, or remove the speed_profile")
+        return {"vehicle.acceleration": acceleration}
+    keys = {f"vehicles.{i + 1}.acceleration": acceleration for i, e in enumerate(s.vehicles)
+            if e.speed_profile is None and e.acceleration == 0.0}
+    if not keys:
+        raise ParameterError(f"{flag} {acceleration:g}: every [[vehicles]] table gives its own acceleration or "
+                             "speed_profile, which win over it; leave it out, or set vehicles.<i>.acceleration")
+    return keys
+
+
+def check_speed_override(s: Scenario, flag: str = "speed") -> None:
+    """Refuse a speed override (``simulation.speed``) that no vehicle would use: the one ``[vehicle]``
+    follows its ``speed_profile``.
+
+    Parameters
+    ----------
+    s : Scenario
+    flag : str
+        How the message names the setting.
+
+    Returns
+    -------
+    None
+    """
+    if not s.vehicles and s.vehicle.speed_profile is not None:
+        raise ParameterError(f"{flag}: the vehicle follows its vehicle.speed_profile (its points give the speeds); "
+                             "leave it out, or remove the speed_profile")
+
+
 #: Field names the validators use where the dotted key differs (``road.class`` is ``RoadSpec.road_class``).
 _FIELD_ALIASES = {"road.class": "road_class"}
 
@@ -1611,8 +1877,12 @@ def build_system(s: Scenario, modes=None):
 
     fleet = s.fleet
     if len(fleet) == 1:
+        if fleet[0].motion is None:
+            return coupled_system(s.bridge.beam(), fleet[0].vehicle, fleet[0].speed, s.bridge.n_modes,
+                                  method=s.bridge.method, gravity=s.simulation.gravity, modes=modes)
         return coupled_system(s.bridge.beam(), fleet[0].vehicle, fleet[0].speed, s.bridge.n_modes,
-                              method=s.bridge.method, gravity=s.simulation.gravity, modes=modes)
+                              method=s.bridge.method, gravity=s.simulation.gravity, modes=modes,
+                              motion=fleet[0].motion)
     try:
         return coupled_system(s.bridge.beam(), n_modes=s.bridge.n_modes, method=s.bridge.method,
                               gravity=s.simulation.gravity, modes=modes, fleet=fleet)
@@ -1705,7 +1975,8 @@ def one_vehicle(s: Scenario) -> Scenario:
     if len(s.vehicles) != 1 or s.vehicles[0].count != 1:
         return s
     p, e = s.fleet[0], s.vehicles[0]
-    return replace(s, vehicle=e.vehicle, vehicles=(),
+    vehicle = replace(e.vehicle, **{k: getattr(e, k) for k in MOTION_KEYS}) if e.moves else e.vehicle
+    return replace(s, vehicle=vehicle, vehicles=(),
                    simulation=replace(s.simulation, x_start=p.x_start, speed=p.speed))
 
 
@@ -1768,7 +2039,7 @@ def build_plan(s: Scenario, system=None, controlled: bool | None = None, lazy_ou
     return prepare(system, resolve_dt(s, controlled, system), lead(s).x_start, s.simulation.t_after,
                    positions=s.simulation.positions, n_max_road=_n_max_checked(s), strict=s.simulation.strict_dt,
                    lift_off=s.simulation.lift_off, position_quantities=s.simulation.position_quantities,
-                   lazy_outputs=lazy_outputs)
+                   lazy_outputs=lazy_outputs, t_end=s.simulation.t_end)
 
 
 def build_road(s: Scenario, plan=None, seeds=None):

@@ -273,7 +273,7 @@ def evaluate(problem: TuningProblem, theta) -> Evaluation:
     else:
         ctl = replace(problem.lqr, weights=theta)
         fb, info = ctl.feedback_with_info(problem.plan, on_failure="flag")
-        designed = info["ok"]
+        designed = info.ok  # (DesignGains, or MultiDesignGains on a plan of vehicles that change speed)
         if S > 1:
             fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
                           force_limit=fb.force_limit)
