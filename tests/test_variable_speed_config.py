@@ -274,3 +274,25 @@ def test_prepare_refuses_a_vehicle_that_never_crosses_the_api_way():
                               motion=motion.SpeedProfile(speed=15.0, acceleration=-60.0))
     with pytest.raises(Exception, match="before it reaches the span.*never crosses"):
         simulate.prepare(s, 2e-3, x_start=-2.0)
+
+
+def test_the_braking_truck_example_stops_on_the_deck_and_settles_at_the_static_deflection():
+    """examples/braking_truck.toml keeps its header's promise: the axles follow x0 + v0 t + a t^2 / 2 to the stop
+    (front axle at 30 m after 5 s), the record runs to t_end = 15 s, and the midspan deflection at the end is
+    the static one under the standing truck (bridge.static_influence; measured 2.3e-4 apart, 5 modes)."""
+    from pathlib import Path
+
+    run_ = vbikit.simulate(Path(__file__).resolve().parents[1] / "examples" / "braking_truck.toml")
+    plan, s = run_.plan, run_.scenario
+    t = plan.t
+    tb = np.minimum(t, 5.0)
+    wheelbase = -float(np.min(s.fleet[0].vehicle.matrices().offsets))
+    np.testing.assert_allclose(plan.X[:, 0], -20.0 + 20.0 * tb - 2.0 * tb**2, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(plan.X[:, 1], plan.X[:, 0] - wheelbase, rtol=0, atol=1e-9)
+    assert t[-1] == pytest.approx(15.0) and plan.X[-1, 0] == pytest.approx(30.0)
+    loads = s.fleet[0].vehicle.matrices().loads
+    w_static = float((bridge.static_influence(s.bridge.beam(), "displacement", [s.bridge.length / 2], plan.X[-1])
+                      @ loads)[0])
+    w = run_.histories["bridge_midspan_displacement"][0]
+    assert w[-1] == pytest.approx(w_static, rel=1e-3)
+    assert abs(w.min()) > abs(w_static)  # the braking truck's dynamic overshoot before it settles
