@@ -296,3 +296,27 @@ def test_the_braking_truck_example_stops_on_the_deck_and_settles_at_the_static_d
     w = run_.histories["bridge_midspan_displacement"][0]
     assert w[-1] == pytest.approx(w_static, rel=1e-3)
     assert abs(w.min()) > abs(w_static)  # the braking truck's dynamic overshoot before it settles
+
+
+def test_the_memory_guard_counts_the_record_of_a_vehicle_that_stands():
+    """study.crossing_memory (the guard of simulate and study): a vehicle that stands on the span is recorded to
+    t_end (or its stop plus 5 s), not for the constant-speed crossing's time, and the message names t_end."""
+    s = config.loads(_scenario("[vehicle]\nacceleration = -9.0\n", sim="t_end = 100.0"))
+    m = study.crossing_memory(s, 1, 10, False)
+    assert m.steps == pytest.approx(100.0 / 2e-3 + 1.0)
+    assert "simulation.t_end = 100.0 s" in m.driver
+    s2 = config.loads(_scenario("[vehicle]\nacceleration = -9.0\n"))
+    plan = config.build_plan(s2)
+    m2 = study.crossing_memory(s2, 1, 10, False)
+    assert m2.steps == pytest.approx(plan.nt, abs=1.0)  # stop (15 / 9 s) + 5 s, as simulate.prepare ends it
+    const = config.loads(_scenario("[vehicle]\n"))
+    assert study.crossing_memory(const, 1, 10, False).steps == pytest.approx(22.0 / 15.0 / 2e-3 + 1.0 + 1.0 / 2e-3)
+
+
+def test_the_paper_case_study_refuses_a_braking_car(tmp_path, capsys):
+    """`vbikit paper` is the constant-speed case study (its roads are sampled at simulation.speed): refused."""
+    cfg = tmp_path / "p.toml"
+    cfg.write_text("[vehicle]\nacceleration = -1.0\n")
+    code, out, err = run(["paper", "--config", str(cfg), "--quick", "--out", str(tmp_path / "r")], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "vehicle.acceleration: vbikit paper" in err, err
+    assert not (tmp_path / "r").exists()

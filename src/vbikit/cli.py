@@ -1526,6 +1526,11 @@ def cmd_paper(args) -> int:
     s = _scenario(args)
     config.check_one_quarter_car(s, "vbikit paper")  # the paper's case study: one quarter car, linear
     s = config.one_vehicle(s)  # a single [[vehicles]] table as [vehicle] (the case study reads [simulation])
+    if s.vehicle.moves:  # its roads are sampled at simulation.speed, its figures are of the constant-speed crossing
+        key = next(k for k in config.MOTION_KEYS if getattr(s.vehicle, k) != getattr(config.VehicleConfig(), k))
+        raise VbikitError(f"vehicle.{key}: vbikit paper is the paper's case study at the constant "
+                          f"simulation.speed; remove the vehicle's speed history (run vbikit simulate, study or "
+                          "optimize on it)")
     out = _out_path(args.out)
     if args.readme is not None:  # checked before the (long) case study runs
         rd = Path(args.readme)

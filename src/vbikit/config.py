@@ -517,6 +517,11 @@ class FleetEntry:
     def profile(self, speed: float):
         """The speed history of this table's vehicles from ``speed`` (m/s at t = 0; its own ``speed`` if given).
 
+        Parameters
+        ----------
+        speed : float
+            ``simulation.speed``, m/s (used when the table gives neither ``speed`` nor ``speed_profile``).
+
         Returns
         -------
         motion.SpeedProfile or None

@@ -529,6 +529,37 @@ def _fleet_forms(s: _config.Scenario):
     return n_v, n_w, v, x0, start, count, tables
 
 
+def _motion_duration(s):
+    """``(duration, setting)`` of the record of a scenario whose vehicles change speed (s; the setting that makes
+    it long, for the message, or ``""``), as ``simulate.prepare`` ends it; None when every vehicle keeps its speed.
+    """
+    from .motion import WheelMotion
+    from .simulate.grid import STAND_RECORD
+
+    fleet = s.fleet
+    if all(p.motion is None or p.motion.constant for p in fleet):
+        return None
+    sim, L = s.simulation, float(s.bridge.length)
+    leave, stands, stop = 0.0, False, 0.0
+    for p in fleet:
+        rear = float(np.min(p.vehicle.matrices(gravity=False).offsets))
+        if p.motion is None or p.motion.constant:
+            leave = max(leave, (L - p.x_start - rear) / p.speed)
+            continue
+        wm = WheelMotion(profiles=(p.motion,), fronts=np.zeros(1))
+        t = float(wm.time_at(L, p.x_start, np.array([rear]))[0])
+        if math.isfinite(t):
+            leave = max(leave, t)
+        else:
+            stands, stop = True, max(stop, wm.stop_time(p.x_start))
+    if stands:
+        if sim.t_end is not None:
+            return float(sim.t_end), f"simulation.t_end = {sim.t_end!r} s (a vehicle stands on the span)"
+        return stop + max(float(sim.t_after), STAND_RECORD), "a vehicle that stands on the span (simulation.t_end)"
+    end = leave + float(sim.t_after)
+    return (end, "") if sim.t_end is None else (min(end, float(sim.t_end)), "")
+
+
 def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, controlled,
                      lazy: bool = False) -> MemoryEstimate:
     """:func:`crossing_memory` for the time step ``dt`` (s)."""
@@ -547,6 +578,10 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
         dur = float(np.float64(L - x0) / v + ta)
         nt = float(np.float64(dur) / dt + 1.0)
         on = float(np.float64(L - max(x0, 0.0)) / v / dt + 1.0)
+    moving, why = _motion_duration(s), ""
+    if moving is not None:  # vehicles that change speed: the record's end from their kinematics
+        dur, why = moving
+        nt = on = float(dur / dt + 1.0)
     n = int(b.n_modes) + n_v
     # 5 outputs per further wheel, one per recorded quantity at each position
     nz, ny = 2 * n, 9 + len(sim.positions) * len(sim.position_quantities) + 5 * (n_w - 1)
@@ -581,6 +616,7 @@ def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, contr
     factors = [
         (abs(L) / d.bridge.length, f"bridge.length = {L!r} m"),
         ((L - x0) / L if L > 0 and x0 < 0 else 0.0, start),
+        (dur / (d.bridge.length / d.simulation.speed + d.simulation.t_after) if why else 0.0, why),
         (d.simulation.speed / v if v > 0 else math.inf, f"simulation.speed = {v!r} m/s"),
         (ta / max(d.simulation.t_after, 1e-300) if ta > 0.5 * dur else 0.0, f"simulation.t_after = {ta!r} s"),
         (d_dt / dt, f"simulation.dt = {dt!r} s" if sim.dt is not None else _default_dt_cause(s, dt)),
@@ -1108,9 +1144,13 @@ def preflight(study: Study, modes_cache: dict | None = None, copies: int = 1) ->
             if s.road.file is not None:
                 prof = _config.build_road(s)
                 X0 = system.wheel_positions([0.0], x_start)[0]  # every contact point, until the last leaves + t_after
-                v = system.wheel_speeds
-                t_end = float(np.max((L - X0) / v)) + s.simulation.t_after
-                x0, x1 = float(np.min(X0)), float(np.max(X0 + v * t_end))
+                if system.motion is not None:  # vehicles that change speed: their positions until the record ends
+                    X = system.wheel_positions(np.linspace(0.0, _motion_duration(s)[0], 4001), x_start)
+                    x0, x1 = float(np.min(X)), float(np.max(X))
+                else:
+                    v = system.wheel_speeds
+                    t_end = float(np.max((L - X0) / v)) + s.simulation.t_after
+                    x0, x1 = float(np.min(X0)), float(np.max(X0 + v * t_end))
                 if not prof.covers(x0, x1):
                     raise ParameterError(f"road file {s.road.file!r} covers x = {prof.x_min:g}..{prof.x_max:g} m "
                                          f"but the path needs x = {x0:g}..{x1:g} m")
