@@ -320,3 +320,34 @@ def test_the_paper_case_study_refuses_a_braking_car(tmp_path, capsys):
     code, out, err = run(["paper", "--config", str(cfg), "--quick", "--out", str(tmp_path / "r")], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "vehicle.acceleration: vbikit paper" in err, err
     assert not (tmp_path / "r").exists()
+
+
+def test_optimize_command_on_a_braking_scenario_writes_a_best_scenario_that_brakes(tmp_path, capsys):
+    """`vbikit optimize` (a tiny swarm, no landscape) on a braking car: exit 0, strict JSON, and best.toml is the
+    braking scenario with the tuned weights (it reruns with `vbikit simulate`)."""
+    cfg = tmp_path / "o.toml"
+    cfg.write_text(_scenario("[vehicle]\nacceleration = -2.0\n", road="class = \"C\"\nn_harmonics = 50"))
+    out = tmp_path / "opt"
+    code, text, err = run(["optimize", "--config", str(cfg), "--out", str(out), "--particles", "2", "--iterations",
+                           "1", "--landscape", "0", "--quiet"], capsys)
+    assert code == 0, err
+    files = strict_load_all(out)
+    assert math.isfinite(files["best.json"]["fitness"]) and files["best.json"]["feasible"] in (True, False)
+    best = config.load(out / "best.toml")
+    assert best.vehicle.acceleration == -2.0 and best.controller.kind == "lqr"
+    code, text, err = run(["simulate", "--config", str(out / "best.toml"), "--json"], capsys)
+    assert code == 0, err
+
+
+def test_speed_profile_points_as_a_study_axis():
+    """vehicle.speed_profile as an axis (each value a list of [x, v] points): each point is the crossing of that
+    profile (the same numbers as `vbikit simulate` with it), and the profile changes the result."""
+    s = config.loads(_scenario("[vehicle]\n", road="class = \"A\"\nn_harmonics = 50"))
+    profiles = [[[0.0, 15.0], [20.0, 10.0]], [[0.0, 15.0], [20.0, 5.0]]]
+    df = vbikit.study(s, axes={"vehicle.speed_profile": profiles})
+    mid = df["rms_bridge_midspan_displacement"].to_numpy()
+    assert abs(mid[0] / mid[1] - 1.0) > 1e-2  # (measured 2.4 %)
+    for row, prof in zip(df.itertuples(), profiles):
+        one = vbikit.simulate(s, values={"vehicle.speed_profile": prof, "road.seed": int(row.road_seed)})
+        assert row.rms_bridge_midspan_displacement == pytest.approx(
+            float(one.rms()["bridge_midspan_displacement"][0]), rel=1e-12)
