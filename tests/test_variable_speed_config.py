@@ -231,6 +231,7 @@ BAD = [
     ("[[vehicles]]\nstand_time = 0.0\n", "", "vehicles.1.stand_time = 0.0 s must be > 0"),
     ("[vehicle]\nrestart_acceleration = -1.0\n", "", "vehicle.restart_acceleration = -1.0"),
     ("[vehicle]\nspeed_profile = 3\n", "", "speed_profile = 3 must be a list of [x, v] pairs"),
+    ("[vehicle]\nspeed_profile = [[5.0, 0.0], [10.0, 5.0]]\n", "", "vehicle.speed_profile: speed 0 m/s before"),
     ("[vehicle]\n", "t_end = -1.0", "simulation.t_end = -1.0"),
 ]
 
@@ -351,3 +352,15 @@ def test_speed_profile_points_as_a_study_axis():
         one = vbikit.simulate(s, values={"vehicle.speed_profile": prof, "road.seed": int(row.road_seed)})
         assert row.rms_bridge_midspan_displacement == pytest.approx(
             float(one.rms()["bridge_midspan_displacement"][0]), rel=1e-12)
+
+
+def test_one_vehicles_table_that_brakes_is_the_vehicle_table_that_brakes():
+    """A single [[vehicles]] table with an acceleration builds the plan of [vehicle] with it (config.one_vehicle
+    writes it so), positions and speeds bit for bit."""
+    a = config.loads(_scenario("[[vehicles]]\nx_start = -3.0\nspeed = 12.0\nacceleration = -1.5\n"))
+    b = config.one_vehicle(a)
+    assert not b.vehicles and b.vehicle.acceleration == -1.5 and b.simulation.speed == 12.0
+    pa, pb = config.build_plan(a), config.build_plan(b)
+    np.testing.assert_array_equal(pa.X, pb.X)
+    np.testing.assert_array_equal(pa.V, pb.V)
+    np.testing.assert_allclose(pa.V[:, 0], np.maximum(12.0 - 1.5 * pa.t, 0.0), rtol=0, atol=1e-12)

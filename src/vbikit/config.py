@@ -1059,8 +1059,12 @@ class Scenario:
                     continue
                 rear = -float(np.min(p.vehicle.matrices(gravity=False).offsets))
                 wm = WheelMotion(profiles=(p.motion,), fronts=np.zeros(1))
-                if np.isfinite(wm.time_at(0.0, p.x_start, np.array([-rear]))[0]):
-                    continue
+                try:
+                    if np.isfinite(wm.time_at(0.0, p.x_start, np.array([-rear]))[0]):
+                        continue
+                except ParameterError as e:  # (a profile that starts at rest before its first point)
+                    raise ParameterError(f"{where}.{e}" if str(e).startswith("speed_profile") else
+                                         f"{where}: {e}") from None
                 x_stop = float(wm.kinematics([1e12], p.x_start, np.zeros(1))[0][0, 0])
                 key = (f"{where}.speed_profile" if t.speed_profile is not None else
                        f"{where}.acceleration = {t.acceleration!r} m/s^2")
