@@ -226,13 +226,15 @@ def simulate(scenario=None, *, envelope: int | None = None, values: Mapping | No
         ``weights``, ``reading``, ``design``, ``schedule``, ``force_limit`` (N), ``r``,
         ``positions`` (m), ``lift_off``, ``acceleration`` (m/s^2: the vehicle's, or every
         ``[[vehicles]]`` table's without its own, :func:`vbikit.config.acceleration_values`),
-        ``t_end`` (s).
+        ``t_end`` (s); ``method = "covariance"`` (with ``frequencies``) for the statistics over the road
+        class instead (``method = "exact"`` or ``"fem"`` is the bridge's mode method).
 
     Returns
     -------
-    Crossing
+    Crossing or stochastic.ExpectedResponse
         A :class:`~vbikit.simulate.Results` (one case, every history stored) with its scenario,
-        plan and controller; ``summary()`` is the ``--json`` output.
+        plan and controller; ``summary()`` is the ``--json`` output. With ``method = "covariance"``
+        (or ``[simulation] method``) the exact mean and sigma histories (:func:`vbikit.stochastic.expected`).
 
     Examples
     --------
@@ -242,9 +244,15 @@ def simulate(scenario=None, *, envelope: int | None = None, values: Mapping | No
     ([1.99], False)
     """
     from . import metrics
-    from .cli import run_case
+    from .cli import run_case, run_covariance
 
+    stat = overrides.pop("method") if overrides.get("method") in ("covariance", "deterministic") else None
+    frequencies = overrides.pop("frequencies", None)
     s = _with_overrides(load(scenario), overrides, values)
+    if (stat or s.simulation.method) == "covariance":  # the statistics over the road class (docs/model.md §24)
+        return run_covariance(s, s.simulation.frequencies if frequencies is None else frequencies)[1]
+    if frequencies is not None:
+        raise ParameterError("frequencies is an option of method = 'covariance'")
     if overrides.get("controller") is None and "controller.kind" not in (values or {}):
         _config.check_passive_keys(s)  # as `vbikit simulate`: a passive car given actuator keys it would ignore
     sections = ()

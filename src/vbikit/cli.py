@@ -418,6 +418,8 @@ def cmd_simulate(args) -> int:
 
     s = _scenario(args)
     out = _out_path(args.out) if args.out is not None else None  # refused before any work if it is a file
+    if (getattr(args, "stat_method", None) or s.simulation.method) == "covariance":
+        return _covariance(args, s, out)
     sections = None
     if getattr(args, "envelope", None) is not None:  # N sections along the deck, added to the positions
         sections = metrics.envelope_sections(s.bridge.length, args.envelope)
@@ -444,6 +446,80 @@ def cmd_simulate(args) -> int:
     with _lock(out, args) if out is not None else contextlib.nullcontext(), \
             Progress("simulate", quiet=getattr(args, "quiet", False)) as line:  # stage names, after 2 s, on a terminal
         return _simulate(args, s, out, metrics, plot_responses, sections, line)
+
+
+def run_covariance(s, frequencies=None):
+    """The statistics of one scenario's crossing over its road class (:func:`vbikit.stochastic.expected`): returns
+    (plan, expected response, controller); a road without a class or a lift-off crossing refused in one line."""
+    from . import config, stochastic
+
+    if not s.road.harmonic:
+        raise VbikitError("method = 'covariance' needs a random road: an ISO 8608 class ([road] class; this road is "
+                          f"{'smooth' if s.road.smooth else 'a measured profile'})")
+    if s.simulation.lift_off:
+        raise VbikitError("method = 'covariance' needs a linear crossing: lift-off makes the tires unilateral "
+                          "(nonlinear); use Monte Carlo over road seeds (vbikit study) instead")
+    ctl = config.build_controller(s)
+    plan = config.build_plan(s)
+    with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", AccuracyWarning)  # (the unit roads' crossings are not the run)
+        ex = stochastic.expected(plan, s.road.spec(), ctl.feedback(plan), frequencies=frequencies)
+    return plan, ex, ctl
+
+
+def _covariance(args, s, out) -> int:
+    """``vbikit simulate --method covariance``: the exact mean and sigma of every output over the road class
+    (:func:`vbikit.stochastic.expected`), printed like the deterministic summary; ``--out``: ``sigma.csv`` and
+    ``summary.json``."""
+    from .files import FileSet, strict_json_dumps
+
+    for flag, given in (("--envelope", getattr(args, "envelope", None) is not None), ("--plot", args.plot)):
+        if given:
+            raise VbikitError(f"{flag} is not available with --method covariance (it reports statistics, not a "
+                              "crossing); leave it out")
+    freq = getattr(args, "frequencies", None)
+    freq = s.simulation.frequencies if freq is None else freq
+    plan, ex, ctl = run_covariance(s, freq)
+    rms, peak, low, lift = ex.expected_rms(), ex.expected_peak(), ex.expected_min(), ex.lift_off_probability()
+    summ = {"method": "covariance", "window": "on-bridge",
+            "frequencies": int(s.road.spec().n_harmonics if freq is None else freq),
+            "expected_rms": {k: float(v) for k, v in rms.items()},
+            "expected_peak": {k: float(v) for k, v in peak.items()},
+            "expected_min": {k: float(v) for k, v in low.items()},
+            "lift_off_probability": {k: float(v) for k, v in lift.items()},
+            "controller": ctl.describe(), "settings": _settings_block(s)}
+    summ["settings"]["simulation"]["dt"] = plan.dt
+    bad = [k for k in rms if not (np.isfinite(rms[k]) and np.isfinite(peak[k]) and np.isfinite(low[k]))]
+    if bad:
+        raise VbikitError(f"the statistics are not finite for {', '.join(bad[:3])}: is the closed loop unstable?")
+    if out is not None:
+        with _lock(out, args), FileSet(out) as fs:
+            fs.write_json("summary.json", summ)
+            buf = io.StringIO()
+            w = csv.writer(buf, lineterminator="\n")
+            w.writerow(["t"] + list(ex.names))
+            for k in range(ex.t.size):
+                w.writerow([f"{ex.t[k]:.6g}"] + [f"{ex.sigma[i, k]:.9g}" for i in range(len(ex.names))])
+            fs.write_text("sigma.csv", buf.getvalue())
+    if args.json:
+        print(strict_json_dumps(summ))
+        return 0
+    units = dict(zip(ex.names, ex.units))
+    shown = [k for k in ex.names if _split_numbered(k)[0] != "suspension_velocity"]
+    lw = max([40] + [len(_label(k, units.get(k))[0]) for k in shown])
+    print(f"Random vibration over class {s.road.road_class} roads, {ctl.describe()}, dt = {plan.dt:g} s "
+          f"(exact mean and sigma, {summ['frequencies']} road frequencies)")
+    print("Expected RMS over the on-bridge window, expected maximum and minimum over the whole record (Rice)")
+    print(f"  {'output':<{lw}} {'E[RMS]':>11} {'E[max]':>11} {'E[min]':>11}  unit")
+    for k in shown:
+        lab, unit = _label(k, units.get(k))
+        scale, u = _text_unit(unit)
+        print(f"  {lab:<{lw}} {_num_text(rms[k], scale)} {_num_text(peak[k], scale)} {_num_text(low[k], scale)}  {u}")
+    for k, v in lift.items():
+        print(f"  {'P(contact force < 0), ' + k:<{lw}} {v:11.4g}")
+    if out is not None:
+        print(f"summary and sigma histories written to {args.out}")
+    return 0
 
 
 def simulate_memory(s, text: bool = False):
@@ -864,6 +940,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="constant acceleration from --speed at t = 0, m/s^2 (negative brakes; [vehicle] "
                         "acceleration, or that of every [[vehicles]] table without its own acceleration or "
                         "speed_profile)")
+    p.add_argument("--method", dest="stat_method", choices=["deterministic", "covariance"],
+                   help="covariance: the exact mean and sigma of every output over the road class instead of one "
+                        "road's crossing ([simulation] method; docs/model.md §24)")
+    p.add_argument("--frequencies", type=int, metavar="M",
+                   help="with --method covariance: M log bands of the road's spectrum (default its own harmonics)")
     p.add_argument("--t-end", dest="t_end", type=float, metavar="T",
                    help="end of the record, s ([simulation] t_end: a vehicle that stops on the span is recorded "
                         "until then; a crossing otherwise ends t_after after the last wheel leaves, or at T)")

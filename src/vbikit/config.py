@@ -536,6 +536,10 @@ class SimulationConfig:
     """``[simulation]``: speed (m/s), time step (s), start position (m), free-vibration time (s), gravity, lift-off,
     end time (s).
 
+    ``method = "covariance"`` gives the exact mean and standard deviation of every output over the road class
+    instead of one road's crossing (:func:`vbikit.stochastic.expected`; ``frequencies``: log bands of the road's
+    spectrum, default its own harmonics).
+
     ``t_end`` (optional) ends the record of a run in which a vehicle comes to stand for good on the span
     (default: its stop plus ``max(t_after, 5 s)``); a crossing of vehicles that all leave the span ends
     ``t_after`` after the last one leaves, or at ``t_end`` if that is earlier (``simulate.prepare``).
@@ -560,11 +564,21 @@ class SimulationConfig:
     strict_dt: bool = False  # a dt coarser than the accuracy rule is an error, not a warning
     lift_off: bool = False  # unilateral tires (see the class docstring for the default)
     t_end: float | None = None  # end of the record (s) when a vehicle stands for good (simulate.prepare)
+    method: str | None = None  # "deterministic" (None) or "covariance" (stochastic.expected, docs/model.md §24)
+    frequencies: int | None = None  # covariance: log bands of the road's spectrum (None: its own harmonics)
 
     def __post_init__(self):
         from .errors import check_finite, check_nonnegative, check_positive
 
         check_positive("simulation.speed", self.speed, "m/s")
+        if self.method not in (None, "deterministic", "covariance"):
+            raise ParameterError(f"simulation.method = {self.method!r} must be 'deterministic' or 'covariance'")
+        if isinstance(self.frequencies, float) and self.frequencies.is_integer():  # TOML numbers arrive as floats
+            object.__setattr__(self, "frequencies", int(self.frequencies))
+        if self.frequencies is not None and (isinstance(self.frequencies, bool) or not isinstance(
+                self.frequencies, int) or self.frequencies < 1):
+            raise ParameterError(f"simulation.frequencies = {self.frequencies!r} must be an integer >= 1 (log bands "
+                                 "of the road's spectrum)")
         if self.t_end is not None:
             check_positive("simulation.t_end", self.t_end, "s")
         if self.dt is not None:

@@ -152,22 +152,41 @@ class ExpectedResponse:
         dict
             Output name -> float (the output's unit).
         """
+        return self._extreme(window, 1.0)
+
+    def expected_min(self, window: str = "record") -> dict:
+        """Expected smallest value of every output over the window (:meth:`expected_peak` of ``-y``): the
+        governing extreme of a sagging displacement, say.
+
+        Parameters
+        ----------
+        window : {"record", "bridge"}
+            Where the minimum is taken.
+
+        Returns
+        -------
+        dict
+            Output name -> float (the output's unit).
+        """
+        return self._extreme(window, -1.0)
+
+    def _extreme(self, window: str, sign: float) -> dict:
         w = self._window(window)
         dt = float(self.t[1] - self.t[0]) if self.t.size > 1 else 1.0
         out = {}
         for i, name in enumerate(self.names):
-            mu, s, sr = self.mean[i, w], self.sigma[i, w], self.sigma_rate[i, w]
+            mu, s, sr = sign * self.mean[i, w], self.sigma[i, w], self.sigma_rate[i, w]
             b0 = float(np.max(mu))
             top = float(np.max(s))
             if not top > 0.0:
-                out[name] = b0
+                out[name] = sign * b0
                 continue
             b = b0 + np.linspace(0.0, 10.0 * top, 801)
             ok = s > 1e-12 * top
             z = (b[:, None] - mu[None, ok]) / s[None, ok]
             rate = (sr[ok] / (2.0 * np.pi * s[ok]))[None, :] * np.exp(-0.5 * z * z)
             p_le = np.exp(-np.sum(rate, axis=1) * dt)
-            out[name] = b0 + float(np.trapezoid(1.0 - p_le, b))
+            out[name] = sign * (b0 + float(np.trapezoid(1.0 - p_le, b)))
         return out
 
     def lift_off_probability(self, window: str = "bridge") -> dict:
