@@ -35,3 +35,4 @@ bench: $(TSTAMP)
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete  # numba's cache: stale after a helper's file changes

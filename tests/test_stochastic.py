@@ -121,3 +121,31 @@ def test_nonlinear_crossings_are_refused_in_one_line(case):
         stochastic.expected(plan, "C")
     with pytest.raises(ParameterError, match="frequencies"):
         stochastic.road_frequencies(spec, 0)
+
+
+def test_halving_the_step_changes_sigma_at_the_integrators_order(case):
+    """The statistics share the loop's trapezoidal discretisation: the expected RMS of the body acceleration
+    converges at second order (errors against dt / 2 at 2 dt and dt in the ratio (4 - 1/4) / (1 - 1/4) = 5 for a
+    dt^2 error; measured 5.4 at dt = 1e-3, 6.1 at 5e-4 with the next step's higher-order terms)."""
+    plan, spec, _ = case
+    s = plan.system
+    r = [stochastic.expected(simulate.prepare(s, dt), spec, None, outputs=["body_acceleration"], frequencies=20)
+         .expected_rms()["body_acceleration"] for dt in (1e-3, 5e-4, 2.5e-4)]
+    ratio = abs(r[0] - r[2]) / abs(r[1] - r[2])
+    assert 4.0 < ratio < 7.0, ratio
+
+
+def test_a_half_car_on_a_two_span_bridge_agrees_with_its_monte_carlo():
+    """A general plan (two axles on the same track, the rear one delayed) on a continuous bridge: the expected
+    mean square of body acceleration and of the midspan moment of the first span within 4 standard errors of
+    400 Monte Carlo crossings on the same harmonic roads."""
+    beam = bridge.ContinuousBeam.uniform([20.0, 20.0], 2500.0, 3e10, 5.0, 0.6)
+    hc = system.coupled_system(beam, vehicle.HalfCar(), speed=20.0, n_modes=4)
+    plan = simulate.prepare(hc, 2e-3, positions=[10.0], position_quantities=["moment"])
+    spec = road.RoadSpec(road_class="C", n_harmonics=80)
+    outs = ["body_acceleration", "bridge_moment_at_10m"]
+    ex = stochastic.expected(plan, spec, None, outputs=outs)
+    mc = simulate.simulate(plan, road.harmonic_profiles(spec, seeds=range(400)), None, store=outs, outputs=outs)
+    for k in outs:
+        ms = np.mean(mc.histories[k][:, plan.on_bridge] ** 2, axis=1)
+        assert abs(ex.expected_rms()[k] ** 2 - ms.mean()) < 4 * np.std(ms) / np.sqrt(ms.size), k
