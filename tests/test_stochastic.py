@@ -149,3 +149,12 @@ def test_a_half_car_on_a_two_span_bridge_agrees_with_its_monte_carlo():
     for k in outs:
         ms = np.mean(mc.histories[k][:, plan.on_bridge] ** 2, axis=1)
         assert abs(ex.expected_rms()[k] ** 2 - ms.mean()) < 4 * np.std(ms) / np.sqrt(ms.size), k
+
+
+def test_an_active_hook_law_is_linear_and_a_python_function_is_refused(case):
+    plan, spec, _ = case
+    ex = stochastic.expected(plan, spec, control.Skyhook(c_sky=3000.0, mode="active").feedback(plan),
+                             outputs=["body_acceleration"], frequencies=10)
+    assert np.all(np.isfinite(ex.sigma))
+    with pytest.raises(ParameterError, match="linear laws.*Monte Carlo"):
+        stochastic.expected(plan, spec, lambda z, x, r: 0.0)

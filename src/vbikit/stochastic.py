@@ -242,26 +242,31 @@ def _unit_roads(plan, n: np.ndarray) -> np.ndarray:
 
 
 def _refuse_nonlinear(plan, feedback) -> None:
+    """The crossings the method does not apply to, refused in one line that points to Monte Carlo: lift-off, a
+    force or rate limit, a semi-active damper (passivity), a law that is not one of vbikit's linear ones."""
+    from .control.clipped import PassiveFeedback
+    from .control.statespace import StateSpaceLaw
+    from .system import DamperFeedback, EstimatorFeedback, Feedback
+
+    mc = "; use Monte Carlo over road seeds (vbikit study) instead"
     if plan.lift_off:
         raise ParameterError("method = 'covariance' needs a linear crossing: lift-off makes the tires unilateral "
-                             "(nonlinear); use Monte Carlo over road seeds (vbikit study) instead")
+                             f"(nonlinear){mc}")
     fb = feedback
+    if isinstance(fb, (DamperFeedback, PassiveFeedback)):
+        raise ParameterError(f"method = 'covariance' needs a linear law: a semi-active damper is nonlinear{mc}")
+    if fb is not None and not isinstance(fb, (Feedback, EstimatorFeedback, StateSpaceLaw)):
+        raise ParameterError(f"method = 'covariance' needs one of vbikit's linear laws (a {type(fb).__name__}, a "
+                             f"Python function say, may not be linear){mc}")
     limit = getattr(fb, "force_limit", None)
     if limit is not None and np.any(np.isfinite(np.asarray(limit, dtype=float))):
-        raise ParameterError("method = 'covariance' needs a linear crossing: a force limit clips the actuator "
-                             "(nonlinear); use Monte Carlo over road seeds (vbikit study) instead")
+        raise ParameterError(f"method = 'covariance' needs a linear crossing: a force limit clips the actuator "
+                             f"(nonlinear){mc}")
     act = getattr(fb, "actuator", None)
-    if act is not None and (getattr(act, "rate_limit", None) is not None or getattr(act, "force_limit", None)
-                            is not None):
-        raise ParameterError("method = 'covariance' needs a linear crossing: the actuator's rate or force limit is "
-                             "nonlinear; use Monte Carlo over road seeds (vbikit study) instead")
-    kind = type(fb).__name__
-    if kind in ("DamperFeedback", "PassiveFeedback") or (callable(fb) and not hasattr(fb, "K")
-                                                         and kind not in ("StateSpaceLaw", "PreviewFeedback",
-                                                                          "EstimatorFeedback",
-                                                                          "GeneralEstimatorFeedback")):
-        raise ParameterError("method = 'covariance' needs a linear law: a semi-active damper (or a Python "
-                             "function) is nonlinear; use Monte Carlo over road seeds (vbikit study) instead")
+    if act is not None and (getattr(act, "rate_limit", None) is not None
+                            or getattr(act, "force_limit", None) is not None):
+        raise ParameterError(f"method = 'covariance' needs a linear crossing: the actuator's rate or force limit is "
+                             f"nonlinear{mc}")
 
 
 def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int | None = None,
