@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vbikit import bridge, control, motion, road, simulate, stochastic, system, vehicle
+from vbikit import bridge, control, metrics, motion, road, simulate, stochastic, system, vehicle
 from vbikit.errors import ParameterError
 
 OUTS = ["body_acceleration", "suspension_travel", "contact_force", "bridge_midspan_moment"]
@@ -158,3 +158,21 @@ def test_an_active_hook_law_is_linear_and_a_python_function_is_refused(case):
     assert np.all(np.isfinite(ex.sigma))
     with pytest.raises(ParameterError, match="linear laws.*Monte Carlo"):
         stochastic.expected(plan, spec, lambda z, x, r: 0.0)
+
+
+def test_exceedance_levels_and_a_probabilistic_daf_against_monte_carlo_peaks(case):
+    """The level the midspan moment's maximum exceeds with probability 0.5 and 0.1 against the median and the 90th
+    percentile of 400 Monte Carlo crossings' maxima (Rice + Poisson: an approximation, within 10 %), and the DAF
+    of probability p: that level over the static extreme, growing as p falls."""
+    plan, spec, lqr = case
+    name = "bridge_midspan_moment"
+    ex = stochastic.expected(plan, spec, lqr, outputs=[name, "body_acceleration"])
+    mc = simulate.simulate(plan, road.harmonic_profiles(spec, seeds=range(400)), lqr, store=[name], outputs=[name])
+    peaks = np.max(mc.histories[name], axis=1)
+    for p in (0.5, 0.1):
+        assert ex.exceedance_level(p)[name] == pytest.approx(float(np.quantile(peaks, 1 - p)), rel=0.1)
+    d50, d05 = ex.daf(plan.system, 0.5)[name], ex.daf(plan.system, 0.05)[name]
+    st = metrics.static_peak(plan.system, name)
+    assert d50 == pytest.approx(ex.exceedance_level(0.5)[name] / st) and 1.0 < d50 < d05 < 2.0
+    with pytest.raises(ParameterError, match="exceedance probability"):
+        ex.exceedance_level(1.5)

@@ -95,6 +95,8 @@ class ExpectedResponse:
         Standard deviation of each output's time derivative (unit per s).
     wheel_names : tuple of str
         The contact-force outputs of the contact points with a tire.
+    X : ndarray (nt, n_w), optional
+        Every contact point's position, m (general plans).
     """
 
     t: np.ndarray
@@ -106,6 +108,7 @@ class ExpectedResponse:
     sigma: np.ndarray
     sigma_rate: np.ndarray
     wheel_names: tuple = ()
+    X: np.ndarray | None = None
 
     def _row(self, name: str) -> int:
         if name not in self.names:
@@ -170,23 +173,89 @@ class ExpectedResponse:
         """
         return self._extreme(window, -1.0)
 
-    def _extreme(self, window: str, sign: float) -> dict:
+    def _max_distribution(self, i: int, window: str, sign: float):
+        """Levels ``b`` and ``P(max of sign * y_i <= b)`` over the window (Rice + Poisson), or None without randomness."""
         w = self._window(window)
         dt = float(self.t[1] - self.t[0]) if self.t.size > 1 else 1.0
+        mu, s, sr = sign * self.mean[i, w], self.sigma[i, w], self.sigma_rate[i, w]
+        b0 = float(np.max(mu))
+        top = float(np.max(s))
+        if not top > 0.0:
+            return b0, None, None
+        b = b0 + np.linspace(0.0, 10.0 * top, 801)
+        ok = s > 1e-12 * top
+        z = (b[:, None] - mu[None, ok]) / s[None, ok]
+        rate = (sr[ok] / (2.0 * np.pi * s[ok]))[None, :] * np.exp(-0.5 * z * z)
+        return b0, b, np.exp(-np.sum(rate, axis=1) * dt)
+
+    def _extreme(self, window: str, sign: float) -> dict:
         out = {}
         for i, name in enumerate(self.names):
-            mu, s, sr = sign * self.mean[i, w], self.sigma[i, w], self.sigma_rate[i, w]
-            b0 = float(np.max(mu))
-            top = float(np.max(s))
-            if not top > 0.0:
+            b0, b, p_le = self._max_distribution(i, window, sign)
+            out[name] = sign * (b0 if b is None else b0 + float(np.trapezoid(1.0 - p_le, b)))
+        return out
+
+    def exceedance_level(self, p: float, window: str = "record", sign: float = 1.0) -> dict:
+        """The level each output's maximum (``sign = -1``: minimum) over the window exceeds with probability ``p``
+        (Rice + Poisson, as :meth:`expected_peak`): ``P(max > b_p) = p``.
+
+        Parameters
+        ----------
+        p : float
+            Exceedance probability, in (0, 1).
+        window : {"record", "bridge"}
+            Where the extreme is taken.
+        sign : {1, -1}
+            The maximum or the minimum.
+
+        Returns
+        -------
+        dict
+            Output name -> level (the output's unit).
+        """
+        if not 0.0 < float(p) < 1.0:
+            raise ParameterError(f"p = {p!r} must be an exceedance probability in (0, 1)")
+        sign = 1.0 if sign >= 0 else -1.0
+        out = {}
+        for i, name in enumerate(self.names):
+            b0, b, p_le = self._max_distribution(i, window, sign)
+            if b is None or p_le[0] >= 1.0 - p:  # not exceeded beyond the mean's extreme
                 out[name] = sign * b0
-                continue
-            b = b0 + np.linspace(0.0, 10.0 * top, 801)
-            ok = s > 1e-12 * top
-            z = (b[:, None] - mu[None, ok]) / s[None, ok]
-            rate = (sr[ok] / (2.0 * np.pi * s[ok]))[None, :] * np.exp(-0.5 * z * z)
-            p_le = np.exp(-np.sum(rate, axis=1) * dt)
-            out[name] = sign * (b0 + float(np.trapezoid(1.0 - p_le, b)))
+            else:
+                out[name] = sign * float(np.interp(1.0 - p, p_le, b))  # p_le increases with b
+        return out
+
+    def daf(self, system, p: float = 0.05, names=None) -> dict:
+        """Dynamic amplification with exceedance probability ``p``: the level the bridge output's governing extreme
+        over the record exceeds with probability ``p`` (:meth:`exceedance_level`, the sign of the static extreme
+        that governs) over that static extreme (exact influence lines, :func:`vbikit.metrics.static_extremes`).
+
+        Parameters
+        ----------
+        system : system.CoupledSystem
+            The model the statistics belong to.
+        p : float
+            Exceedance probability, in (0, 1).
+        names : sequence of str, optional
+            Bridge outputs (default: every displacement, moment, shear and reaction of ``metrics.daf``).
+
+        Returns
+        -------
+        dict
+            Output name -> DAF (dimensionless; only outputs whose static response does not vanish).
+        """
+        from .metrics import _daf_candidates, _static_references
+
+        names = _daf_candidates(self.names) if names is None else list(names)
+        for name in names:
+            self._row(name)
+        up, down = self.exceedance_level(p, sign=1.0), self.exceedance_level(p, sign=-1.0)
+        X = None if system.rigid_train else self.X
+        out = {}
+        for name, ref in _static_references(system, names, X).items():
+            if ref is not None:
+                hi, lo = ref
+                out[name] = up[name] / hi if hi >= -lo else down[name] / lo
         return out
 
     def lift_off_probability(self, window: str = "bridge") -> dict:
@@ -326,4 +395,4 @@ def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int
     units = tuple(base.units[sel(k)] for k in names)
     wheels = tuple(k for k in names if k.startswith("contact_force"))
     return ExpectedResponse(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units, mean=mean,
-                            sigma=np.sqrt(s2), sigma_rate=np.sqrt(r2), wheel_names=wheels)
+                            sigma=np.sqrt(s2), sigma_rate=np.sqrt(r2), wheel_names=wheels, X=plan.X)
