@@ -174,7 +174,7 @@ class ExpectedResponse:
         return self._extreme(window, -1.0)
 
     def _max_distribution(self, i: int, window: str, sign: float):
-        """Levels ``b`` and ``P(max of sign * y_i <= b)`` over the window (Rice + Poisson), or None without randomness."""
+        """Levels ``b`` and ``P(max of sign * y_i <= b)`` over the window (Rice + Poisson); None without randomness."""
         w = self._window(window)
         dt = float(self.t[1] - self.t[0]) if self.t.size > 1 else 1.0
         mu, s, sr = sign * self.mean[i, w], self.sigma[i, w], self.sigma_rate[i, w]
