@@ -31,6 +31,10 @@ def test_json_keys_are_the_deterministic_names_and_the_numbers_the_apis(capsys, 
     names = set(_strict(det)["rms"])
     assert set(d["expected_rms"]) == set(d["expected_peak"]) == set(d["expected_min"]) == names
     assert set(d["lift_off_probability"]) == {"contact_force"} and d["frequencies"] == 20
+    assert d["daf"]["exceedance_probability"] == 0.05 and 1.0 < d["daf"]["bridge_midspan_moment"] < 2.0
+    code, out10, _ = run(["simulate", "--method", "covariance", "--controller", "lqr", *FAST, "--exceedance", "0.5",
+                          "--json"], capsys)
+    assert _strict(out10)["daf"]["bridge_midspan_moment"] < d["daf"]["bridge_midspan_moment"]
     s = config.load(None)
     s = config.with_values(s, {"simulation.dt": 1e-3, "controller.kind": "lqr"})
     plan = config.build_plan(s)
@@ -75,7 +79,7 @@ def test_nonlinear_or_non_random_cases_are_one_line_and_exit_2(capsys, tmp_path)
     for argv, words in ((["--config", str(lift)], "lift-off"), (["--config", str(smooth)], "random road"),
                         (["--plot"], "--plot"), (["--controller", "skyhook"], "semi-active"),
                         (["--force-limit", "1000", "--controller", "lqr"], "force limit"),
-                        (["--frequencies", "0"], "frequencies")):
+                        (["--frequencies", "0"], "frequencies"), (["--exceedance", "1.5"], "exceedance")):
         code, out, err = run(["simulate", "--method", "covariance", "--dt", "1e-3", *argv], capsys)
         assert code == 2, (argv, err)
         assert err.strip().count("\n") == 0 and words in err, (argv, err)

@@ -481,12 +481,15 @@ def _covariance(args, s, out) -> int:
     freq = s.simulation.frequencies if freq is None else freq
     plan, ex, ctl = run_covariance(s, freq)
     rms, peak, low, lift = ex.expected_rms(), ex.expected_peak(), ex.expected_min(), ex.lift_off_probability()
+    p_ex = args.exceedance if getattr(args, "exceedance", None) is not None else 0.05
+    daf = ex.daf(plan.system, p_ex)
     summ = {"method": "covariance", "window": "on-bridge",
             "frequencies": int(s.road.spec().n_harmonics if freq is None else freq),
             "expected_rms": {k: float(v) for k, v in rms.items()},
             "expected_peak": {k: float(v) for k, v in peak.items()},
             "expected_min": {k: float(v) for k, v in low.items()},
             "lift_off_probability": {k: float(v) for k, v in lift.items()},
+            "daf": {"exceedance_probability": p_ex, **{k: float(v) for k, v in daf.items()}},
             "controller": ctl.describe(), "settings": _settings_block(s)}
     summ["settings"]["simulation"]["dt"] = plan.dt
     bad = [k for k in rms if not (np.isfinite(rms[k]) and np.isfinite(peak[k]) and np.isfinite(low[k]))]
@@ -509,12 +512,15 @@ def _covariance(args, s, out) -> int:
     lw = max([40] + [len(_label(k, units.get(k))[0]) for k in shown])
     print(f"Random vibration over class {s.road.road_class} roads, {ctl.describe()}, dt = {plan.dt:g} s "
           f"(exact mean and sigma, {summ['frequencies']} road frequencies)")
-    print("Expected RMS over the on-bridge window, expected maximum and minimum over the whole record (Rice)")
-    print(f"  {'output':<{lw}} {'E[RMS]':>11} {'E[max]':>11} {'E[min]':>11}  unit")
+    print("Expected RMS over the on-bridge window, expected maximum and minimum over the whole record (Rice); "
+          f"DAF: the governing extreme exceeded with probability {p_ex:g} over the static one")
+    print(f"  {'output':<{lw}} {'E[RMS]':>11} {'E[max]':>11} {'E[min]':>11} {'DAF':>7}  unit")
     for k in shown:
         lab, unit = _label(k, units.get(k))
         scale, u = _text_unit(unit)
-        print(f"  {lab:<{lw}} {_num_text(rms[k], scale)} {_num_text(peak[k], scale)} {_num_text(low[k], scale)}  {u}")
+        d = f"{daf[k]:7.4f}" if k in daf else f"{chr(45):>7}"
+        print(f"  {lab:<{lw}} {_num_text(rms[k], scale)} {_num_text(peak[k], scale)} {_num_text(low[k], scale)} "
+              f"{d}  {u}")
     for k, v in lift.items():
         print(f"  {'P(contact force < 0), ' + k:<{lw}} {v:11.4g}")
     if out is not None:
@@ -945,6 +951,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "road's crossing ([simulation] method; docs/model.md §24)")
     p.add_argument("--frequencies", type=int, metavar="M",
                    help="with --method covariance: M log bands of the road's spectrum (default its own harmonics)")
+    p.add_argument("--exceedance", type=float, metavar="P",
+                   help="with --method covariance: the DAF's exceedance probability (default 0.05)")
     p.add_argument("--t-end", dest="t_end", type=float, metavar="T",
                    help="end of the record, s ([simulation] t_end: a vehicle that stops on the span is recorded "
                         "until then; a crossing otherwise ends t_after after the last wheel leaves, or at T)")
