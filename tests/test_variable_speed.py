@@ -210,3 +210,15 @@ def test_t_end_shortens_a_constant_speed_record_on_both_kinds_of_plan():
     np.testing.assert_array_equal(a[:cut.nt], b)
     g = simulate.prepare(s, 1e-3, t_end=1.5, lift_off=True)
     assert g.nt == 1501
+
+
+def test_a_vehicle_accelerating_from_rest_moves_off_at_once():
+    """A toll gate: from rest at x = -20 m at 2 m/s^2, x(t) = -20 + t^2, on the span at t = sqrt(20) s."""
+    p = motion.SpeedProfile(speed=0.0, acceleration=2.0)
+    t = np.array([0.0, 1.0, 3.0])
+    x, v, _ = motion._evaluate(p.segments(-20.0), t)
+    np.testing.assert_allclose(x, -20.0 + t**2, atol=1e-12)
+    np.testing.assert_allclose(v, 2.0 * t, atol=1e-12)
+    s = system.coupled_system(bridge.paper_beam(), vehicle.QuarterCar(), n_modes=2, motion=p)
+    plan = simulate.prepare(s, 1e-3, x_start=-20.0)
+    assert plan.t[np.argmax(plan.on_bridge)] == pytest.approx(math.sqrt(20.0), abs=1e-3)

@@ -164,10 +164,8 @@ class SpeedProfile:
             state[:] = [ts, x + v * ts + 0.5 * a * ts * ts, 0.0]
             if self._stand(segs, state, self.restart_acceleration):
                 segs.append((state[0], state[1], 0.0, self.restart_acceleration))
-        elif v == 0.0:
-            a_off = a if a > 0.0 else self.restart_acceleration
-            if self._stand(segs, state, a_off):
-                segs.append((state[0], state[1], 0.0, a_off))
+        elif v == 0.0:  # from rest: moves off at once (a toll gate; a <= 0 with speed 0 is refused)
+            segs.append((t, x, 0.0, a))
         else:
             segs.append((t, x, v, a))
 
