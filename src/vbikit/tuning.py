@@ -274,9 +274,11 @@ def evaluate(problem: TuningProblem, theta) -> Evaluation:
         ctl = replace(problem.lqr, weights=theta)
         fb, info = ctl.feedback_with_info(problem.plan, on_failure="flag")
         designed = info.ok  # (DesignGains, or MultiDesignGains on a plan of vehicles that change speed)
-        if S > 1:
-            fb = Feedback(K=np.repeat(fb.K, S, axis=0), h=np.repeat(fb.h, S, axis=0), grid=fb.grid,
-                          force_limit=fb.force_limit)
+        if S > 1:  # each weight vector's gains for each of its roads (the off-span gains too: a start on the
+            # approach road runs them)
+            rep = (lambda a: None if a is None else np.repeat(a, S, axis=0))
+            fb = Feedback(K=rep(fb.K), h=rep(fb.h), grid=fb.grid, force_limit=fb.force_limit, K_off=rep(fb.K_off),
+                          h_off=rep(fb.h_off))
         if problem.actuator is not None:  # the real actuator of [controller], as vbikit simulate runs it
             fb = replace(fb, actuator=problem.actuator)
     E = np.tile(problem.road_inputs, (1, 1, P))  # case p * S + s: particle p on road s
