@@ -513,7 +513,9 @@ def _is_number(v) -> bool:
 #: The study axes' labels with their units (others: the dotted key itself).
 _AXIS_UNITS = {"simulation.speed": "simulation.speed, vehicle speed (m/s)", "simulation.dt": "simulation.dt (s)",
                "bridge.length": "bridge.length (m)", "bridge.damping_ratio": "bridge.damping_ratio (-)",
-               "controller.force_limit": "controller.force_limit (N)", "road.seed": "road.seed"}
+               "controller.force_limit": "controller.force_limit (N)", "road.seed": "road.seed",
+               "vehicle.acceleration": "vehicle.acceleration (m/s^2)", "vehicle.h_cg": "vehicle.h_cg (m)",
+               "simulation.t_end": "simulation.t_end (s)"}
 
 
 def _metric_label(metric: str, parts: OutputParts | None = None) -> str:
