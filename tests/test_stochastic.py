@@ -4,6 +4,8 @@ cheaper log-band sum, the lift-off probability, and the nonlinear crossings refu
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -176,3 +178,16 @@ def test_exceedance_levels_and_a_probabilistic_daf_against_monte_carlo_peaks(cas
     assert d50 == pytest.approx(ex.exceedance_level(0.5)[name] / st) and 1.0 < d50 < d05 < 2.0
     with pytest.raises(ParameterError, match="exceedance probability"):
         ex.exceedance_level(1.5)
+
+
+def test_an_lqgs_sensor_noise_is_left_out_and_said_so(case):
+    """Each case of a batch draws its own sensor noise: carried into the unit-road crossings it would add K times
+    the noise's variance. The statistics are the road's (the noise switched off, its mean contribution zero),
+    equal to those of the same LQG without noise, and the result says so."""
+    plan, spec, _ = case
+    lqg = control.LQG().feedback(plan)
+    ex = stochastic.expected(plan, spec, lqg, outputs=["body_acceleration"], frequencies=20)
+    quiet = dataclasses.replace(lqg, noise_std=np.zeros_like(lqg.noise_std))
+    ref = stochastic.expected(plan, spec, quiet, outputs=["body_acceleration"], frequencies=20)
+    np.testing.assert_array_equal(ex.sigma, ref.sigma)
+    assert ex.notes and "sensor noise" in ex.notes[0] and not ref.notes

@@ -490,7 +490,7 @@ def _covariance(args, s, out) -> int:
             "expected_min": {k: float(v) for k, v in low.items()},
             "lift_off_probability": {k: float(v) for k, v in lift.items()},
             "daf": {"exceedance_probability": p_ex, **{k: float(v) for k, v in daf.items()}},
-            "controller": ctl.describe(), "settings": _settings_block(s)}
+            "controller": ctl.describe(), "notes": list(ex.notes), "settings": _settings_block(s)}
     summ["settings"]["simulation"]["dt"] = plan.dt
     bad = [k for k in rms if not (np.isfinite(rms[k]) and np.isfinite(peak[k]) and np.isfinite(low[k]))]
     if bad:
@@ -523,6 +523,8 @@ def _covariance(args, s, out) -> int:
               f"{d}  {u}")
     for k, v in lift.items():
         print(f"  {'P(contact force < 0), ' + k:<{lw}} {v:11.4g}")
+    for note in ex.notes:
+        print(f"note: {note}")
     if out is not None:
         print(f"summary and sigma histories written to {args.out}")
     return 0

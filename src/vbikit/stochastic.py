@@ -97,6 +97,8 @@ class ExpectedResponse:
         The contact-force outputs of the contact points with a tire.
     X : ndarray (nt, n_w), optional
         Every contact point's position, m (general plans).
+    notes : tuple of str
+        What the statistics leave out (an LQG's sensor noise).
     """
 
     t: np.ndarray
@@ -109,6 +111,7 @@ class ExpectedResponse:
     sigma_rate: np.ndarray
     wheel_names: tuple = ()
     X: np.ndarray | None = None
+    notes: tuple = ()
 
     def _row(self, name: str) -> int:
         if name not in self.names:
@@ -370,6 +373,15 @@ def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int
     if not isinstance(road, RoadSpec):
         raise ParameterError(f"road = {road!r} must be a road.RoadSpec (class, band, harmonics)")
     _refuse_nonlinear(plan, feedback)
+    notes = ()
+    noise = getattr(feedback, "noise_std", None)
+    if noise is not None and np.any(np.asarray(noise) != 0.0):  # a second random input, drawn per case: each
+        # unit-road crossing would carry its own noise into the road's variance; left out, and said so
+        from dataclasses import replace
+
+        feedback = replace(feedback, noise_std=np.zeros_like(np.asarray(noise, dtype=float)))
+        notes = ("the LQG's sensor noise is left out: its mean contribution is zero, its own variance is not "
+                 "propagated (the sigma is the road's)",)
     n, var = road_frequencies(road, frequencies)
     base = simulate(plan, None, feedback, store=True if outputs is None else list(outputs),
                     outputs=outputs, workers=workers)
@@ -395,4 +407,4 @@ def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int
     units = tuple(base.units[sel(k)] for k in names)
     wheels = tuple(k for k in names if k.startswith("contact_force"))
     return ExpectedResponse(t=plan.t, x_c=plan.x_c, on_bridge=plan.on_bridge, names=names, units=units, mean=mean,
-                            sigma=np.sqrt(s2), sigma_rate=np.sqrt(r2), wheel_names=wheels, X=plan.X)
+                            sigma=np.sqrt(s2), sigma_rate=np.sqrt(r2), wheel_names=wheels, X=plan.X, notes=notes)
