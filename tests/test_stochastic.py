@@ -119,6 +119,8 @@ def test_nonlinear_crossings_are_refused_in_one_line(case):
         stochastic.expected(plan, spec, control.LQR(force_limit=1000.0).feedback(plan))
     with pytest.raises(ParameterError, match="semi-active damper.*Monte Carlo"):
         stochastic.expected(plan, spec, control.Skyhook(c_sky=3000.0, c_max=3000.0).feedback(plan))
+    with pytest.raises(ParameterError, match="batch of 2 controllers"):
+        stochastic.expected(plan, spec, control.LQR(weights=[[1e8, 1e12, 1e14], [1e9, 1e12, 1e14]]).feedback(plan))
     with pytest.raises(ParameterError, match="RoadSpec"):
         stochastic.expected(plan, "C")
     with pytest.raises(ParameterError, match="frequencies"):

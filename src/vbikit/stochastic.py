@@ -373,6 +373,9 @@ def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int
     if not isinstance(road, RoadSpec):
         raise ParameterError(f"road = {road!r} must be a road.RoadSpec (class, band, harmonics)")
     _refuse_nonlinear(plan, feedback)
+    if int(getattr(feedback, "batch", 1) or 1) != 1:
+        raise ParameterError(f"feedback has a batch of {feedback.batch} controllers: give one (the method runs a "
+                             "batch of crossings of its own, one per road harmonic)")
     notes = ()
     noise = getattr(feedback, "noise_std", None)
     if noise is not None and np.any(np.asarray(noise) != 0.0):  # a second random input, drawn per case: each
