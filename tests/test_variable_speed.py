@@ -222,3 +222,33 @@ def test_a_vehicle_accelerating_from_rest_moves_off_at_once():
     s = system.coupled_system(bridge.paper_beam(), vehicle.QuarterCar(), n_modes=2, motion=p)
     plan = simulate.prepare(s, 1e-3, x_start=-20.0)
     assert plan.t[np.argmax(plan.on_bridge)] == pytest.approx(math.sqrt(20.0), abs=1e-3)
+
+
+@pytest.mark.parametrize("veh", ["quarter-car", "half-car", "truck", "tractor-trailer"])
+def test_every_controller_runs_on_a_braking_vehicle_with_lift_off(veh):
+    """Braking at -4 m/s^2 on a short span with unilateral tires: passive, LQR (vehicle design), semi-active
+    skyhook, LQG and a clipped-optimal damper all run on the one loop, finite, no tensile contact force, each
+    damper only dissipating."""
+    model = {"quarter-car": vehicle.QuarterCar(), "half-car": vehicle.HalfCar(), "truck": vehicle.Truck(),
+             "tractor-trailer": vehicle.TractorTrailer()}[veh]
+    beam = bridge.Beam.rectangular(16.0, 5.0, 1.0, 2500.0, 3e10, *bridge.support_preset("simply-supported"), 0.02)
+    s = system.coupled_system(beam, model, n_modes=2, motion=motion.SpeedProfile(speed=20.0, acceleration=-4.0))
+    plan = simulate.prepare(s, 2e-3, x_start=-2.0, lift_off=True, t_end=5.0)
+    m = s.vehicle.actuators.shape[1]
+    lqr = control.MultiLQR(design="vehicle", r=1e-3) if m > 1 else control.LQR()
+    laws = {"passive": None, "lqr": lqr.feedback(plan),
+            "skyhook": control.Skyhook(c_sky=3000.0, c_min=100.0, c_max=5000.0).feedback(plan),
+            "lqg": (control.LQG(design="vehicle", r=1e-3) if m > 1 else control.LQG()).feedback(plan),
+            "clipped": control.ClippedOptimal(lqr, 100.0, 5000.0).feedback(plan)}
+    E = road.harmonic_profiles(road.RoadSpec(road_class="B", n_harmonics=100), seeds=[0])
+    for name, fb in laws.items():
+        res = simulate.simulate(plan, E, fb)
+        assert all(np.all(np.isfinite(h)) for h in res.histories.values()), name
+        for k, h in res.histories.items():
+            if k.startswith("contact_force"):
+                assert float(np.min(h)) >= -1e-6, (name, k)
+        if name in ("skyhook", "clipped"):
+            for i in range(1, m + 1):
+                f = res.histories["actuator_force" if m == 1 else f"actuator_force_{i}"]
+                v = res.histories["suspension_velocity" if m == 1 else f"suspension_velocity_{i}"]
+                assert np.all(f * v <= 1e-9), (name, i)
