@@ -193,3 +193,29 @@ def test_an_lqgs_sensor_noise_is_left_out_and_said_so(case):
     ref = stochastic.expected(plan, spec, quiet, outputs=["body_acceleration"], frequencies=20)
     np.testing.assert_array_equal(ex.sigma, ref.sigma)
     assert ex.notes and "sensor noise" in ex.notes[0] and not ref.notes
+
+
+def test_the_stationary_limit_is_the_frequency_response_closed_form():
+    """The vehicle alone on the rigid approach road, long after its start: sigma of every output equals the
+    frequency-domain closed form sum_i G_d(n_i) dn |H(2 pi n_i v)|^2 with H = C (i w - A)^-1 B_r [1, i k] + D_r
+    [1, i k] from the off-span state space (no time loop), to the trapezoidal rule's error (measured 5.8e-5 at
+    dt = 5e-4 s, 1.4e-5 at 2.5e-4: second order)."""
+    qc = system.coupled_system(bridge.paper_beam(), vehicle.QuarterCar(), speed=20.0, n_modes=2)
+    spec = road.RoadSpec(road_class="C", n_harmonics=100)
+    plan = simulate.prepare(qc, 5e-4, x_start=-200.0)
+    names = ["body_acceleration", "suspension_travel", "tire_force"]
+    ex = stochastic.expected(plan, spec, None, outputs=names)
+    k = int(np.argmax(plan.on_bridge)) - 1  # the last step on the approach road, 10 s after the start
+    ss = system.state_space(qc, np.array([-1.0]))
+    om = system.output_map(qc, np.array([-1.0]), ss=ss)
+    A, Br = ss.A[0], ss.B_r[0]
+    n, var = stochastic.road_frequencies(spec)
+    for name in names:
+        i = om.index(name)
+        s2 = 0.0
+        for nk, vk in zip(n, var):
+            kk = 2.0 * np.pi * nk
+            e = np.array([1.0, 1j * kk])
+            H = om.C[0, i] @ np.linalg.solve(1j * kk * 20.0 * np.eye(A.shape[0]) - A, Br @ e) + om.D_r[0, i] @ e
+            s2 += vk * abs(H) ** 2
+        assert ex.sigma[ex.names.index(name), k] == pytest.approx(np.sqrt(s2), rel=2e-4), name
