@@ -456,9 +456,7 @@ def run_covariance(s, frequencies=None):
     if not s.road.harmonic:
         raise VbikitError("method = 'covariance' needs a random road: an ISO 8608 class ([road] class; this road is "
                           f"{'smooth' if s.road.smooth else 'a measured profile'})")
-    if s.simulation.lift_off:
-        raise VbikitError("method = 'covariance' needs a linear crossing: lift-off makes the tires unilateral "
-                          "(nonlinear); use Monte Carlo over road seeds (vbikit study) instead")
+    stochastic.check_linear(s.simulation.lift_off)  # before any work (the law is checked once it is built)
     ctl = config.build_controller(s)
     plan = config.build_plan(s)
     with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():

@@ -373,10 +373,8 @@ class VehicleConfig:
         self.profile(1.0)  # the keys of the speed history alone (its speed at t = 0 is simulation.speed, > 0)
         self.build()
 
-    @property
-    def moves(self) -> bool:
-        """Whether any key of the speed history is set (not at its default)."""
-        return any(getattr(self, k) != d for k, d in _MOTION_DEFAULTS.items())
+    moves = property(lambda self: bool(_motion_dict(self)), doc="Whether any key of the speed history is set "
+                     "(not at its default).")
 
     def profile(self, speed: float, where: str = "vehicle"):
         """The speed history of this vehicle starting at ``speed`` (m/s at t = 0).
@@ -509,10 +507,8 @@ class FleetEntry:
         """Distance from the front to the rear contact point, m."""
         return -float(min(self.vehicle.build().matrices(gravity=False).offsets))
 
-    @property
-    def moves(self) -> bool:
-        """Whether any key of the speed history is set (not at its default)."""
-        return any(getattr(self, k) != d for k, d in _MOTION_DEFAULTS.items())
+    moves = property(lambda self: bool(_motion_dict(self)), doc="Whether any key of the speed history is set "
+                     "(not at its default).")
 
     def profile(self, speed: float):
         """The speed history of this table's vehicles from ``speed`` (m/s at t = 0; its own ``speed`` if given).
@@ -1079,7 +1075,7 @@ class Scenario:
                 except ParameterError as e:  # (a profile that starts at rest before its first point)
                     raise ParameterError(f"{where}.{e}" if str(e).startswith("speed_profile") else
                                          f"{where}: {e}") from None
-                x_stop = float(wm.kinematics([1e12], p.x_start, np.zeros(1))[0][0, 0])
+                x_stop = float(p.motion.rest(p.x_start)[1])
                 key = (f"{where}.speed_profile" if t.speed_profile is not None else
                        f"{where}.acceleration = {t.acceleration!r} m/s^2")
                 who = f"vehicle {where.split('.')[-1]}" if where != "vehicle" else "the vehicle"
@@ -1100,28 +1096,27 @@ class Scenario:
             speed; every copy of a convoy the same profile, from its own start); one entry for a
             ``[vehicle]`` scenario.
         """
-        from .system import Placed
 
         sim = self.simulation
         if not self.vehicles:
-            prof = self.vehicle.profile(float(sim.speed))
-            return (_placed(Placed, self.vehicle.build(), float(sim.x_start), float(sim.speed), prof),)
+            return (_placed(self.vehicle.build(), float(sim.x_start), float(sim.speed),
+                            self.vehicle.profile(float(sim.speed))),)
         out = []
         for e in self.vehicles:
             x0 = sim.x_start if e.x_start is None else e.x_start
             v = sim.speed if e.speed is None else e.speed
             model = e.vehicle.build()
             prof = e.profile(float(v))
-            out += [_placed(Placed, model, float(x0 - k * (e.headway or 0.0)), float(v), prof)
+            out += [_placed(model, float(x0 - k * (e.headway or 0.0)), float(v), prof)
                     for k in range(e.count)]
         return tuple(out)
 
 
-def _placed(Placed, model, x0: float, v: float, prof):
+def _placed(model, x0: float, v: float, prof):
     """``Placed(model, x0, v)``, with the speed history ``prof`` when it has one (its speed at t = 0 then)."""
-    if prof is None:
-        return Placed(model, x0, v)
-    return Placed(model, x0, float(prof.start_speed(x0)), motion=prof)
+    from .system import Placed
+
+    return Placed(model, x0, v if prof is None else float(prof.start_speed(x0)), motion=prof)
 
 
 # ---------------------------------------------------------------- parsing
@@ -1900,9 +1895,6 @@ def build_system(s: Scenario, modes=None):
 
     fleet = s.fleet
     if len(fleet) == 1:
-        if fleet[0].motion is None:
-            return coupled_system(s.bridge.beam(), fleet[0].vehicle, fleet[0].speed, s.bridge.n_modes,
-                                  method=s.bridge.method, gravity=s.simulation.gravity, modes=modes)
         return coupled_system(s.bridge.beam(), fleet[0].vehicle, fleet[0].speed, s.bridge.n_modes,
                               method=s.bridge.method, gravity=s.simulation.gravity, modes=modes,
                               motion=fleet[0].motion)

@@ -588,6 +588,30 @@ def daf_outputs(system, names) -> list[str]:
     return [k for k, s in _static_references(system, _daf_candidates(names), X).items() if s is not None]
 
 
+def governing_ratio(dyn_max, dyn_min, hi: float, lo: float):
+    """The DAF of :func:`daf` from a dynamic maximum and minimum and the static extremes ``hi >= 0 >= lo``: the
+    dynamic extreme of the sign of the static extreme that governs (the larger in magnitude) over it, the larger
+    of both ratios where both govern (``hi = -lo`` to 1e-6).
+
+    Parameters
+    ----------
+    dyn_max, dyn_min : float or ndarray
+        Dynamic maximum and minimum (the output's unit).
+    hi, lo : float
+        Static maximum and minimum.
+
+    Returns
+    -------
+    float or ndarray
+        Dimensionless.
+    """
+    up = dyn_max / hi if hi > 0.0 else None
+    down = dyn_min / lo if lo < 0.0 else None
+    if abs(hi + lo) <= 1e-6 * max(hi, -lo):
+        return np.maximum(up, down)
+    return up if hi >= -lo else down
+
+
 def daf(results: Results, system, names=None, window: str = "record", defined_only: bool = False) -> dict:
     """Dynamic amplification factors of bridge outputs, signed against the governing static peak.
 
@@ -637,14 +661,7 @@ def daf(results: Results, system, names=None, window: str = "record", defined_on
     for name, s in _static_references(system, names, _crossing_positions(results, system)).items():
         i = results.names.index(name)
         if s is not None:
-            hi, lo = s
-            up = results.stats["max"][wi, i] / hi if hi > 0.0 else None
-            down = results.stats["min"][wi, i] / lo if lo < 0.0 else None
-            tie = abs(hi + lo) <= 1e-6 * max(hi, -lo)
-            if tie:
-                out[name] = np.maximum(up, down)
-            else:
-                out[name] = up if hi >= -lo else down
+            out[name] = governing_ratio(results.stats["max"][wi, i], results.stats["min"][wi, i], *s)
         elif not defined_only:
             out[name] = np.full(results.stats["max"].shape[2], np.nan)
     return out

@@ -127,6 +127,22 @@ class SpeedProfile:
         (xa, va), (xb, vb) = P[i], P[i + 1]
         return math.sqrt(max(va * va + (vb * vb - va * va) * (x0 - xa) / (xb - xa), 0.0))
 
+    def rest(self, x0: float):
+        """Where and when the vehicle comes to stand for good, or None (it keeps moving).
+
+        Parameters
+        ----------
+        x0 : float
+            Front contact point at t = 0, m.
+
+        Returns
+        -------
+        tuple of float or None
+            ``(t, x)``: s and m (front contact point).
+        """
+        ti, xi, vi, ai = self.segments(x0)[-1]
+        return (ti, xi) if vi == 0.0 and ai == 0.0 else None
+
     def segments(self, x0: float) -> list:
         """Segments ``(t_i, x_i, v_i, a_i)`` of constant acceleration from t = 0 at ``x0`` (m); the last is open.
 
@@ -301,27 +317,6 @@ class WheelMotion:
             for j in js:
                 out[j] = _time_at(segs, xq - (offsets[j] - f))
         return out
-
-    def stop_time(self, x_start: float) -> float:
-        """The latest time at which a vehicle comes to stand for good.
-
-        Parameters
-        ----------
-        x_start : float
-            First vehicle's front contact point at t = 0, m.
-
-        Returns
-        -------
-        float
-            s (0 if none does).
-        """
-        t = 0.0
-        for p, f, _ in self._groups():
-            segs = p.segments(x_start + f)
-            ti, _, vi, ai = segs[-1]
-            if vi == 0.0 and ai == 0.0:
-                t = max(t, ti)
-        return t
 
     def peak_speed(self) -> float:
         """The highest speed any profile names (its start speed or a point's): the speed of the time step's

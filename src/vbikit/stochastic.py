@@ -32,7 +32,7 @@ says whether a linear analysis is valid).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.special import ndtr
@@ -40,10 +40,12 @@ from scipy.special import ndtr
 from .errors import ParameterError
 from .road import RoadSpec, iso_psd
 
-__all__ = ["ExpectedResponse", "expected", "road_frequencies"]
+__all__ = ["ExpectedResponse", "check_linear", "expected", "road_frequencies"]
 
 #: Bytes of unit-road histories held at a time (``expected`` runs its frequencies in chunks within it).
 CHUNK_BYTES = 256 * 2**20
+#: Levels of the extremes' distribution (0 .. 10 sigma above the largest mean) and time steps per block of it.
+_LEVELS, _TIME_BLOCK = 801, 4096
 
 
 def road_frequencies(spec: RoadSpec, frequencies: int | None = None):
@@ -112,6 +114,7 @@ class ExpectedResponse:
     wheel_names: tuple = ()
     X: np.ndarray | None = None
     notes: tuple = ()
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def _row(self, name: str) -> int:
         if name not in self.names:
@@ -119,11 +122,9 @@ class ExpectedResponse:
         return self.names.index(name)
 
     def _window(self, window: str) -> np.ndarray:
-        if window in ("bridge", "on-bridge"):
-            return self.on_bridge
-        if window == "record":
-            return np.ones(self.t.size, dtype=bool)
-        raise ParameterError(f"window = {window!r} must be 'bridge' or 'record'")
+        from .simulate.results import _window  # the one reading of the window's names
+
+        return self.on_bridge if _window(window) == 0 else np.ones(self.t.size, dtype=bool)
 
     def expected_rms(self, window: str = "bridge") -> dict:
         """``E[mean over the window of y^2]^(1/2)`` of every output.
@@ -177,19 +178,29 @@ class ExpectedResponse:
         return self._extreme(window, -1.0)
 
     def _max_distribution(self, i: int, window: str, sign: float):
-        """Levels ``b`` and ``P(max of sign * y_i <= b)`` over the window (Rice + Poisson); None without randomness."""
+        """Levels ``b`` and ``P(max of sign * y_i <= b)`` over the window (Rice + Poisson; None without randomness),
+        computed once per output, window and sign (every extreme, level and DAF reads it), over the time steps in
+        blocks (the levels x steps of a long record would be hundreds of MB at once)."""
+        key = (i, window, sign)
+        if key in self._cache:
+            return self._cache[key]
         w = self._window(window)
         dt = float(self.t[1] - self.t[0]) if self.t.size > 1 else 1.0
         mu, s, sr = sign * self.mean[i, w], self.sigma[i, w], self.sigma_rate[i, w]
-        b0 = float(np.max(mu))
-        top = float(np.max(s))
+        b0, top = float(np.max(mu)), float(np.max(s))
         if not top > 0.0:
-            return b0, None, None
-        b = b0 + np.linspace(0.0, 10.0 * top, 801)
-        ok = s > 1e-12 * top
-        z = (b[:, None] - mu[None, ok]) / s[None, ok]
-        rate = (sr[ok] / (2.0 * np.pi * s[ok]))[None, :] * np.exp(-0.5 * z * z)
-        return b0, b, np.exp(-np.sum(rate, axis=1) * dt)
+            out = (b0, None, None)
+        else:
+            b = b0 + np.linspace(0.0, 10.0 * top, _LEVELS)
+            ok = s > 1e-12 * top
+            mu, s, c = mu[ok], s[ok], sr[ok] / (2.0 * np.pi * s[ok])
+            crossings = np.zeros(b.size)  # expected up-crossings of each level over the window
+            for a in range(0, mu.size, _TIME_BLOCK):
+                z = (b[:, None] - mu[None, a:a + _TIME_BLOCK]) / s[None, a:a + _TIME_BLOCK]
+                crossings += np.exp(-0.5 * z * z) @ c[a:a + _TIME_BLOCK] * dt
+            out = (b0, b, np.exp(-crossings))
+        self._cache[key] = out
+        return out
 
     def _extreme(self, window: str, sign: float) -> dict:
         out = {}
@@ -247,19 +258,15 @@ class ExpectedResponse:
         dict
             Output name -> DAF (dimensionless; only outputs whose static response does not vanish).
         """
-        from .metrics import _daf_candidates, _static_references
+        from .metrics import _daf_candidates, _static_references, governing_ratio
 
         names = _daf_candidates(self.names) if names is None else list(names)
         for name in names:
             self._row(name)
         up, down = self.exceedance_level(p, sign=1.0), self.exceedance_level(p, sign=-1.0)
         X = None if system.rigid_train else self.X
-        out = {}
-        for name, ref in _static_references(system, names, X).items():
-            if ref is not None:
-                hi, lo = ref
-                out[name] = up[name] / hi if hi >= -lo else down[name] / lo
-        return out
+        return {name: governing_ratio(up[name], down[name], *ref)
+                for name, ref in _static_references(system, names, X).items() if ref is not None}
 
     def lift_off_probability(self, window: str = "bridge") -> dict:
         """Per contact force, ``P(N_w < 0)`` averaged over the window (the expected airborne share of the linear
@@ -313,15 +320,27 @@ def _unit_roads(plan, n: np.ndarray) -> np.ndarray:
     return E
 
 
-def _refuse_nonlinear(plan, feedback) -> None:
-    """The crossings the method does not apply to, refused in one line that points to Monte Carlo: lift-off, a
-    force or rate limit, a semi-active damper (passivity), a law that is not one of vbikit's linear ones."""
+def check_linear(lift_off: bool, feedback=None) -> None:
+    """Refuse, in one line that points to Monte Carlo, the crossings the method does not apply to: lift-off, a
+    force or rate limit, a semi-active damper (passivity), a law that is not one of vbikit's linear ones.
+
+    Parameters
+    ----------
+    lift_off : bool
+        Unilateral tires (the plan's ``lift_off``).
+    feedback : optional
+        The law, as :func:`vbikit.simulate.simulate` takes it.
+
+    Returns
+    -------
+    None
+    """
     from .control.clipped import PassiveFeedback
     from .control.statespace import StateSpaceLaw
     from .system import DamperFeedback, EstimatorFeedback, Feedback
 
     mc = "; use Monte Carlo over road seeds (vbikit study) instead"
-    if plan.lift_off:
+    if lift_off:
         raise ParameterError("method = 'covariance' needs a linear crossing: lift-off makes the tires unilateral "
                              f"(nonlinear){mc}")
     fb = feedback
@@ -372,7 +391,7 @@ def expected(plan, road: RoadSpec, feedback=None, outputs=None, frequencies: int
 
     if not isinstance(road, RoadSpec):
         raise ParameterError(f"road = {road!r} must be a road.RoadSpec (class, band, harmonics)")
-    _refuse_nonlinear(plan, feedback)
+    check_linear(plan.lift_off, feedback)
     if int(getattr(feedback, "batch", 1) or 1) != 1:
         raise ParameterError(f"feedback has a batch of {feedback.batch} controllers: give one (the method runs a "
                              "batch of crossings of its own, one per road harmonic)")

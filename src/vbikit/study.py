@@ -534,30 +534,29 @@ def _motion_duration(s):
     it long, for the message, or ``""``), as ``simulate.prepare`` ends it; None when every vehicle keeps its speed.
     """
     from .motion import WheelMotion
-    from .simulate.grid import STAND_RECORD
+    from .simulate.grid import _record_end
 
     fleet = s.fleet
     if all(p.motion is None or p.motion.constant for p in fleet):
         return None
     sim, L = s.simulation, float(s.bridge.length)
-    leave, stands, stop = 0.0, False, 0.0
+    leave, rest = [], []  # each vehicle's rear contact point leaving the span; each vehicle's stand for good
     for p in fleet:
         rear = float(np.min(p.vehicle.matrices(gravity=False).offsets))
         if p.motion is None or p.motion.constant:
-            leave = max(leave, (L - p.x_start - rear) / p.speed)
+            leave.append((L - p.x_start - rear) / p.speed)
+            rest.append(np.nan)
             continue
-        wm = WheelMotion(profiles=(p.motion,), fronts=np.zeros(1))
-        t = float(wm.time_at(L, p.x_start, np.array([rear]))[0])
-        if math.isfinite(t):
-            leave = max(leave, t)
-        else:
-            stands, stop = True, max(stop, wm.stop_time(p.x_start))
-    if stands:
-        if sim.t_end is not None:
-            return float(sim.t_end), f"simulation.t_end = {sim.t_end!r} s (a vehicle stands on the span)"
-        return stop + max(float(sim.t_after), STAND_RECORD), "a vehicle that stands on the span (simulation.t_end)"
-    end = leave + float(sim.t_after)
-    return (end, "") if sim.t_end is None else (min(end, float(sim.t_end)), "")
+        leave.append(float(WheelMotion(profiles=(p.motion,), fronts=np.zeros(1)).time_at(L, p.x_start,
+                                                                                         np.array([rear]))[0]))
+        r = p.motion.rest(p.x_start)
+        rest.append(np.nan if r is None else r[0])
+    end = _record_end(leave, rest, float(sim.t_after), sim.t_end)
+    if math.isfinite(max(leave)):
+        return end, ""
+    if sim.t_end is not None:
+        return end, f"simulation.t_end = {sim.t_end!r} s (a vehicle stands on the span)"
+    return end, "a vehicle that stands on the span (simulation.t_end)"
 
 
 def _crossing_memory(s, dt: float, batch: int, histories: int, text: bool, controlled,

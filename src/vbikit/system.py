@@ -405,7 +405,7 @@ def coupled_system(
         if not isinstance(motion, SpeedProfile):
             raise ParameterError(f"motion must be a motion.SpeedProfile; got {type(motion).__name__}")
         if not motion.constant:
-            v0 = motion.start_speed(0.0) if motion.points is not None else float(motion.speed)
+            v0 = motion.start_speed(0.0)  # (the plan's x_start places it; this is the system's nominal speed)
             wm = WheelMotion(profiles=(motion,) * vm.n_wheels, fronts=np.zeros(vm.n_wheels))
             return CoupledSystem(modes=modes, vehicle=vm, speed=v0, C_b=damping_matrix(modes),
                                  speeds=np.full(vm.n_wheels, v0), motion=wm)

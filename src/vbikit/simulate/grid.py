@@ -211,25 +211,39 @@ def _leave_time(system: CoupledSystem, x_start: float) -> float:
 STAND_RECORD = 5.0
 
 
+def _record_end(leave, rest, t_after: float, t_end: float | None) -> float:
+    """End of the record, s, from each vehicle's (or contact point's) time of leaving the span (``inf``: it stands
+    for good on it) and of coming to stand for good (``nan``: never): ``t_after`` after the last one leaves, or,
+    when one stands on the span, ``t_end`` (default: the last of those stops plus ``max(t_after, STAND_RECORD)``);
+    ``t_end`` may shorten a crossing. The one rule of :func:`_end_time` and of the memory guard
+    (``study.crossing_memory``)."""
+    leave, rest = np.asarray(leave, dtype=float), np.asarray(rest, dtype=float)
+    stands = ~np.isfinite(leave)
+    if not stands.any():
+        end = float(np.max(leave)) + t_after
+        return end if t_end is None else min(end, float(t_end))
+    if t_end is not None:
+        return float(t_end)
+    return float(np.max(rest[stands])) + max(t_after, STAND_RECORD)
+
+
 def _end_time(system: CoupledSystem, x_start: float, t_after: float, t_end: float | None) -> float:
-    """End of the record, s: ``t_after`` after the last contact point leaves the span, or, when a vehicle stands for
-    good on the span, ``t_end`` (default: the last stop plus ``max(t_after, STAND_RECORD)``); ``t_end`` may shorten
-    a crossing. A vehicle that stands for good before the span never crosses: refused."""
-    leave = _leave_time(system, x_start)
-    if system.motion is not None:
-        enter = system.motion.time_at(0.0, x_start, system.vehicle.offsets)
-        if np.any(np.isinf(enter)):
-            j = int(np.flatnonzero(np.isinf(enter))[0])
-            X = system.motion.kinematics([1e9], x_start, system.vehicle.offsets)[0][0]
-            raise ParameterError(f"contact point {j + 1} stops at x = {X[j]:.6g} m before it reaches the span "
-                                 "and stands there: that vehicle never crosses (less deceleration, a later stop "
-                                 "point, or a finite stand_time with a restart_acceleration)")
-    if math.isinf(leave):
-        if t_end is not None:
-            return float(t_end)
-        return system.motion.stop_time(x_start) + max(t_after, STAND_RECORD)
-    end = leave + t_after
-    return end if t_end is None else min(end, float(t_end))
+    """End of the record, s (:func:`_record_end`). A vehicle that stands for good before the span never crosses:
+    refused."""
+    if system.motion is None:
+        end = _leave_time(system, x_start) + t_after
+        return end if t_end is None else min(end, float(t_end))
+    m, off = system.motion, system.vehicle.offsets
+    enter = m.time_at(0.0, x_start, off)
+    rests = [p.rest(x_start + f) for p, f in zip(m.profiles, m.fronts)]
+    if np.any(np.isinf(enter)):
+        j = int(np.flatnonzero(np.isinf(enter))[0])
+        x_rest = rests[j][1] + off[j] - m.fronts[j]
+        raise ParameterError(f"contact point {j + 1} stops at x = {x_rest:.6g} m before it reaches the span "
+                             "and stands there: that vehicle never crosses (less deceleration, a later stop "
+                             "point, or a finite stand_time with a restart_acceleration)")
+    return _record_end(m.time_at(system.length, x_start, off), [np.nan if r is None else r[0] for r in rests],
+                       t_after, t_end)
 
 
 def crossing_window(system: CoupledSystem, t, x_start: float = 0.0) -> np.ndarray:
